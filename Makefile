@@ -1,0 +1,25 @@
+# Every target bootstraps the environment (idempotent, fast when done) and then acts.
+VENV ?= .venv
+PY := $(VENV)/bin/python
+export MPLBACKEND ?= Agg
+
+.PHONY: setup demo test bench lint clean-venv
+
+setup:
+	@bash tools/bootstrap.sh
+
+demo: setup
+	$(PY) -m dtof.demo
+
+test: setup
+	$(PY) -m ruff check .
+	$(PY) -m pytest $(PYTEST_ARGS)
+
+bench: setup
+	$(PY) -m bench.run_all
+
+lint: setup
+	$(PY) -m ruff check .
+
+clean-venv:
+	rm -rf $(VENV)

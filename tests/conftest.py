@@ -1,0 +1,94 @@
+"""Test layers.
+
+Every test carries exactly one layer marker: ``core`` (numpy only), ``mitsuba``, ``blender`` or
+``trainer`` (``slow`` may be added on top). Before a test of a layer runs, the layer's
+dependencies are imported: when one is missing the test is skipped on a developer machine but
+FAILS under CI (``CI=true``), because a layer that silently skips is a layer that does not run.
+The terminal summary ends with a count per layer so a run shows that every layer ran.
+"""
+
+from __future__ import annotations
+
+import collections
+import importlib
+import importlib.util
+import os
+
+import pytest
+
+LAYERS: dict[str, tuple[str, ...]] = {
+    "core": ("numpy", "scipy", "cv2", "OpenEXR"),
+    "mitsuba": ("mitsuba", "drjit", "mitransient"),
+    "blender": ("bpy",),
+    "trainer": ("torch",),
+}
+
+# Modules only looked up, not imported, here: bpy runs in subprocesses in the blender tests (it
+# does not share a process with mitsuba/torch well) and mitransient refuses to be imported before
+# a Mitsuba variant is set (its tests set one first).
+_FIND_ONLY = {"bpy", "mitransient"}
+_IN_CI = os.environ.get("CI", "").lower() in ("1", "true", "yes")
+_counts: dict[str, collections.Counter] = {name: collections.Counter() for name in LAYERS}
+_missing_cache: dict[str, str | None] = {}
+
+
+def _missing_dependency(layer: str) -> str | None:
+    if layer not in _missing_cache:
+        _missing_cache[layer] = None
+        for module in LAYERS[layer]:
+            if module in _FIND_ONLY:
+                if importlib.util.find_spec(module) is None:
+                    _missing_cache[layer] = module
+                    break
+                continue
+            try:
+                importlib.import_module(module)
+            except Exception as exc:  # ImportError, or a broken native library
+                _missing_cache[layer] = f"{module} ({exc})"
+                break
+    return _missing_cache[layer]
+
+
+def _layer_of(item: pytest.Item) -> str | None:
+    layers = [m.name for m in item.iter_markers() if m.name in LAYERS]
+    return layers[0] if len(set(layers)) == 1 else None
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        names = {m.name for m in item.iter_markers() if m.name in LAYERS}
+        if len(names) != 1:
+            item.user_properties.append(("layer_error", sorted(names)))
+
+
+def pytest_runtest_setup(item):
+    for key, value in item.user_properties:
+        if key == "layer_error":
+            pytest.fail(
+                f"{item.nodeid}: a test needs exactly one layer marker of {sorted(LAYERS)}; has {value}",
+                pytrace=False,
+            )
+    layer = _layer_of(item)
+    missing = _missing_dependency(layer)
+    if missing:
+        message = f"layer '{layer}' needs {missing}, which is not importable"
+        if _IN_CI:
+            pytest.fail(message + " (CI=true: a missing dependency is an error)", pytrace=False)
+        pytest.skip(message)
+
+
+def pytest_runtest_logreport(report):
+    if report.when == "call" or (report.when == "setup" and report.outcome != "passed"):
+        layer = next((k for k in report.keywords if k in LAYERS), None)
+        if layer:
+            outcome = report.outcome
+            if hasattr(report, "wasxfail"):
+                outcome = "xfailed" if report.skipped else "xpassed"
+            _counts[layer][outcome] += 1
+
+
+def pytest_terminal_summary(terminalreporter):
+    terminalreporter.section("tests per layer")
+    for layer, counter in _counts.items():
+        parts = ", ".join(f"{n} {k}" for k, n in sorted(counter.items())) or "none ran"
+        terminalreporter.write_line(f"{layer:8s} {parts}")
