@@ -14,9 +14,10 @@ def test_mitsuba_llvm_one_pixel_render():
     code = (
         "import mitsuba as mi\n"
         "mi.set_variant('llvm_ad_mono')\n"
-        "scene = mi.load_dict({'type': 'scene', 'integrator': {'type': 'path'}, 'sensor': {'type': 'perspective',"
-        " 'film': {'type': 'hdrfilm', 'width': 1, 'height': 1, 'pixel_format': 'luminance'}}, 'light': {'type': 'constant',"
-        " 'radiance': {'type': 'spectrum', 'value': 0.5}}})\n"
+        "film = {'type': 'hdrfilm', 'width': 1, 'height': 1, 'pixel_format': 'luminance'}\n"
+        "scene = mi.load_dict({'type': 'scene', 'integrator': {'type': 'path'},\n"
+        "    'sensor': {'type': 'perspective', 'film': film},\n"
+        "    'light': {'type': 'constant', 'radiance': {'type': 'spectrum', 'value': 0.5}}})\n"
         "import numpy as np\n"
         "value = float(np.asarray(mi.render(scene, spp=4)).ravel()[0])\n"
         "assert abs(value - 0.5) < 1e-4, value\n"
@@ -24,14 +25,16 @@ def test_mitsuba_llvm_one_pixel_render():
         "print('ok', value)\n"
     )
     env = {k: v for k, v in os.environ.items() if k != "DRJIT_LIBLLVM_PATH"}
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
+                         timeout=300)
     assert out.returncode == 0, out.stderr[-3000:]
     assert "ok 0.5" in out.stdout
 
 
 @pytest.mark.core
 def test_dtof_help_lists_subcommands():
-    out = subprocess.run([sys.executable, "-m", "dtof.cli", "--help"], capture_output=True, text=True, timeout=60)
+    out = subprocess.run([sys.executable, "-m", "dtof.cli", "--help"], capture_output=True, text=True,
+                         timeout=60)
     assert out.returncode == 0, out.stderr
     assert "usage: dtof" in out.stdout
     from dtof.cli import COMMANDS
