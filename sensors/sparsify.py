@@ -1,0 +1,173 @@
+"""`dtof sparsify`: reproducible sparse inputs (protocols and simulator presets) from a frame
+folder or a depth file.
+
+Library functions (:func:`load_depth_input`, :func:`sparsify`, :func:`save_sparse`) do the work;
+``add_arguments``/``run`` are the thin CLI layer.
+"""
+
+from __future__ import annotations
+
+import argparse
+import io
+import math
+from pathlib import Path
+
+import numpy as np
+
+from sensors.io import FrameError, atomic_write_bytes, read_exr, read_json, read_png16, save_npz_atomic
+
+DEFAULT_HFOV_DEG = 60.0
+"""Horizontal field of view assumed for a bare depth file without --K (degrees)."""
+
+
+def intrinsics_from_fov(width: int, height: int, hfov_deg: float = DEFAULT_HFOV_DEG) -> np.ndarray:
+    """Pinhole K (square pixels, principal point at the image centre) for a horizontal FoV."""
+    fx = (width / 2.0) / math.tan(math.radians(hfov_deg) / 2.0)
+    return np.array([[fx, 0.0, width / 2.0 - 0.5], [0.0, fx, height / 2.0 - 0.5], [0.0, 0.0, 1.0]])
+
+
+def parse_k(text: str) -> np.ndarray:
+    """K from ``"fx,fy,cx,cy"`` (pixels)."""
+    try:
+        fx, fy, cx, cy = (float(v) for v in text.split(","))
+    except ValueError:
+        raise ValueError(f"--K must be fx,fy,cx,cy (four numbers in pixels), got {text!r}") from None
+    if not (fx > 0 and fy > 0 and all(map(math.isfinite, (fx, fy, cx, cy)))):
+        raise ValueError(f"--K needs positive finite focal lengths, got {text!r}")
+    return np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
+
+
+def _camera_k(camera_json: Path) -> np.ndarray:
+    K = np.asarray(read_json(camera_json).get("K"), dtype=np.float64)
+    if K.shape != (3, 3):
+        raise FrameError(f"{camera_json}: key 'K' must be a 3x3 matrix")
+    return K
+
+
+def load_depth_input(path: str | Path, depth_scale: float | None = None,
+                     K: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, str]:
+    """Read a depth map and its intrinsics; returns (z_depth HxW float32 metres, K, description).
+
+    ``path`` is a frame folder (``z_depth.exr`` + ``camera.json``), an EXR (single channel,
+    metres), a 16-bit PNG (``depth_scale`` metres per unit, required), a ``.npy`` (HxW, metres)
+    or a sensor ``.npz`` (key ``depth``). K: ``K`` if given, else the frame's ``camera.json``
+    (also for an npz inside ``<frame>/dtof/``), else a 60-degree horizontal field of view.
+    Errors name the file.
+    """
+    from sensors.frame import load_frame
+
+    path = Path(path)
+    if path.is_dir():
+        if K is not None:
+            raise FrameError(f"{path}: a frame folder carries its intrinsics in camera.json; drop --K")
+        frame = load_frame(path, fields=("z_depth",))
+        return frame.z_depth, frame.K, f"frame {path}"
+    if not path.is_file():
+        raise FrameError(f"{path}: no such file or frame folder")
+    suffix = path.suffix.lower()
+    camera_k = None
+    if suffix == ".exr":
+        z = read_exr(path)
+        if z.ndim == 3:
+            z = z[:, :, 0]
+    elif suffix == ".png":
+        if depth_scale is None:
+            raise FrameError(f"{path}: a 16-bit PNG needs --depth-scale (metres per unit, e.g. 0.001 for mm)")
+        if not depth_scale > 0:
+            raise FrameError(f"{path}: --depth-scale must be > 0, got {depth_scale}")
+        z = read_png16(path).astype(np.float32) * np.float32(depth_scale)
+    elif suffix in (".npy", ".npz"):
+        try:
+            data = np.load(path, allow_pickle=False)
+        except Exception as exc:
+            raise FrameError(f"{path}: not a readable numpy file ({exc})") from None
+        if suffix == ".npz":
+            if "depth" not in data.files:
+                raise FrameError(f"{path}: npz has no key 'depth' (keys: {', '.join(data.files)})")
+            z = data["depth"]
+            cam = path.parent.parent / "camera.json"
+            if path.parent.name == "dtof" and cam.is_file():
+                camera_k = _camera_k(cam)
+        else:
+            z = data
+    else:
+        raise FrameError(f"{path}: unsupported depth file type {suffix!r} (use .exr, .png, .npy, .npz)")
+    z = np.asarray(z)
+    if z.ndim != 2 or not np.issubdtype(z.dtype, np.number):
+        raise FrameError(f"{path}: depth must be an HxW numeric array, got {z.dtype} {z.shape}")
+    z = z.astype(np.float32)
+    h, w = z.shape
+    if K is not None:
+        return z, K, f"{path} (K from --K)"
+    if camera_k is not None:
+        return z, camera_k, f"{path} (K from {path.parent.parent / 'camera.json'})"
+    return z, intrinsics_from_fov(w, h), f"{path} (K from a {DEFAULT_HFOV_DEG:g} deg horizontal FoV)"
+
+
+def pattern_names() -> tuple[str, ...]:
+    from sensors.imagespace import PIPELINE_PRESETS
+    from sensors.protocols import PROTOCOLS
+
+    return tuple(PROTOCOLS) + tuple(PIPELINE_PRESETS)
+
+
+def sparsify(z_depth: np.ndarray, K: np.ndarray, pattern: str, seed: int) -> np.ndarray:
+    """Sparse map of ``pattern`` (a protocol of :mod:`sensors.protocols` or a pipeline preset of
+    :mod:`sensors.imagespace`), deterministic in ``seed``. HxW float32 metres, 0 = none."""
+    from sensors.imagespace import PIPELINE_PRESETS, get_pipeline
+    from sensors.protocols import make_protocol_input, parse_protocol, protocol_rng
+
+    if pattern in PIPELINE_PRESETS:
+        return get_pipeline(pattern)(z_depth, K, protocol_rng(pattern, seed))
+    try:
+        parse_protocol(pattern)
+    except ValueError:
+        raise ValueError(f"unknown pattern {pattern!r}; choose random500, spatial, degradation, holes, "
+                         f"sweep:N or a preset ({', '.join(PIPELINE_PRESETS)})") from None
+    return make_protocol_input(pattern, z_depth, K, seed)
+
+
+def save_sparse(path: str | Path, sparse: np.ndarray) -> Path:
+    """Write the sparse map atomically: ``.npy`` (HxW float32 metres, 0 = none) or ``.npz``
+    (keys ``depth`` and ``confidence`` = 1 where measured, the sensor-output layout)."""
+    path = Path(path)
+    if path.suffix == ".npz":
+        return save_npz_atomic(path, depth=sparse, confidence=(sparse > 0).astype(np.float32))
+    if path.suffix != ".npy":
+        raise FrameError(f"{path}: output must end in .npy or .npz")
+    buf = io.BytesIO()
+    np.save(buf, sparse.astype(np.float32), allow_pickle=False)
+    return atomic_write_bytes(path, buf.getvalue())
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("input", help="frame folder, or depth file (.exr metres, .png 16-bit with "
+                        "--depth-scale, .npy metres, sensor .npz with key 'depth')")
+    parser.add_argument("--pattern", required=True, help="random500 | spatial | degradation | holes | "
+                        "sweep:N | flash | subvga | rotating | <preset> (see docs/imagespace.md)")
+    parser.add_argument("--seed", type=int, default=0, help="seed (non-negative integer; default 0)")
+    parser.add_argument("--out", required=True, help="output .npy (HxW float32 metres, 0 = none) or .npz")
+    parser.add_argument("--depth-scale", type=float, default=None,
+                        help="metres per unit of a 16-bit PNG (0.001 for millimetres)")
+    parser.add_argument("--K", default=None, help="fx,fy,cx,cy in pixels for a bare depth file "
+                        f"(default: {DEFAULT_HFOV_DEG:g} deg horizontal FoV, centred)")
+
+
+def run(args: argparse.Namespace) -> int:
+    import sys
+
+    try:
+        K = parse_k(args.K) if args.K else None
+        z, K, source = load_depth_input(args.input, args.depth_scale, K)
+        sparse = sparsify(z, K, args.pattern, args.seed)
+        out = save_sparse(args.out, sparse)
+    except ValueError as exc:  # FrameError included: the message names the file or value
+        print(f"dtof sparsify: error: {exc}", file=sys.stderr)
+        return 2
+    n = int(np.count_nonzero(sparse))
+    valid = int(np.count_nonzero(np.isfinite(z) & (z > 0)))
+    vals = sparse[sparse > 0]
+    rng_txt = f", {vals.min():.3f}..{vals.max():.3f} m" if n else ""
+    print(f"{out}: {args.pattern} seed {args.seed}: {n} measurements ({100.0 * n / sparse.size:.3f}% of "
+          f"{sparse.shape[1]}x{sparse.shape[0]}, {valid} valid GT pixels){rng_txt}; input {source}")
+    return 0
