@@ -1,0 +1,136 @@
+"""Benchmark of the numpy SPAD core: histogram simulation and target estimation.
+
+    python -m bench.bench_spad            # or through bench/run_all.py
+
+Figures (seconds, wall clock on this machine, best of ``repeats``):
+  vl53l5cx_8x8 frame: 64 zones x 256 bins, transient of 256 OPL bins -> signal, counting (auto
+  Poisson / pile-up), estimation of up to 4 targets per zone; also with pile-up forced and with a
+  two-surface scene; vlp16 full scan at 0.2 deg (28 800 beams x 400 bins) from ray returns.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from sensors import estimate, spad
+from sensors.presets import C_M_S, get_preset
+
+
+def _best(fn, repeats: int) -> float:
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def _flash_transient(preset, rng):
+    """A tilted wall plus a nearer box edge in a quarter of the zones, 256 OPL bins of one sensor bin."""
+    t = preset.timing
+    w = C_M_S * t.bin_width_s
+    dirs = preset.geometry.zone_directions()
+    r = 2.0 / dirs[..., 2] * (1.0 + 0.1 * dirs[..., 0])
+    T = np.zeros(dirs.shape[:2] + (t.n_bins,))
+    j = np.clip((2 * r / w).astype(int), 0, t.n_bins - 1)
+    np.put_along_axis(T, j[..., None], spad.lambertian_amplitude(0.5, dirs[..., 2], r)[..., None], axis=-1)
+    j2 = np.clip((2 * 0.8 * r / w).astype(int), 0, t.n_bins - 1)
+    near = rng.random(dirs.shape[:2]) < 0.25
+    T2 = np.zeros_like(T)
+    np.put_along_axis(
+        T2, j2[..., None], 0.3 * spad.lambertian_amplitude(0.5, 1.0, 0.8 * r)[..., None], axis=-1
+    )
+    return T + T2 * near[..., None], w
+
+
+# (preset, range m, reflectance, in-band ambient irradiance W/m^2): rated-range operating points
+RATED_POINTS = (
+    ("vl53l5cx_8x8", 4.0, 0.88, 0.0),
+    ("vl53l5cx_8x8", 4.0, 0.88, 0.5),
+    ("apple_lidar", 5.0, 0.5, 0.05),
+    ("vlp16", 100.0, 0.1, 20.0),
+    ("vlp32c", 200.0, 0.2, 5.0),
+)
+
+
+def rated_range_performance(trials: int = 200, seed: int = 0) -> list[dict]:
+    """Detection rate, empirical range std and mean reported sigma of an on-axis Lambertian target
+    at each RATED_POINTS entry (co-located emitter, the preset's photon budget)."""
+    rows = []
+    for name, d, rho, E in RATED_POINTS:
+        p = get_preset(name).replace_fields({"extrinsics.emitter_offset_m": [0.0, 0.0, 0.0]})
+        kappa = np.asarray(spad.photons_per_unit_transient(p)).ravel()
+        kappa = float(kappa[kappa.size // 2])
+        opl = np.full((trials, 1), 2 * d)
+        amp = spad.lambertian_amplitude(rho, 1.0, np.full((trials, 1), d))
+        sig = spad.signal_from_returns(opl, amp, p, kappa=kappa)
+        amb = float(np.asarray(spad.ambient_rate_hz(p, E, rho)).ravel()[0])
+        hist, _ = spad.simulate(
+            p, np.random.default_rng(seed), signal=sig, ambient_rate_hz=np.full(trials, amb)
+        )
+        tg = estimate.estimate_targets(hist, p)
+        ok = tg.valid[:, 0]
+        err = (tg.distance_m[:, 0] - d)[ok]
+        rows.append(
+            {
+                "preset": name,
+                "range_m": d,
+                "reflectance": rho,
+                "ambient_w_m2": E,
+                "detection_rate": float(ok.mean()),
+                "range_std_m": float(err.std()) if ok.sum() > 2 else float("nan"),
+                "reported_sigma_m": float(tg.range_sigma_m[:, 0][ok].mean()) if ok.any() else float("nan"),
+                "signal_counts": float(sig[0].sum() * p.timing.cycles_per_frame),
+            }
+        )
+    return rows
+
+
+def run(quick: bool = False) -> dict:
+    repeats = 3 if quick else 10
+    rng = np.random.default_rng(0)
+    out: dict = {}
+
+    p = get_preset("vl53l5cx_8x8")
+    T, w = _flash_transient(p, rng)
+    amb = spad.ambient_rate_hz(p, 0.1, 0.5)
+    sig = spad.signal_photons(T, p, 0.0, w)
+    hist, _ = spad.simulate(p, rng, signal=sig, ambient_rate_hz=amb)
+    out["vl53l5cx_8x8_signal_s"] = _best(lambda: spad.signal_photons(T, p, 0.0, w), repeats)
+    out["vl53l5cx_8x8_count_s"] = _best(
+        lambda: spad.simulate(p, rng, signal=sig, ambient_rate_hz=amb), repeats
+    )
+    out["vl53l5cx_8x8_count_pileup_s"] = _best(
+        lambda: spad.simulate(p, rng, signal=sig, ambient_rate_hz=amb, mode="pileup"), repeats
+    )
+    out["vl53l5cx_8x8_estimate_s"] = _best(lambda: estimate.estimate_targets(hist, p), repeats)
+    out["vl53l5cx_8x8_frame_total_s"] = (
+        out["vl53l5cx_8x8_signal_s"] + out["vl53l5cx_8x8_count_s"] + out["vl53l5cx_8x8_estimate_s"]
+    )
+    out["vl53l5cx_8x8_frames_per_s"] = 1.0 / out["vl53l5cx_8x8_frame_total_s"]
+
+    v = get_preset("vlp16")
+    n_beams = int(round(360.0 / v.geometry.azimuth_step_deg)) * v.geometry.zones_y
+    if quick:
+        n_beams //= 8
+    opl = rng.uniform(2.0, 150.0, (n_beams, 4))  # 4 sub-rays per beam footprint
+    amp = spad.lambertian_amplitude(0.3, 1.0, opl / 2)
+    vsig = spad.signal_from_returns(opl, amp, v)
+    vhist, _ = spad.simulate(v, rng, signal=vsig, ambient_rate_hz=1e6)
+    out["vlp16_beams"] = n_beams
+    out["vlp16_signal_s"] = _best(lambda: spad.signal_from_returns(opl, amp, v), max(1, repeats // 3))
+    out["vlp16_count_s"] = _best(
+        lambda: spad.simulate(v, rng, signal=vsig, ambient_rate_hz=1e6), max(1, repeats // 3)
+    )
+    out["vlp16_estimate_s"] = _best(lambda: estimate.estimate_targets(vhist, v), max(1, repeats // 3))
+    out["vlp16_scan_total_s"] = out["vlp16_signal_s"] + out["vlp16_count_s"] + out["vlp16_estimate_s"]
+    out["rated_range"] = rated_range_performance(trials=50 if quick else 200)
+    return out
+
+
+if __name__ == "__main__":
+    import json
+
+    print(json.dumps(run(quick=False), indent=2))

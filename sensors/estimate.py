@@ -1,0 +1,584 @@
+"""Depth estimation from dToF histograms: background, matched filter, up to K targets per zone,
+sub-bin refinement, detection test, range sigma, rates and VL53L5CX-style status codes.
+
+Algorithm (vectorised over any leading shape of zones; docs/sensors.md "Estimation")::
+
+    y   = counts (Poisson zones) or L * Coates(counts) (pile-up zones: the log-matched filter,
+          with the per-bin variance inflation n L / A_i of Coates' estimate carried along)
+    b   = median of y, then the mean of the bins outside the windows of strong candidates
+    for k in 1..K (strongest first):
+        m = (y - b - sum_{j<k} model_j) correlated with the IRF; argmax over local maxima of the
+            first matched-filter output, at least min_separation (default IRF FWHM) from targets
+        detect if N_win - b w > k_sigma sqrt(b w) and N_win - b w >= min_signal_counts
+              (w = bins within +-3 sigma of the peak)
+        model_k = N_k IRF(t - mu_k) (centroid start) is subtracted before the next search
+    refine: Poisson maximum likelihood of (mu_k, N_k) for the detected targets with the Gaussian
+            IRF integrated over bins (Fisher scoring; jointly for targets closer than 10 sigma)
+    sigma:  Cramer-Rao bound of that fit, [I^-1]_mu_mu, I = J^T diag(1 / m) J; for one target it
+            is about (c/2) sigma_eff / sqrt(N) sqrt(1 + b_win / N) (see range_sigma_s)
+    status: 9 where the measured second moment of the target exceeds merge_width_ratio^2 x the
+            IRF's by more than 3 standard errors (merged surfaces / large pulse), 4 where the
+            peak's +-3 sigma window is cut by the histogram edge, 3 where sigma > max_sigma_m
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+import numpy as np
+from scipy.ndimage import correlate1d, maximum_filter1d
+from scipy.special import erf, ndtr
+
+from sensors.presets import C_M_S, SensorPreset
+from sensors.spad import Histogram, armed_trials, coates_correction
+
+STATUS_NOT_UPDATED = 0
+"""Zone not measured (for completeness; the estimator never emits it)."""
+STATUS_SIGMA_TOO_HIGH = 3
+"""Target found but its range sigma exceeds estimation.max_sigma_m."""
+STATUS_TARGET_CONSISTENCY = 4
+"""Target found but its peak window is cut by the histogram's edge (range unreliable)."""
+STATUS_VALID = 5
+"""Range valid."""
+STATUS_MERGED = 9
+"""Range valid with large pulse: the peak is wider than the IRF, possibly two merged surfaces."""
+STATUS_NO_TARGET = 255
+"""No target detected in this slot."""
+
+STATUS_DESCRIPTIONS = {
+    STATUS_NOT_UPDATED: "ranging data not updated",
+    STATUS_SIGMA_TOO_HIGH: "sigma estimator too high",
+    STATUS_TARGET_CONSISTENCY: "target consistency failed (peak cut by the histogram edge)",
+    STATUS_VALID: "range valid",
+    STATUS_MERGED: "range valid with large pulse (may be merged targets)",
+    STATUS_NO_TARGET: "no target detected",
+}
+
+
+@dataclass(frozen=True)
+class Targets:
+    """Per-zone, per-target estimates. Target arrays are (..., K), zone arrays (...). Slots without
+    a target hold 0 (floats) and status 255; targets are ordered strongest first."""
+
+    distance_m: np.ndarray
+    """(..., K) float32 range from the receiver to the target along the zone's direction, metres
+    (OPL / 2 without emitter offset; exact two-leg inversion with one), 0 = none."""
+    opl_m: np.ndarray
+    """(..., K) float32 optical path length of the peak, metres (c * time)."""
+    range_sigma_m: np.ndarray
+    """(..., K) float32 one-sigma range uncertainty, metres."""
+    signal_counts: np.ndarray
+    """(..., K) float32 background-subtracted signal detections of the target over the frame."""
+    signal_rate_hz: np.ndarray
+    """(..., K) float32 signal detection rate of the zone during integration, counts/s."""
+    signal_per_spad_kcps: np.ndarray
+    """(..., K) float32 signal rate per SPAD, kilo-counts per second (VL53L5CX signal_per_spad)."""
+    peak_width_s: np.ndarray
+    """(..., K) float32 measured standard deviation of the peak, seconds (IRF sigma if single)."""
+    status: np.ndarray
+    """(..., K) uint8 status code (5 valid, 9 merged / large pulse, 3 sigma too high, 4 peak cut
+    by the histogram edge, 255 no target)."""
+    nb_target_detected: np.ndarray
+    """(...) uint8 number of targets reported in the zone, 0..K."""
+    background_per_bin: np.ndarray
+    """(...) float32 estimated background detections per bin over the frame (Poisson scale)."""
+    ambient_rate_hz: np.ndarray
+    """(...) float32 background (ambient + dark) detection rate of the zone, counts/s."""
+    ambient_per_spad_kcps: np.ndarray
+    """(...) float32 background rate per SPAD, kcps (VL53L5CX ambient_per_spad)."""
+    coates_applied: np.ndarray
+    """(...) bool: the zone was estimated on Coates-corrected counts."""
+
+    @property
+    def valid(self) -> np.ndarray:
+        """(..., K) bool: status 5 or 9."""
+        return (self.status == STATUS_VALID) | (self.status == STATUS_MERGED)
+
+    def confidence(self, tolerance_m: float = 0.02, relative_tolerance: float = 0.01) -> np.ndarray:
+        """(..., K) float32 in [0, 1]: probability that the range error is within
+        max(tolerance_m, relative_tolerance * distance) for a Gaussian error of range_sigma_m,
+        halved for status 9 (possibly merged), x 0.1 for statuses 3 and 4, 0 without a target."""
+        tol = np.maximum(tolerance_m, relative_tolerance * self.distance_m)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            p = erf(tol / (math.sqrt(2.0) * np.maximum(self.range_sigma_m, 1e-12)))
+        factor = np.select(
+            [
+                self.status == STATUS_VALID,
+                self.status == STATUS_MERGED,
+                (self.status == STATUS_SIGMA_TOO_HIGH) | (self.status == STATUS_TARGET_CONSISTENCY),
+            ],
+            [1.0, 0.5, 0.1],
+            0.0,
+        )
+        return (p * factor).astype(np.float32)
+
+    def to_dict(self) -> dict[str, np.ndarray]:
+        """Arrays by field name (for np.savez)."""
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+
+def arkit_confidence_level(confidence: np.ndarray) -> np.ndarray:
+    """Map confidence in [0, 1] to ARKit's ARConfidenceLevel: 0 low (< 0.5), 1 medium, 2 high (>= 0.9)."""
+    c = np.asarray(confidence)
+    return np.where(c >= 0.9, 2, np.where(c >= 0.5, 1, 0)).astype(np.uint8)
+
+
+def range_from_opl(opl_m, direction=None, emitter_offset_m=None) -> np.ndarray:
+    """Receiver-to-target range r from the optical path length OPL = r + |r u - e| (emitter at e
+    in the receiver frame, u the unit viewing direction): r = (OPL^2 - |e|^2) / (2 (OPL - u.e)).
+    Without an offset, r = OPL / 2. opl_m (...); direction (..., 3) or None."""
+    opl = np.asarray(opl_m, dtype=float)
+    if emitter_offset_m is None or not np.any(np.asarray(emitter_offset_m)):
+        return opl / 2.0
+    e = np.asarray(emitter_offset_m, dtype=float)
+    if direction is None:
+        raise ValueError("range_from_opl: an emitter offset needs the viewing direction")
+    u = np.asarray(direction, dtype=float)
+    u = u / np.linalg.norm(u, axis=-1, keepdims=True)
+    ue = u @ e
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = (opl * opl - e @ e) / (2.0 * (opl - ue))
+    return np.where(opl > np.linalg.norm(e), r, 0.0)
+
+
+def irf_kernel(sigma_bins: float, half_width_bins: int) -> np.ndarray:
+    """Bin-integrated unit-area Gaussian centred on the middle bin, length 2 half_width + 1."""
+    k = np.arange(-half_width_bins, half_width_bins + 1, dtype=float)
+    return ndtr((k + 0.5) / sigma_bins) - ndtr((k - 0.5) / sigma_bins)
+
+
+def matched_filter(y: np.ndarray, kernel: np.ndarray) -> np.ndarray:
+    """Correlation of y (..., n) with a symmetric kernel, same length, zeros outside."""
+    return correlate1d(np.asarray(y, dtype=float), kernel, axis=-1, mode="constant", cval=0.0)
+
+
+def range_sigma_s(n_signal, background_per_bin, sigma_irf_s: float, bin_width_s: float) -> np.ndarray:
+    """Closed-form timing uncertainty of a single isolated target, seconds (design.md 4.6):
+    s_eff / sqrt(N) * sqrt(1 + b_win / N), s_eff^2 = sigma_irf^2 + bin^2 / 12, with b_win the
+    background counts in a window of width 4 sqrt(pi) s_eff (about +-3.5 sigma): the window that
+    makes this the Cramer-Rao bound of a Gaussian peak in both limits (signal-limited:
+    s^2 / N; background-limited: 4 sqrt(pi) s^3 b / (N^2 dt)). Multiply by c/2 for metres.
+    :func:`estimate_targets` reports the exact bound of its fitted model instead."""
+    N = np.maximum(np.asarray(n_signal, dtype=float), 1e-9)
+    s_eff = math.sqrt(sigma_irf_s**2 + bin_width_s**2 / 12.0)
+    b_win = np.asarray(background_per_bin, dtype=float) * 4.0 * math.sqrt(math.pi) * s_eff / bin_width_s
+    return s_eff / np.sqrt(N) * np.sqrt(1.0 + b_win / N)
+
+
+def _truncated_var(sigma: float, half: float) -> float:
+    """Variance of a N(0, sigma^2) truncated to [-half, half]."""
+    a = half / sigma
+    z = 2.0 * ndtr(a) - 1.0
+    return sigma**2 * (1.0 - 2.0 * a * math.exp(-0.5 * a * a) / math.sqrt(2.0 * math.pi) / z)
+
+
+def _bin_model(mu_s, n_sig, edges_lo, edges_hi, sigma):
+    """Expected counts of a target (mu, N) in bins [lo, hi): N (Phi((hi-mu)/s) - Phi((lo-mu)/s))."""
+    return n_sig[..., None] * (
+        ndtr((edges_hi - mu_s[..., None]) / sigma) - ndtr((edges_lo - mu_s[..., None]) / sigma)
+    )
+
+
+def estimate_targets(
+    histogram: Histogram,
+    preset: SensorPreset,
+    *,
+    coates: bool | None = None,
+    directions: np.ndarray | None = None,
+    max_targets: int | None = None,
+    fit_iterations: int = 6,
+    chunk_zones: int = 8192,
+) -> Targets:
+    """Find up to K targets per zone in ``histogram`` (counts (..., n_bins)).
+
+    preset supplies the IRF (timing), the detection settings (estimation), the rated range and
+    the emitter offset (extrinsics). directions (..., 3): unit viewing direction of each zone in
+    the receiver frame, needed only when the emitter is offset (exact range inversion); flash and
+    dot sensors default to the preset's zone directions, rotating ones fall back to OPL / 2.
+    coates overrides estimation.coates (False shows the raw, pile-up-biased estimate)."""
+    t, e = preset.timing, preset.estimation
+    counts = np.asarray(histogram.counts)
+    if counts.ndim < 1 or counts.shape[-1] != t.n_bins:
+        raise ValueError(
+            f"histogram.counts: last axis {counts.shape[-1:]} must be timing.n_bins = {t.n_bins}"
+        )
+    if not math.isclose(histogram.bin_width_s, t.bin_width_s, rel_tol=1e-9):
+        raise ValueError(
+            f"histogram.bin_width_s = {histogram.bin_width_s} differs from the preset's "
+            f"timing.bin_width_s = {t.bin_width_s}"
+        )
+    lead = counts.shape[:-1]
+    n = counts.shape[-1]
+    Z = int(np.prod(lead)) if lead else 1
+    K = e.max_targets if max_targets is None else int(max_targets)
+    use_coates = e.coates if coates is None else bool(coates)
+    pile = np.broadcast_to(np.asarray(histogram.pileup, dtype=bool), lead).reshape(Z)
+    corrected = pile & use_coates
+
+    flat = counts.reshape(Z, n)
+    out = {name: [] for name in ("mu", "nsig", "width", "sigma", "edge", "det", "b", "merged_flag")}
+    for z0 in range(0, Z, chunk_zones):
+        sl = slice(z0, min(Z, z0 + chunk_zones))
+        y = flat[sl].astype(float)
+        var_scale = np.ones_like(y)
+        c = corrected[sl]
+        if np.any(c):
+            y[c] = histogram.cycles * coates_correction(
+                flat[sl][c], histogram.cycles, histogram.spads, histogram.dead_time_bins
+            )
+            armed = armed_trials(flat[sl][c], histogram.cycles, histogram.spads, histogram.dead_time_bins)
+            var_scale[c] = histogram.trials / np.maximum(armed, 1.0)
+        res = _estimate_chunk(
+            y, var_scale, histogram.start_s, t.bin_width_s, t.irf_sigma_s, t.irf_fwhm_s, e, K, fit_iterations
+        )
+        for key in out:
+            out[key].append(res[key])
+    r = {key: np.concatenate(v, axis=0) for key, v in out.items()}
+
+    mu, nsig, det = r["mu"], r["nsig"], r["det"]
+    opl = C_M_S * mu
+    # range inversion with the emitter offset
+    offset = np.asarray(preset.extrinsics.emitter_offset_m, dtype=float)
+    dirs = None
+    if np.any(offset):
+        if directions is not None:
+            dirs = np.broadcast_to(np.asarray(directions, dtype=float), lead + (3,)).reshape(Z, 3)
+        elif preset.geometry.kind != "rotating" and lead and int(np.prod(lead)) == preset.geometry.n_zones:
+            dirs = preset.geometry.zone_directions().reshape(Z, 3)
+    if dirs is not None:
+        dist = range_from_opl(opl, dirs[:, None, :], offset)
+    else:
+        dist = opl / 2.0
+    # the blind zone below range_min_m is dropped; beyond range_max_m (a rated figure, not a
+    # hard limit) targets are kept as long as the histogram holds them (edge cut: status 4)
+    det = det & (dist >= preset.range_min_m)
+    sigma_m = C_M_S / 2.0 * r["sigma"]
+    status = np.full((Z, K), STATUS_NO_TARGET, dtype=np.uint8)
+    status[det] = STATUS_VALID
+    status[det & r["merged_flag"]] = STATUS_MERGED
+    if e.max_sigma_m > 0:
+        status[det & (sigma_m > e.max_sigma_m)] = STATUS_SIGMA_TOO_HIGH
+    status[det & r["edge"]] = STATUS_TARGET_CONSISTENCY
+
+    # strongest first; empty slots last
+    key = np.where(det, -nsig, np.inf)
+    order = np.argsort(key, axis=1, kind="stable")
+
+    def take(a):
+        return np.take_along_axis(a, order, axis=1)
+
+    det_o = take(det)
+    integration_s = histogram.cycles * t.bin_width_s  # armed time per bin, for rates per bin
+    frame_s = histogram.cycles / t.repetition_rate_hz
+
+    def zero(a):
+        return np.where(det_o, a, 0.0).astype(np.float32)
+
+    spads = histogram.spads
+    b = r["b"]
+    targets = Targets(
+        distance_m=zero(take(dist)).reshape(lead + (K,)),
+        opl_m=zero(take(opl)).reshape(lead + (K,)),
+        range_sigma_m=zero(take(sigma_m)).reshape(lead + (K,)),
+        signal_counts=zero(take(nsig)).reshape(lead + (K,)),
+        signal_rate_hz=zero(take(nsig) / frame_s).reshape(lead + (K,)),
+        signal_per_spad_kcps=zero(take(nsig) / frame_s / spads / 1e3).reshape(lead + (K,)),
+        peak_width_s=zero(take(r["width"])).reshape(lead + (K,)),
+        status=take(status).reshape(lead + (K,)),
+        nb_target_detected=det_o.sum(axis=1).astype(np.uint8).reshape(lead),
+        background_per_bin=b.astype(np.float32).reshape(lead),
+        ambient_rate_hz=(b / integration_s).astype(np.float32).reshape(lead),
+        ambient_per_spad_kcps=(b / integration_s / spads / 1e3).astype(np.float32).reshape(lead),
+        coates_applied=corrected.reshape(lead),
+    )
+    return targets
+
+
+def _estimate_chunk(y, var_scale, start_s, dt, sigma_s, fwhm_s, e, K, fit_iterations):
+    """Core of :func:`estimate_targets` on a (Z, n) block of Poisson-scale counts.
+
+    Work near a target is done on gathered windows of a zero-padded copy of the histogram so the
+    cost is O(Z K window), not O(Z K n), which matters for rotating LiDARs (tens of thousands of
+    beams x hundreds of bins)."""
+    Z, n = y.shape
+    sb = sigma_s / dt  # IRF sigma in bins
+    hw = max(1, int(math.ceil(3.0 * sb)))  # detection half window, bins
+    P = int(math.ceil(6.0 * sb)) + 3  # padding, bins
+    sep_s = e.min_separation_s if e.min_separation_s > 0 else fwhm_s
+    edges_p = start_s + dt * (np.arange(n + 2 * P + 1) - P)
+    t_lo, t_hi = start_s, start_s + n * dt
+    centres = start_s + dt * (np.arange(n) + 0.5)
+    kernel = irf_kernel(sb, hw)
+    rows = np.arange(Z)
+    win = _Windows(edges_p, P, n, dt, t_lo, t_hi)
+
+    # --- background: median, then the mean of the bins farther than the exclusion distance from
+    # any bin where the matched filter is significant (one pass of C-speed filters)
+    piled = bool(np.any(var_scale > 1.0))
+    if piled:  # Coates-corrected zones: late bins (few armed trials) are noisy, use the early ones
+        early = var_scale <= 2.0
+        b0 = np.nanmedian(np.where(early, y, np.nan), axis=1)
+        b0 = np.where(early.sum(axis=1) >= 8, b0, np.median(y, axis=1))
+    else:  # a first guess only (refined below): the median of every 4th bin is as good, 4x cheaper
+        b0 = np.median(y[:, :: 4 if n >= 64 else 1], axis=1)
+    m = matched_filter(y - b0[:, None], kernel)
+    noise = np.sqrt(np.maximum(b0, 1.0)[:, None] * (kernel**2).sum() * (var_scale if piled else 1.0))
+    excl = max(hw, int(math.ceil(sep_s / dt))) + 1
+    strong = maximum_filter1d((m > e.detection_k * noise).view(np.uint8), size=2 * excl + 1, axis=1) > 0
+    if piled:  # inverse-variance weighted mean of the quiet bins
+        wq = np.where(strong, 0.0, 1.0 / var_scale)
+        use = wq.sum(axis=1)
+        b = np.where(use > 0.05 * n, (wq * y).sum(axis=1) / np.maximum(use, 1e-12), b0)
+    else:
+        use = n - strong.sum(axis=1)
+        b = np.where(use > n // 8, np.where(strong, 0.0, y).sum(axis=1) / np.maximum(use, 1), b0)
+
+    # --- sequential detection: strongest first, each found target subtracted before the next
+    mu = np.zeros((Z, K))
+    nsig = np.zeros((Z, K))
+    det = np.zeros((Z, K), dtype=bool)
+    resid_p = np.zeros((Z, n + 2 * P))
+    resid_p[:, P : P + n] = y - b[:, None]
+    # the filter of y - b is m + (b0 - b) * (filter of ones): a constant except within hw bins of
+    # the edges, and a constant changes neither argmax nor local maxima, so correct the edges only
+    m0 = m
+    edge_gain = matched_filter(np.ones((1, n)), kernel)[0] - kernel.sum()
+    m0[:, :hw] += (b0 - b)[:, None] * edge_gain[None, :hw]
+    m0[:, n - hw :] += (b0 - b)[:, None] * edge_gain[None, n - hw :]
+    local_max = None
+    var_p = np.ones((Z, n + 2 * P))
+    var_p[:, P : P + n] = var_scale
+    for k in range(K):
+        if k == 0:
+            idx = np.argmax(m0, axis=1)
+            ok = np.ones(Z, dtype=bool)
+        else:
+            if local_max is None:  # later targets must be peaks of their own, not lobes of a broad one
+                pad = np.pad(m0, ((0, 0), (1, 1)), constant_values=-np.inf)
+                local_max = (m0 >= pad[:, :-2]) & (m0 >= pad[:, 2:])
+            m = matched_filter(resid_p[:, P : P + n], kernel)
+            allowed = local_max.copy()
+            for j in range(k):
+                allowed &= ~(det[:, j, None] & (np.abs(centres[None, :] - mu[:, j, None]) < sep_s))
+            idx = np.argmax(np.where(allowed, m, -np.inf), axis=1)
+            ok = allowed[rows, idx]
+        widx = (idx + P)[:, None] + np.arange(-hw, hw + 1)[None, :]  # padded indices, always inside
+        excess = resid_p[rows[:, None], widx].sum(axis=1)
+        # background variance in the window; Coates-corrected bins are noisier (var_scale > 1, one
+        # raw count there weighs var_scale): test in raw-count units, at least one count of noise
+        vs = var_p[rows[:, None], widx] * win.valid_p[widx]
+        vs_mean = np.maximum(vs.sum(axis=1) / np.maximum(win.valid_p[widx].sum(axis=1), 1.0), 1.0)
+        bw = np.maximum(b * vs.sum(axis=1), vs_mean)
+        found = ok & (excess > e.detection_k * np.sqrt(np.maximum(bw, 1.0)))
+        found &= excess / vs_mean >= e.min_signal_counts
+        mu_k, n_k = win.centroid(resid_p, centres[idx], 2.0 * sigma_s, sigma_s)
+        mu[:, k] = np.where(found, mu_k, 0.0)
+        nsig[:, k] = np.where(found, n_k, 0.0)
+        det[:, k] = found & (n_k > 0)
+        if k + 1 < K:
+            win.subtract_model(resid_p, mu[:, k], np.where(det[:, k], nsig[:, k], 0.0), sigma_s)
+
+    # --- maximum-likelihood refinement (Fisher scoring): targets closer than 10 sigma to another
+    # target of their zone are fitted jointly on the whole histogram, the others in a window
+    close = np.zeros((Z, K), dtype=bool)
+    for k in range(K):
+        for j in range(K):
+            if j != k:
+                close[:, k] |= det[:, j] & (np.abs(mu[:, k] - mu[:, j]) < 10.0 * sigma_s)
+    close &= det
+    crb_var = np.zeros((Z, K))
+    joint = close.any(axis=1)
+    if np.any(joint):
+        edges_full = start_s + dt * np.arange(n + 1)
+        mj, aj, vj = _joint_fit(
+            y[joint],
+            var_scale[joint],
+            edges_full[None, :-1],
+            edges_full[None, 1:],
+            np.ones((1, n)),
+            b[joint],
+            mu[joint],
+            nsig[joint],
+            det[joint],
+            sigma_s,
+            fit_iterations,
+            t_lo,
+            t_hi,
+        )
+        mu[joint], nsig[joint], crb_var[joint] = mj, aj, vj
+    single = det & ~close
+    if np.any(single):
+        zi, ki = np.nonzero(single)
+        R = int(math.ceil(5.0 * sb)) + 1
+        i0 = win.start_index(mu[zi, ki], R)
+        yw, vw, lo_w, hi_w, valid = win.gather(y, var_scale, i0, 2 * R + 1, rows=zi)
+        ms, as_, vs = _joint_fit(
+            yw,
+            vw,
+            lo_w,
+            hi_w,
+            valid,
+            b[zi],
+            mu[zi, ki, None],
+            nsig[zi, ki, None],
+            np.ones((zi.size, 1), dtype=bool),
+            sigma_s,
+            fit_iterations,
+            t_lo,
+            t_hi,
+        )
+        mu[zi, ki], nsig[zi, ki], crb_var[zi, ki] = ms[:, 0], as_[:, 0], vs[:, 0]
+
+    # --- width (second moment of the histogram minus the other targets), edge cut
+    width = np.zeros((Z, K))
+    merged = np.zeros((Z, K), dtype=bool)
+    half_w = 4.0 * sigma_s
+    R = int(math.ceil(half_w / dt)) + 2
+    expect = _truncated_var(sigma_s, half_w) + dt * dt / 12.0
+    thresh = max((e.merge_width_ratio**2 - 1.0) * expect, 0.0)
+    for k in range(K):
+        i0 = win.start_index(mu[:, k], R)
+        yw, vw, lo_w, hi_w, valid = win.gather(y, var_scale, i0, 2 * R + 1)
+        others = np.zeros_like(yw)
+        for j in range(K):
+            if j != k:
+                others += _bin_model(mu[:, j], np.where(det[:, j], nsig[:, j], 0.0), lo_w, hi_w, sigma_s)
+        r_k = (yw - b[:, None] - others) * valid
+        c_w = 0.5 * (lo_w + hi_w)
+        wts = (
+            np.clip(
+                np.minimum(hi_w, (mu[:, k] + half_w)[:, None])
+                - np.maximum(lo_w, (mu[:, k] - half_w)[:, None]),
+                0.0,
+                None,
+            )
+            / dt
+            * valid
+        )
+        d2 = (c_w - mu[:, k, None]) ** 2
+        s0 = (wts * r_k).sum(axis=1)
+        s2 = (wts * r_k * d2).sum(axis=1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            m2 = np.where(s0 > 0, s2 / s0, 0.0)
+            var_y = np.maximum(r_k + b[:, None], 0.0) * vw
+            se = np.sqrt((wts**2 * var_y * (d2 - m2[:, None]) ** 2).sum(axis=1)) / np.maximum(s0, 1e-9)
+        width[:, k] = np.sqrt(np.maximum(m2, 0.0))
+        merged[:, k] = det[:, k] & (m2 - expect > thresh) & (m2 - expect > 3.0 * se)
+
+    edge = det & ((mu - 3.0 * sigma_s < t_lo) | (mu + 3.0 * sigma_s > t_hi))
+    width = np.where(det, width, 0.0)
+    sig = np.sqrt(np.where(det, np.maximum(crb_var, 0.0), 0.0))
+    return {
+        "mu": mu,
+        "nsig": nsig,
+        "width": width,
+        "sigma": sig,
+        "edge": edge,
+        "det": det,
+        "b": b,
+        "merged_flag": merged,
+    }
+
+
+class _Windows:
+    """Gather windows of bins around per-zone times from a zero-padded histogram."""
+
+    def __init__(self, edges_p, P, n, dt, t_lo, t_hi):
+        self.edges_p, self.P, self.n, self.dt, self.t_lo, self.t_hi = edges_p, P, n, dt, t_lo, t_hi
+        self.valid_p = np.zeros(n + 2 * P)
+        self.valid_p[P : P + n] = 1.0
+
+    def start_index(self, mu, R):
+        """Padded index of the first bin of a (2R+1)-bin window centred on the bin holding mu."""
+        c = np.floor((np.clip(mu, self.t_lo, self.t_hi) - self.edges_p[0]) / self.dt).astype(np.int64)
+        return np.clip(c - R, 0, self.n + 2 * self.P - (2 * R + 1))
+
+    def gather(self, y, var_scale, i0, W, rows=None):
+        """Windows (M, W) of rows ``rows`` (default all) of y and var_scale (unpadded (Z, n)),
+        with their bin edges and validity (0 in the padding)."""
+        P, n = self.P, self.n
+        idx = i0[:, None] + np.arange(W)[None, :]
+        inner = np.clip(idx - P, 0, n - 1)
+        rows = (np.arange(idx.shape[0]) if rows is None else np.asarray(rows))[:, None]
+        valid = self.valid_p[idx]
+        return (
+            y[rows, inner] * valid,
+            np.where(valid > 0, var_scale[rows, inner], 1.0),
+            self.edges_p[idx],
+            self.edges_p[idx + 1],
+            valid,
+        )
+
+    def centroid(self, resid_p, mu, half, sigma_s, iterations=3):
+        """Iterated centroid of resid_p (Z, n + 2P) within +-half of mu, fractional edge bins.
+        Returns (mu, N): N is the window excess divided by the IRF mass within +-half."""
+        R = int(math.ceil(half / self.dt)) + 2
+        rows = np.arange(resid_p.shape[0])[:, None]
+        mu = np.array(mu, dtype=float)
+        for it in range(iterations + 1):
+            idx = self.start_index(mu, R)[:, None] + np.arange(2 * R + 1)[None, :]
+            r = resid_p[rows, idx]
+            lo, hi = self.edges_p[idx], self.edges_p[idx + 1]
+            wts = np.clip(
+                np.minimum(hi, (mu + half)[:, None]) - np.maximum(lo, (mu - half)[:, None]), 0.0, None
+            )
+            wts = wts / self.dt * self.valid_p[idx]
+            s0 = (wts * r).sum(axis=1)
+            if it == iterations:
+                break
+            s1 = (wts * r * 0.5 * (lo + hi)).sum(axis=1)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                mu = np.clip(np.where(s0 > 0, s1 / s0, mu), self.t_lo, self.t_hi)
+        frac = 2.0 * ndtr(half / sigma_s) - 1.0
+        return mu, s0 / frac
+
+    def subtract_model(self, resid_p, mu, amp, sigma_s):
+        """resid_p -= amp * IRF(mu) over +-6 sigma (in place)."""
+        R = self.P - 1
+        i0 = self.start_index(mu, R)
+        idx = i0[:, None] + np.arange(2 * R + 1)[None, :]
+        rows = np.arange(resid_p.shape[0])[:, None]
+        model = _bin_model(mu, amp, self.edges_p[idx], self.edges_p[idx + 1], sigma_s) * self.valid_p[idx]
+        resid_p[rows, idx] -= model  # indices within a row are distinct
+
+
+def _joint_fit(y, var_scale, lo, hi, valid, b, mu, amp, det, sigma, iterations, t_lo, t_hi):
+    """Poisson maximum-likelihood fit of K Gaussian-IRF targets over a fixed background b:
+    m_i = b + sum_k A_k (Phi((hi_i - mu_k)/s) - Phi((lo_i - mu_k)/s)), by Fisher scoring
+    (Gauss-Newton weighted by 1 / (m_i * var_scale_i); var_scale > 1 where Coates' correction
+    inflates the variance). y, var_scale (M, B); lo, hi, valid (M or 1, B); mu, amp, det (M, K).
+    Returns (mu, A, var_mu) with var_mu the Cramer-Rao bound [I^-1]_{mu mu},
+    I = J^T diag(1 / var) J, at the solution."""
+    M, K = mu.shape
+    lo3, hi3 = lo[:, None, :], hi[:, None, :]
+    mu = mu.copy()
+    amp = np.where(det, np.maximum(amp, 1.0), 0.0)
+    eye = np.eye(2 * K)[None]
+    det2 = np.concatenate([det, det], axis=1)
+    var_mu = np.zeros((M, K))
+    for it in range(iterations + 1):
+        zl = (lo3 - mu[..., None]) / sigma
+        zh = (hi3 - mu[..., None]) / sigma
+        h = ndtr(zh) - ndtr(zl)  # (M, K, B)
+        dh = (np.exp(-0.5 * zl * zl) - np.exp(-0.5 * zh * zh)) / (math.sqrt(2.0 * math.pi) * sigma)
+        a = np.where(det, amp, 0.0)
+        model = b[:, None] + np.einsum("mk,mkb->mb", a, h)
+        w = valid / (np.maximum(model, 1e-3) * var_scale)
+        J = np.concatenate([h, a[..., None] * dh], axis=1) * det2[..., None]
+        JW = J * w[:, None, :]
+        H = np.einsum("mpb,mqb->mpq", JW, J) + eye * (~det2)[:, :, None]
+        if it == iterations:
+            try:
+                Hinv = np.linalg.inv(H)
+            except np.linalg.LinAlgError:
+                Hinv = np.linalg.pinv(H)
+            var_mu = np.diagonal(Hinv, axis1=1, axis2=2)[:, K:]
+            break
+        g = np.einsum("mpb,mb->mp", JW, y - model)
+        damped = H + 1e-3 * eye * np.diagonal(H, axis1=1, axis2=2)[:, :, None] + 1e-12 * eye
+        step = np.linalg.solve(damped, g[..., None])[..., 0]
+        step = np.where(det2, step, 0.0)
+        mu = np.clip(mu + np.clip(step[:, K:], -sigma, sigma), t_lo, t_hi)
+        amp = np.maximum(amp + step[:, :K], 1e-3)
+    return mu, np.where(det, amp, 0.0), var_mu

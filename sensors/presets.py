@@ -1,0 +1,1114 @@
+"""dToF sensor presets: geometry, timing, photon budget, estimation settings and rig extrinsics.
+
+Every preset is plain data (frozen dataclasses) that round-trips through dicts, JSON and TOML.
+Numbers that come from a datasheet or manual say so beside the field; numbers that vendors do
+not publish (pulse energy, SPAD count per zone, repetition rate of consumer sensors) are marked
+"assumed" and were chosen so that the modelled ranging performance matches the published one
+(range, accuracy) to first order. Nothing here imports a renderer.
+
+Conventions: the sensor frame is OpenCV-like (x right, y down, z forward, origin at the receiver
+aperture). For rotating sensors the sensor frame is x forward, y left, z up (Velodyne's own), and
+azimuth grows clockwise seen from above (from +x towards -y), as in Velodyne's packets; see
+:meth:`Geometry.beam_directions`.
+
+Public API::
+
+    get_preset(name) -> SensorPreset              # unknown name: error lists the valid ones
+    list_presets() -> list[str]
+    resolve_preset(name_or_path) -> SensorPreset  # a built-in name or a .toml / .json file
+    preset_from_dict(d, base=None) -> SensorPreset   # validation names the bad field
+    load_preset(path) -> SensorPreset
+    preset.to_dict(), preset.replace_fields({"timing.n_bins": 128}), preset_to_toml(preset)
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+C_M_S = 299_792_458.0
+"""Speed of light in vacuum, m/s (exact)."""
+
+SENSOR_KINDS = ("flash", "dots", "rotating")
+COUNTING_MODES = ("auto", "poisson", "pileup")
+
+
+class PresetError(ValueError):
+    """A preset (built-in name, dict, or file) is invalid; the message names the field at fault."""
+
+
+def _fwhm_to_sigma(fwhm: float) -> float:
+    return fwhm / (2.0 * math.sqrt(2.0 * math.log(2.0)))
+
+
+# ---------------------------------------------------------------------------------------------
+# dataclasses
+
+
+@dataclass(frozen=True)
+class Geometry:
+    """Where the sensor looks: zones of a flash receiver, a dot pattern, or rotating beams."""
+
+    kind: str
+    """'flash' (a SPAD array behind a lens, zones on a regular grid in the image plane), 'dots'
+    (a projected dot grid, one receiver footprint per dot) or 'rotating' (a spinning column of
+    lasers, one beam per laser id and azimuth step)."""
+    zones_x: int = 1
+    """Flash: zone columns; dots: dot columns. Rotating: unused (1). Range 1..4096."""
+    zones_y: int = 1
+    """Flash: zone rows; dots: dot rows. Rotating: number of lasers (len(elevation_deg))."""
+    fov_x_deg: float = 45.0
+    """Full horizontal field of view of the zone / dot grid, degrees, (0, 180). Rotating: 360."""
+    fov_y_deg: float = 45.0
+    """Full vertical field of view, degrees, (0, 180). Rotating: span of the elevation table."""
+    beam_divergence_deg: float = 0.0
+    """Dots and rotating beams: full-angle divergence of one dot / beam, degrees, [0, 10]. It is
+    also the receiver footprint of that dot/beam. Flash: unused (the zone is the footprint)."""
+    elevation_deg: tuple[float, ...] = ()
+    """Rotating: elevation of each laser id, degrees, positive up, in laser-id order (the
+    manuals' tables). Empty for flash/dots."""
+    azimuth_offset_deg: tuple[float, ...] = ()
+    """Rotating: per-laser azimuth offset, degrees (VLP-32C staggers its lasers by +-1.4 / 4.2
+    deg). Empty means all zero."""
+    vertical_offset_m: tuple[float, ...] = ()
+    """Rotating: per-laser vertical offset of the beam origin, metres (VLP-16: +-11.2 mm).
+    Empty means all zero."""
+    azimuth_step_deg: float = 0.2
+    """Rotating: azimuth resolution, degrees, (0, 10]. VLP-16: 0.1/0.2/0.4 at 5/10/20 Hz."""
+    subpixels: int = 16
+    """Sub-pixel samples per zone / footprint side that the renderer adapter uses (16 gives
+    16x16 rays per zone), 1..256."""
+    dense_width: int = 0
+    """Width of a densified depth map output (Apple: ARKit's 256x192), pixels; 0 = none."""
+    dense_height: int = 0
+    """Height of the densified map, pixels; 0 = none."""
+
+    @property
+    def n_zones(self) -> int:
+        """Number of zones / dots / lasers (beams per azimuth step for rotating sensors)."""
+        return self.zones_x * self.zones_y
+
+    def zone_intrinsics(self) -> np.ndarray:
+        """Pinhole K (3x3, in zone units) of a flash/dot grid: zone (row, col) centre is pixel
+        (col, row); the grid spans exactly fov_x_deg x fov_y_deg."""
+        if self.kind == "rotating":
+            raise PresetError("geometry.kind: zone_intrinsics() is for 'flash' and 'dots' sensors")
+        fx = (self.zones_x / 2.0) / math.tan(math.radians(self.fov_x_deg) / 2.0)
+        fy = (self.zones_y / 2.0) / math.tan(math.radians(self.fov_y_deg) / 2.0)
+        return np.array(
+            [[fx, 0.0, self.zones_x / 2.0 - 0.5], [0.0, fy, self.zones_y / 2.0 - 0.5], [0.0, 0.0, 1.0]]
+        )
+
+    def zone_directions(self) -> np.ndarray:
+        """Unit ray directions (zones_y, zones_x, 3) through zone centres, sensor frame (OpenCV)."""
+        K = self.zone_intrinsics()
+        u, v = np.meshgrid(np.arange(self.zones_x, dtype=float), np.arange(self.zones_y, dtype=float))
+        d = np.stack([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], np.ones_like(u)], axis=-1)
+        return d / np.linalg.norm(d, axis=-1, keepdims=True)
+
+    def zone_solid_angle_sr(self) -> np.ndarray:
+        """Solid angle of each zone (zones_y, zones_x), steradians. Flash: exact solid angle of the
+        zone's rectangle on the image plane; dots/rotating: the divergence cone of one dot/beam."""
+        if self.kind != "flash":
+            half = math.radians(self.beam_divergence_deg) / 2.0
+            omega = 2.0 * math.pi * (1.0 - math.cos(half))
+            return np.full((self.zones_y, self.zones_x), omega)
+        K = self.zone_intrinsics()
+        xs = (np.arange(self.zones_x + 1) - 0.5 - K[0, 2]) / K[0, 0]
+        ys = (np.arange(self.zones_y + 1) - 0.5 - K[1, 2]) / K[1, 1]
+
+        def corner(x, y):  # solid angle of the rectangle [0,x]x[0,y] on the z=1 plane (signed)
+            return np.arctan2(x * y, np.sqrt(1.0 + x * x + y * y))
+
+        X, Y = np.meshgrid(xs, ys)
+        F = corner(X, Y)
+        return F[1:, 1:] - F[1:, :-1] - F[:-1, 1:] + F[:-1, :-1]
+
+    def illuminated_solid_angle_sr(self) -> float:
+        """Solid angle the emitter spreads one pulse over, sr: the whole grid for flash sensors, one
+        dot/beam cone for dots and rotating beams (pulse energy is per dot / per beam there)."""
+        if self.kind == "flash":
+            return float(self.zone_solid_angle_sr().sum())
+        half = math.radians(self.beam_divergence_deg) / 2.0
+        return 2.0 * math.pi * (1.0 - math.cos(half))
+
+    def beam_directions(self, azimuth_deg: np.ndarray | None = None) -> np.ndarray:
+        """Rotating sensors: unit directions (n_azimuth, n_lasers, 3) in the sensor's own frame
+        (x forward at azimuth 0, y left, z up; azimuth grows clockwise seen from above, as in
+        Velodyne's packets, so direction = (cos(el) cos(az), -cos(el) sin(az), sin(el))).
+        azimuth_deg defaults to a full turn at azimuth_step_deg."""
+        if self.kind != "rotating":
+            raise PresetError("geometry.kind: beam_directions() is for 'rotating' sensors")
+        if azimuth_deg is None:
+            azimuth_deg = np.arange(0.0, 360.0, self.azimuth_step_deg)
+        el = np.radians(np.asarray(self.elevation_deg, dtype=float))
+        off = np.asarray(self.azimuth_offset_deg or (0.0,) * len(el), dtype=float)
+        az = np.radians(np.asarray(azimuth_deg, dtype=float)[:, None] + off[None, :])
+        return np.stack(
+            [np.cos(el) * np.cos(az), -np.cos(el) * np.sin(az), np.broadcast_to(np.sin(el), az.shape)],
+            axis=-1,
+        )
+
+
+@dataclass(frozen=True)
+class Timing:
+    """Histogram binning, impulse response and the laser cycle."""
+
+    n_bins: int
+    """Histogram bins per zone, 1..65536."""
+    bin_width_s: float
+    """TDC bin width, seconds, > 0 (VL53L5CX-like: 125 ps = 1.87 cm of range)."""
+    start_s: float = 0.0
+    """Time of the first bin's leading edge after the laser pulse peak, seconds, >= 0."""
+    pulse_fwhm_s: float = 1.0e-9
+    """Laser pulse full width at half maximum (Gaussian model), seconds, > 0."""
+    spad_jitter_fwhm_s: float = 100e-12
+    """SPAD timing jitter FWHM (Gaussian), seconds, >= 0."""
+    tdc_jitter_fwhm_s: float = 0.0
+    """TDC / electronics jitter FWHM (Gaussian), seconds, >= 0; the TDC's own quantisation is the
+    bin integration itself."""
+    repetition_rate_hz: float = 1.0e6
+    """Laser repetition rate, Hz, > 0. Must leave the histogram window inside one period."""
+    cycles_per_frame: int = 10_000
+    """Laser cycles accumulated into one histogram (one frame / one beam firing), >= 1."""
+    dead_time_s: float = math.inf
+    """SPAD dead time after a detection, seconds, >= 0. inf (default) = at most one detection per
+    cycle (first-photon / synchronous TCSPC)."""
+    frame_rate_hz: float = 15.0
+    """Output frame rate, Hz, > 0 (informative; rotating: rotation rate)."""
+
+    @property
+    def irf_sigma_s(self) -> float:
+        """Standard deviation of the Gaussian impulse response (pulse * jitter * TDC jitter), s."""
+        return math.sqrt(
+            sum(
+                _fwhm_to_sigma(f) ** 2
+                for f in (self.pulse_fwhm_s, self.spad_jitter_fwhm_s, self.tdc_jitter_fwhm_s)
+            )
+        )
+
+    @property
+    def irf_fwhm_s(self) -> float:
+        """FWHM of the combined impulse response, s."""
+        return self.irf_sigma_s * 2.0 * math.sqrt(2.0 * math.log(2.0))
+
+    @property
+    def integration_time_s(self) -> float:
+        """Time spent firing for one histogram: cycles_per_frame / repetition_rate_hz, s."""
+        return self.cycles_per_frame / self.repetition_rate_hz
+
+    @property
+    def window_s(self) -> float:
+        """Histogram window length, s."""
+        return self.n_bins * self.bin_width_s
+
+    @property
+    def max_range_m(self) -> float:
+        """Largest one-way range whose direct return (OPL 2r) falls inside the histogram, m."""
+        return C_M_S * (self.start_s + self.window_s) / 2.0
+
+    @property
+    def dead_time_bins(self) -> int:
+        """Dead time in whole bins after the detecting bin (>= n_bins means first-photon only)."""
+        if not math.isfinite(self.dead_time_s):
+            return self.n_bins
+        return min(self.n_bins, int(math.ceil(self.dead_time_s / self.bin_width_s - 1e-9)))
+
+    def bin_edges_s(self) -> np.ndarray:
+        """Bin edges (n_bins + 1,), seconds after the pulse peak."""
+        return self.start_s + self.bin_width_s * np.arange(self.n_bins + 1)
+
+    def bin_centres_s(self) -> np.ndarray:
+        """Bin centres (n_bins,), seconds."""
+        return self.start_s + self.bin_width_s * (np.arange(self.n_bins) + 0.5)
+
+
+@dataclass(frozen=True)
+class PhotonBudget:
+    """What turns the renderer's transient into photons (see sensors/spad.py: kappa)."""
+
+    wavelength_m: float = 940e-9
+    """Laser wavelength, metres, (200e-9, 2e-6)."""
+    pulse_energy_j: float = 1.0e-9
+    """Optical energy of one pulse, joules, > 0: the whole flash (flash sensors), or one dot /
+    one beam (dots, rotating)."""
+    aperture_diameter_m: float = 1.5e-3
+    """Receiver entrance-pupil diameter, metres, > 0."""
+    optics_efficiency: float = 0.5
+    """Receiver optics and band-pass filter transmission, (0, 1]."""
+    pde: float = 0.05
+    """SPAD photon detection efficiency at the wavelength (fill factor included), (0, 1]."""
+    dark_count_rate_hz: float = 100.0
+    """Dark count rate per SPAD, Hz, >= 0."""
+    spads_per_zone: int = 1
+    """SPADs whose detections are summed into one zone histogram, >= 1. Pile-up happens per SPAD,
+    so more SPADs per zone push the pile-up onset to higher flux."""
+    filter_bandwidth_m: float = 20e-9
+    """Receiver band-pass filter width, metres (informative: ambient irradiance is given in band)."""
+
+    @property
+    def photon_energy_j(self) -> float:
+        """h c / lambda, joules."""
+        return 6.62607015e-34 * C_M_S / self.wavelength_m
+
+    @property
+    def aperture_area_m2(self) -> float:
+        """pi D^2 / 4, m^2."""
+        return math.pi * self.aperture_diameter_m**2 / 4.0
+
+
+@dataclass(frozen=True)
+class Estimation:
+    """How targets are found in a histogram (sensors/estimate.py)."""
+
+    max_targets: int = 1
+    """Up to K targets per zone, 1..8 (VL53L5CX: up to 4)."""
+    detection_k: float = 4.0
+    """Detection threshold in background standard deviations: N_win - b w > k sqrt(b w), > 0."""
+    min_signal_counts: float = 5.0
+    """Also require at least this many background-subtracted counts in the window, >= 0."""
+    min_separation_s: float = 0.0
+    """Minimum time separation of two targets, seconds, >= 0; 0 = the IRF FWHM."""
+    counting: str = "auto"
+    """'auto' (pile-up model where detections per cycle per SPAD exceed pileup_threshold),
+    'poisson' (low-flux model) or 'pileup' (first-photon / dead-time model) for simulation."""
+    pileup_threshold: float = 0.05
+    """Detections per cycle per SPAD above which 'auto' uses the pile-up model, (0, 1)."""
+    coates: bool = True
+    """Undo pile-up with Coates' estimator before peak finding (the log-matched filter)."""
+    merge_width_ratio: float = 1.1
+    """A peak whose measured width exceeds this times the IRF width is flagged 'merged / large
+    pulse' (status 9), > 1."""
+    max_sigma_m: float = 0.0
+    """Targets whose range sigma exceeds this get status 3 (sigma too high), metres; 0 = off."""
+
+
+@dataclass(frozen=True)
+class Extrinsics:
+    """Rig geometry: where the sensor sits relative to the RGB camera, and its emitter."""
+
+    rgb_from_sensor: tuple[tuple[float, ...], ...] = (
+        (1.0, 0.0, 0.0, 0.0),
+        (0.0, 1.0, 0.0, 0.0),
+        (0.0, 0.0, 1.0, 0.0),
+        (0.0, 0.0, 0.0, 1.0),
+    )
+    """4x4 rigid transform, sensor frame -> RGB camera frame (both OpenCV; metres). Rotating
+    sensors: from the Velodyne frame (x fwd, y left, z up) to the RGB camera frame."""
+    emitter_offset_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    """Laser emitter position in the sensor (receiver) frame, metres."""
+
+    def matrix(self) -> np.ndarray:
+        """rgb_from_sensor as a (4, 4) float64 array."""
+        return np.asarray(self.rgb_from_sensor, dtype=float)
+
+
+def _translation(x: float, y: float, z: float, rotation=None) -> tuple[tuple[float, ...], ...]:
+    M = np.eye(4)
+    if rotation is not None:
+        M[:3, :3] = rotation
+    M[:3, 3] = (x, y, z)
+    return tuple(tuple(float(v) for v in row) for row in M)
+
+
+# A Velodyne frame (x fwd, y left, z up) mounted looking along the camera's z axis:
+# camera x = -y_v, camera y = -z_v, camera z = x_v.
+_CAMERA_FROM_VELODYNE = np.array([[0.0, -1.0, 0.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0]])
+
+
+@dataclass(frozen=True)
+class SensorPreset:
+    """A complete dToF sensor model: geometry, timing, photon budget, estimation and rig."""
+
+    name: str
+    """Identifier used in file names (dtof/<name>.npz), [a-z0-9_]+."""
+    geometry: Geometry
+    timing: Timing
+    budget: PhotonBudget
+    estimation: Estimation = field(default_factory=Estimation)
+    extrinsics: Extrinsics = field(default_factory=Extrinsics)
+    range_max_m: float = 4.0
+    """Rated maximum range, metres (datasheet), > 0. Informative: targets beyond it are still
+    reported while the histogram window holds them (timing.max_range_m)."""
+    range_min_m: float = 0.0
+    """Rated minimum range (blind zone), metres, >= 0. Nearer estimates are dropped."""
+    description: str = ""
+    """One line for humans."""
+    sources: tuple[str, ...] = ()
+    """Where the numbers come from (datasheets, manuals)."""
+
+    def __post_init__(self):
+        validate(self)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain, JSON/TOML-safe dict (tuples become lists; inf becomes the string 'inf')."""
+
+        def clean(v):
+            if isinstance(v, float) and not math.isfinite(v):
+                return "inf" if v > 0 else "-inf"
+            if isinstance(v, tuple | list):
+                return [clean(x) for x in v]
+            if isinstance(v, dict):
+                return {k: clean(x) for k, x in v.items()}
+            return v
+
+        return clean(dataclasses.asdict(self))
+
+    def replace_fields(self, overrides: dict[str, Any]) -> SensorPreset:
+        """A copy with dotted-path overrides, e.g. {"timing.n_bins": 128, "name": "mine"}."""
+        d = self.to_dict()
+        for key, value in overrides.items():
+            parts = key.split(".")
+            node = d
+            for p in parts[:-1]:
+                if p not in node or not isinstance(node[p], dict):
+                    raise PresetError(f"override '{key}': no section '{p}'")
+                node = node[p]
+            if parts[-1] not in node:
+                raise PresetError(f"override '{key}': unknown field '{parts[-1]}'")
+            node[parts[-1]] = value
+        return preset_from_dict(d)
+
+
+# ---------------------------------------------------------------------------------------------
+# validation and (de)serialisation
+
+
+def _check(cond: bool, field_name: str, value, why: str) -> None:
+    if not cond:
+        raise PresetError(f"{field_name} = {value!r}: {why}")
+
+
+def validate(p: SensorPreset) -> None:
+    """Raise PresetError naming the first non-physical field of ``p``."""
+    _check(
+        isinstance(p.name, str) and p.name != "" and all(c.isalnum() or c == "_" for c in p.name),
+        "name",
+        p.name,
+        "must be a non-empty identifier of letters, digits and '_'",
+    )
+    g, t, b, e = p.geometry, p.timing, p.budget, p.estimation
+    _check(g.kind in SENSOR_KINDS, "geometry.kind", g.kind, f"must be one of {SENSOR_KINDS}")
+    for f in ("zones_x", "zones_y"):
+        v = getattr(g, f)
+        _check(isinstance(v, int) and 1 <= v <= 4096, f"geometry.{f}", v, "must be an integer in 1..4096")
+    for f in ("fov_x_deg", "fov_y_deg"):
+        v = getattr(g, f)
+        hi = 360.0 if g.kind == "rotating" else 180.0
+        _check(
+            0.0 < v <= hi if g.kind == "rotating" else 0.0 < v < hi,
+            f"geometry.{f}",
+            v,
+            f"must be in (0, {hi})",
+        )
+    _check(
+        0.0 <= g.beam_divergence_deg <= 10.0,
+        "geometry.beam_divergence_deg",
+        g.beam_divergence_deg,
+        "must be in [0, 10] degrees",
+    )
+    if g.kind != "flash":
+        _check(
+            g.beam_divergence_deg > 0.0,
+            "geometry.beam_divergence_deg",
+            g.beam_divergence_deg,
+            "must be > 0 for dot and rotating sensors (it sets the footprint)",
+        )
+    _check(
+        isinstance(g.subpixels, int) and 1 <= g.subpixels <= 256,
+        "geometry.subpixels",
+        g.subpixels,
+        "must be an integer in 1..256",
+    )
+    _check(
+        g.dense_width >= 0 and g.dense_height >= 0,
+        "geometry.dense_width",
+        (g.dense_width, g.dense_height),
+        "must be >= 0",
+    )
+    if g.kind == "rotating":
+        _check(
+            len(g.elevation_deg) == g.zones_y and g.zones_x == 1,
+            "geometry.elevation_deg",
+            len(g.elevation_deg),
+            f"needs one entry per laser (zones_y = {g.zones_y}) and zones_x = 1",
+        )
+        _check(
+            all(-90.0 < x < 90.0 for x in g.elevation_deg),
+            "geometry.elevation_deg",
+            g.elevation_deg,
+            "elevations must be in (-90, 90) degrees",
+        )
+        for f in ("azimuth_offset_deg", "vertical_offset_m"):
+            v = getattr(g, f)
+            _check(len(v) in (0, g.zones_y), f"geometry.{f}", len(v), f"needs 0 or {g.zones_y} entries")
+        _check(
+            0.0 < g.azimuth_step_deg <= 10.0,
+            "geometry.azimuth_step_deg",
+            g.azimuth_step_deg,
+            "must be in (0, 10] degrees",
+        )
+    else:
+        _check(
+            len(g.elevation_deg) == 0,
+            "geometry.elevation_deg",
+            g.elevation_deg,
+            "only rotating sensors have an elevation table",
+        )
+    _check(
+        isinstance(t.n_bins, int) and 1 <= t.n_bins <= 65536,
+        "timing.n_bins",
+        t.n_bins,
+        "must be an integer in 1..65536",
+    )
+    _check(
+        t.bin_width_s > 0.0 and math.isfinite(t.bin_width_s),
+        "timing.bin_width_s",
+        t.bin_width_s,
+        "must be > 0 seconds",
+    )
+    _check(t.start_s >= 0.0, "timing.start_s", t.start_s, "must be >= 0 seconds")
+    _check(t.pulse_fwhm_s > 0.0, "timing.pulse_fwhm_s", t.pulse_fwhm_s, "must be > 0 seconds")
+    for f in ("spad_jitter_fwhm_s", "tdc_jitter_fwhm_s"):
+        _check(getattr(t, f) >= 0.0, f"timing.{f}", getattr(t, f), "must be >= 0 seconds")
+    _check(t.repetition_rate_hz > 0.0, "timing.repetition_rate_hz", t.repetition_rate_hz, "must be > 0 Hz")
+    _check(
+        t.start_s + t.window_s <= 1.0 / t.repetition_rate_hz * (1 + 1e-9),
+        "timing.repetition_rate_hz",
+        t.repetition_rate_hz,
+        "the histogram window must fit in one laser period",
+    )
+    _check(
+        isinstance(t.cycles_per_frame, int) and t.cycles_per_frame >= 1,
+        "timing.cycles_per_frame",
+        t.cycles_per_frame,
+        "must be an integer >= 1",
+    )
+    _check(t.dead_time_s >= 0.0, "timing.dead_time_s", t.dead_time_s, "must be >= 0 seconds (inf allowed)")
+    _check(t.frame_rate_hz > 0.0, "timing.frame_rate_hz", t.frame_rate_hz, "must be > 0 Hz")
+    _check(
+        200e-9 < b.wavelength_m < 2e-6, "budget.wavelength_m", b.wavelength_m, "must be in (200e-9, 2e-6) m"
+    )
+    _check(b.pulse_energy_j > 0.0, "budget.pulse_energy_j", b.pulse_energy_j, "must be > 0 J")
+    _check(b.aperture_diameter_m > 0.0, "budget.aperture_diameter_m", b.aperture_diameter_m, "must be > 0 m")
+    for f in ("optics_efficiency", "pde"):
+        _check(0.0 < getattr(b, f) <= 1.0, f"budget.{f}", getattr(b, f), "must be in (0, 1]")
+    _check(b.dark_count_rate_hz >= 0.0, "budget.dark_count_rate_hz", b.dark_count_rate_hz, "must be >= 0 Hz")
+    _check(
+        isinstance(b.spads_per_zone, int) and b.spads_per_zone >= 1,
+        "budget.spads_per_zone",
+        b.spads_per_zone,
+        "must be an integer >= 1",
+    )
+    _check(b.filter_bandwidth_m > 0.0, "budget.filter_bandwidth_m", b.filter_bandwidth_m, "must be > 0 m")
+    _check(
+        isinstance(e.max_targets, int) and 1 <= e.max_targets <= 8,
+        "estimation.max_targets",
+        e.max_targets,
+        "must be an integer in 1..8",
+    )
+    _check(e.detection_k > 0.0, "estimation.detection_k", e.detection_k, "must be > 0")
+    _check(e.min_signal_counts >= 0.0, "estimation.min_signal_counts", e.min_signal_counts, "must be >= 0")
+    _check(e.min_separation_s >= 0.0, "estimation.min_separation_s", e.min_separation_s, "must be >= 0 s")
+    _check(
+        e.counting in COUNTING_MODES, "estimation.counting", e.counting, f"must be one of {COUNTING_MODES}"
+    )
+    _check(
+        0.0 < e.pileup_threshold < 1.0, "estimation.pileup_threshold", e.pileup_threshold, "must be in (0, 1)"
+    )
+    _check(e.merge_width_ratio > 1.0, "estimation.merge_width_ratio", e.merge_width_ratio, "must be > 1")
+    _check(e.max_sigma_m >= 0.0, "estimation.max_sigma_m", e.max_sigma_m, "must be >= 0 m")
+    M = np.asarray(p.extrinsics.rgb_from_sensor, dtype=float)
+    _check(M.shape == (4, 4), "extrinsics.rgb_from_sensor", M.shape, "must be 4x4")
+    _check(
+        np.allclose(M[3], [0, 0, 0, 1])
+        and np.allclose(M[:3, :3] @ M[:3, :3].T, np.eye(3), atol=1e-6)
+        and np.linalg.det(M[:3, :3]) > 0,
+        "extrinsics.rgb_from_sensor",
+        M.tolist(),
+        "must be a rigid transform (orthonormal rotation, last row 0 0 0 1)",
+    )
+    _check(
+        len(p.extrinsics.emitter_offset_m) == 3,
+        "extrinsics.emitter_offset_m",
+        p.extrinsics.emitter_offset_m,
+        "must have 3 entries (metres)",
+    )
+    _check(p.range_max_m > 0.0, "range_max_m", p.range_max_m, "must be > 0 m")
+    _check(0.0 <= p.range_min_m < p.range_max_m, "range_min_m", p.range_min_m, "must be in [0, range_max_m)")
+
+
+def _coerce(cls, data: dict[str, Any], where: str):
+    """Build dataclass ``cls`` from ``data`` with type coercion; unknown keys are errors."""
+    if not isinstance(data, dict):
+        raise PresetError(f"{where}: expected a table/dict, got {type(data).__name__}")
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    unknown = sorted(set(data) - set(fields))
+    if unknown:
+        raise PresetError(f"{where}.{unknown[0]}: unknown field; valid fields are {sorted(fields)}")
+    kwargs = {}
+    for name, value in data.items():
+        default = fields[name].default
+        label = f"{where}.{name}" if where else name
+        try:
+            if name in ("geometry", "timing", "budget", "estimation", "extrinsics") and cls is SensorPreset:
+                kwargs[name] = _coerce(_SECTION[name], value, name)
+                continue
+            if isinstance(value, str) and value in ("inf", "-inf") and name != "name":
+                value = float(value)
+            if name == "rgb_from_sensor":
+                value = tuple(tuple(float(x) for x in row) for row in value)
+            elif isinstance(value, list | tuple):
+                value = tuple(float(x) if not isinstance(x, str) else x for x in value)
+            elif isinstance(default, bool):
+                if not isinstance(value, bool):
+                    raise TypeError("expected true/false")
+            elif isinstance(default, int) and not isinstance(default, bool):
+                if isinstance(value, float) and value.is_integer():
+                    value = int(value)
+                if not isinstance(value, int) or isinstance(value, bool):
+                    raise TypeError("expected an integer")
+            elif isinstance(default, float):
+                if isinstance(value, bool) or not isinstance(value, int | float):
+                    raise TypeError("expected a number")
+                value = float(value)
+            elif name in ("n_bins", "cycles_per_frame", "spads_per_zone") and isinstance(value, float):
+                if not value.is_integer():
+                    raise TypeError("expected an integer")
+                value = int(value)
+            elif name in ("bin_width_s",) and isinstance(value, int):
+                value = float(value)
+        except (TypeError, ValueError) as exc:
+            raise PresetError(f"{label} = {value!r}: {exc}") from None
+        kwargs[name] = value
+    try:
+        return cls(**kwargs)
+    except TypeError as exc:  # a missing required field
+        raise PresetError(f"{where or 'preset'}: {exc}") from None
+
+
+_SECTION = {
+    "geometry": Geometry,
+    "timing": Timing,
+    "budget": PhotonBudget,
+    "estimation": Estimation,
+    "extrinsics": Extrinsics,
+}
+
+
+def preset_from_dict(data: dict[str, Any], base: SensorPreset | str | None = None) -> SensorPreset:
+    """Build and validate a preset from a plain dict (as read from TOML/JSON).
+
+    With ``base`` (a preset or built-in name; or a key ``base = "vl53l5cx_8x8"`` in ``data``),
+    ``data`` only needs the fields that differ: sections are merged field by field.
+    Raises PresetError naming the field at fault (unknown keys included)."""
+    data = dict(data)
+    base = data.pop("base", base)
+    if base is not None:
+        base_dict = (get_preset(base) if isinstance(base, str) else base).to_dict()
+        for key, value in data.items():
+            if key in _SECTION and isinstance(value, dict):
+                if not isinstance(base_dict.get(key), dict):
+                    raise PresetError(f"{key}: not a section")
+                base_dict[key] = {**base_dict[key], **value}
+            else:
+                base_dict[key] = value
+        data = base_dict
+    return _coerce(SensorPreset, data, "")
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        return repr(v) if math.isfinite(v) else json.dumps("inf" if v > 0 else "-inf")
+    if isinstance(v, str):
+        return json.dumps(v)  # JSON string escapes are valid TOML basic strings
+    if isinstance(v, list | tuple):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    raise PresetError(f"cannot write {type(v).__name__} value {v!r} to TOML")
+
+
+def preset_to_toml(preset: SensorPreset) -> str:
+    """The preset as a TOML document that :func:`load_preset` reads back to an equal preset
+    (a template for your own sensor)."""
+    d = preset.to_dict()
+    lines = [f"# dToF sensor preset '{preset.name}' (units in field names; see docs/sensors.md)"]
+    for key, value in d.items():
+        if not isinstance(value, dict):
+            lines.append(f"{key} = {_toml_value(value)}")
+    for key, value in d.items():
+        if isinstance(value, dict):
+            lines.append("")
+            lines.append(f"[{key}]")
+            lines.extend(f"{k} = {_toml_value(v)}" for k, v in value.items())
+    return "\n".join(lines) + "\n"
+
+
+def load_preset(path: str | Path) -> SensorPreset:
+    """Load a preset from a .toml or .json file (see docs/sensors.md for the layout)."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise PresetError(f"{path}: cannot read preset file ({exc})") from None
+    try:
+        data = tomllib.loads(text) if path.suffix.lower() == ".toml" else json.loads(text)
+    except (tomllib.TOMLDecodeError, json.JSONDecodeError) as exc:
+        raise PresetError(f"{path}: not valid {path.suffix[1:].upper()} ({exc})") from None
+    try:
+        return preset_from_dict(data)
+    except PresetError as exc:
+        raise PresetError(f"{path}: {exc}") from None
+
+
+# ---------------------------------------------------------------------------------------------
+# built-in presets
+
+# VLP-16 laser elevations by laser id (VLP-16 User Manual, Table 9-1 "Laser ID, vertical angle,
+# vertical correction"; identical to ros-drivers/velodyne VLP16db.yaml). Interleaved firing order.
+VLP16_ELEVATION_DEG = (
+    -15.0,
+    1.0,
+    -13.0,
+    3.0,
+    -11.0,
+    5.0,
+    -9.0,
+    7.0,
+    -7.0,
+    9.0,
+    -5.0,
+    11.0,
+    -3.0,
+    13.0,
+    -1.0,
+    15.0,
+)
+VLP16_VERTICAL_OFFSET_M = (
+    0.0112,
+    -0.0007,
+    0.0097,
+    -0.0022,
+    0.0081,
+    -0.0037,
+    0.0066,
+    -0.0051,
+    0.0051,
+    -0.0066,
+    0.0037,
+    -0.0081,
+    0.0022,
+    -0.0097,
+    0.0007,
+    -0.0112,
+)
+# VLP-32C laser elevations and azimuth offsets by laser id (VLP-32C User Manual, Table 9-2),
+# non-uniform: dense around the horizon (0.333 deg), sparse towards -25 and +15.
+VLP32C_ELEVATION_DEG = (
+    -25.0,
+    -1.0,
+    -1.667,
+    -15.639,
+    -11.31,
+    0.0,
+    -0.667,
+    -8.843,
+    -7.254,
+    0.333,
+    -0.333,
+    -6.148,
+    -5.333,
+    1.333,
+    0.667,
+    -4.0,
+    -4.667,
+    1.667,
+    1.0,
+    -3.667,
+    -3.333,
+    3.333,
+    2.333,
+    -2.667,
+    -3.0,
+    7.0,
+    4.667,
+    -2.333,
+    -2.0,
+    15.0,
+    10.333,
+    -1.333,
+)
+VLP32C_AZIMUTH_OFFSET_DEG = (
+    1.4,
+    -4.2,
+    1.4,
+    -1.4,
+    1.4,
+    -1.4,
+    4.2,
+    -1.4,
+    1.4,
+    -4.2,
+    1.4,
+    -1.4,
+    4.2,
+    -1.4,
+    4.2,
+    -1.4,
+    1.4,
+    -4.2,
+    1.4,
+    -4.2,
+    4.2,
+    -1.4,
+    1.4,
+    -1.4,
+    1.4,
+    -1.4,
+    1.4,
+    -4.2,
+    4.2,
+    -1.4,
+    1.4,
+    -1.4,
+)
+# HDL-32E laser elevations by laser id (HDL-32E User Manual, laser firing order table; ros-drivers
+# velodyne 32db.yaml): -30.67 .. +10.67 deg in 1.333 deg steps, interleaved low/high.
+HDL32E_ELEVATION_DEG = (
+    -30.67,
+    -9.33,
+    -29.33,
+    -8.0,
+    -28.0,
+    -6.67,
+    -26.67,
+    -5.33,
+    -25.33,
+    -4.0,
+    -24.0,
+    -2.67,
+    -22.67,
+    -1.33,
+    -21.33,
+    0.0,
+    -20.0,
+    1.33,
+    -18.67,
+    2.67,
+    -17.33,
+    4.0,
+    -16.0,
+    5.33,
+    -14.67,
+    6.67,
+    -13.33,
+    8.0,
+    -12.0,
+    9.33,
+    -10.67,
+    10.67,
+)
+
+_ST_SOURCES = (
+    "ST VL53L5CX datasheet DS13754: 940 nm VCSEL (Class 1), 45x45 deg FoV (63 deg diagonal), 4x4 or "
+    "8x8 zones, ranging up to 400 cm, 60 Hz (4x4) / 15 Hz (8x8), multi-target per zone",
+    "ST UM2884 (VL53L5CX ULD API): per zone/target distance_mm, range_sigma_mm, signal_per_spad and "
+    "ambient_per_spad (kcps/SPAD), nb_target_detected, target_status (5 valid, 9 valid with large "
+    "pulse / merged, 255 no target); default integration time 5 ms; up to 4 targets per zone",
+    "assumed (not published): pulse energy, SPADs per zone, repetition rate, bin width, pulse FWHM",
+)
+
+
+def _vl53l5cx(res: int) -> SensorPreset:
+    return SensorPreset(
+        name=f"vl53l5cx_{res}x{res}",
+        description=f"ST VL53L5CX multizone dToF, {res}x{res} zones over 45x45 deg, 940 nm flash",
+        geometry=Geometry(
+            kind="flash",
+            zones_x=res,
+            zones_y=res,
+            fov_x_deg=45.0,
+            fov_y_deg=45.0,
+            subpixels=16 if res == 8 else 32,
+        ),
+        timing=Timing(
+            n_bins=256,  # 256 x 125 ps = 32 ns window: direct returns up to 4.8 m
+            bin_width_s=125e-12,
+            start_s=0.0,
+            pulse_fwhm_s=2.0e-9,  # assumed: VCSEL driver pulse; sets the ~60 cm two-target separation
+            spad_jitter_fwhm_s=150e-12,  # typical CMOS SPAD at 940 nm
+            tdc_jitter_fwhm_s=50e-12,
+            repetition_rate_hz=2.0e6,  # assumed; 500 ns period > 32 ns window
+            cycles_per_frame=10_000,  # 5 ms integration (ULD default) at 2 MHz
+            dead_time_s=math.inf,  # synchronous: one detection per SPAD per cycle
+            frame_rate_hz=15.0 if res == 8 else 60.0,
+        ),
+        budget=PhotonBudget(
+            wavelength_m=940e-9,
+            pulse_energy_j=2.0e-9,  # assumed: ~1 W peak x 2 ns, eye safe class 1 at 5 ms / 15 Hz
+            aperture_diameter_m=1.5e-3,  # assumed receiver lens
+            optics_efficiency=0.5,
+            pde=0.05,  # CMOS SPAD PDE at 940 nm is a few percent
+            dark_count_rate_hz=100.0,
+            spads_per_zone=16 if res == 8 else 64,  # assumed: the array split into zones
+            filter_bandwidth_m=20e-9,
+        ),
+        estimation=Estimation(
+            max_targets=4,
+            detection_k=4.0,
+            min_signal_counts=10.0,
+            counting="auto",
+            coates=True,
+            merge_width_ratio=1.1,
+            max_sigma_m=0.15,
+        ),
+        # assumed mount: sensor 2 cm to the right of the RGB camera, emitter 4 mm beside the receiver
+        extrinsics=Extrinsics(
+            rgb_from_sensor=_translation(0.02, 0.0, 0.0), emitter_offset_m=(0.004, 0.0, 0.0)
+        ),
+        range_max_m=4.0,
+        range_min_m=0.02,
+        sources=_ST_SOURCES,
+    )
+
+
+def _apple_lidar() -> SensorPreset:
+    return SensorPreset(
+        name="apple_lidar",
+        description="Apple iPad/iPhone LiDAR-like: 24x24 = 576 projected dots over ~60x48 deg, ARKit "
+        "256x192 densified depth with confidence 0/1/2",
+        geometry=Geometry(
+            kind="dots",
+            zones_x=24,
+            zones_y=24,
+            fov_x_deg=60.0,
+            fov_y_deg=48.0,
+            beam_divergence_deg=0.5,
+            subpixels=8,
+            dense_width=256,
+            dense_height=192,
+        ),
+        timing=Timing(
+            n_bins=256,
+            bin_width_s=160e-12,
+            pulse_fwhm_s=1.0e-9,
+            spad_jitter_fwhm_s=120e-12,
+            tdc_jitter_fwhm_s=50e-12,
+            repetition_rate_hz=5.0e6,
+            cycles_per_frame=20_000,
+            frame_rate_hz=60.0,
+        ),  # 256 x 160 ps = 41 ns: returns up to 6.1 m
+        budget=PhotonBudget(
+            wavelength_m=940e-9,
+            pulse_energy_j=2.0e-11,  # per dot (assumed)
+            aperture_diameter_m=2.0e-3,
+            optics_efficiency=0.5,
+            pde=0.05,
+            dark_count_rate_hz=100.0,
+            spads_per_zone=9,
+            filter_bandwidth_m=20e-9,
+        ),
+        estimation=Estimation(max_targets=1, detection_k=4.0, min_signal_counts=10.0, max_sigma_m=0.1),
+        extrinsics=Extrinsics(
+            rgb_from_sensor=_translation(0.0, 0.015, 0.0), emitter_offset_m=(0.0, 0.01, 0.0)
+        ),
+        range_max_m=5.0,
+        range_min_m=0.05,
+        sources=(
+            "Apple: LiDAR Scanner up to 5 m; teardowns (System Plus / iFixit): 576 dots = VCSEL array "
+            "replicated by a DOE, Sony SPAD receiver",
+            "ARKit ARDepthData: depthMap 256x192 float32 metres, confidenceMap ARConfidenceLevel "
+            "low=0 / medium=1 / high=2",
+            "assumed: FoV ~60x48 deg, timing and photon budget",
+        ),
+    )
+
+
+def _subvga_flash() -> SensorPreset:
+    return SensorPreset(
+        name="subvga_flash",
+        description="Generic sub-VGA flash SPAD array: 240x160 pixels over 60x40 deg, 940 nm",
+        geometry=Geometry(
+            kind="flash", zones_x=240, zones_y=160, fov_x_deg=60.0, fov_y_deg=40.0, subpixels=2
+        ),
+        timing=Timing(
+            n_bins=128,
+            bin_width_s=250e-12,
+            pulse_fwhm_s=1.0e-9,
+            spad_jitter_fwhm_s=120e-12,
+            repetition_rate_hz=10.0e6,
+            cycles_per_frame=50_000,
+            frame_rate_hz=30.0,
+        ),
+        budget=PhotonBudget(
+            wavelength_m=940e-9,
+            pulse_energy_j=2.0e-8,
+            aperture_diameter_m=4.0e-3,
+            optics_efficiency=0.5,
+            pde=0.1,
+            dark_count_rate_hz=200.0,
+            spads_per_zone=1,
+        ),
+        estimation=Estimation(max_targets=1, detection_k=4.0, min_signal_counts=5.0, counting="auto"),
+        extrinsics=Extrinsics(
+            rgb_from_sensor=_translation(0.03, 0.0, 0.0), emitter_offset_m=(0.01, 0.0, 0.0)
+        ),
+        range_max_m=4.5,
+        range_min_m=0.1,
+        sources=("generic sub-VGA SPAD flash (cf. design.md table); all numbers assumed",),
+    )
+
+
+def _velodyne(name, elevation, az_offset, v_offset, rng_max, step_deg, n_bins, desc, sources, fire_hz):
+    return SensorPreset(
+        name=name,
+        description=desc,
+        geometry=Geometry(
+            kind="rotating",
+            zones_x=1,
+            zones_y=len(elevation),
+            fov_x_deg=360.0,
+            fov_y_deg=max(elevation) - min(elevation),
+            beam_divergence_deg=0.18,
+            elevation_deg=elevation,
+            azimuth_offset_deg=az_offset,
+            vertical_offset_m=v_offset,
+            azimuth_step_deg=step_deg,
+            subpixels=4,
+        ),
+        # 2 ns bins: sub-bin refinement gives cm accuracy; window covers the rated range
+        timing=Timing(
+            n_bins=n_bins,
+            bin_width_s=2.0e-9,
+            pulse_fwhm_s=5.0e-9,
+            spad_jitter_fwhm_s=0.5e-9,
+            repetition_rate_hz=fire_hz,
+            cycles_per_frame=1,
+            dead_time_s=0.0,
+            frame_rate_hz=10.0,
+        ),
+        # Linear-mode APD: one pulse per measurement, shot-noise-limited counting (Poisson, no pile-up)
+        budget=PhotonBudget(
+            wavelength_m=903e-9,
+            pulse_energy_j=2.0e-7,
+            aperture_diameter_m=2.5e-2,
+            optics_efficiency=0.6,
+            pde=0.6,
+            dark_count_rate_hz=1.0e5,
+            spads_per_zone=1,
+            filter_bandwidth_m=30e-9,
+        ),
+        estimation=Estimation(
+            max_targets=1,  # Velodyne's default return mode "Strongest"; 2 = dual return
+            detection_k=5.0,
+            min_signal_counts=20.0,
+            counting="poisson",
+            coates=False,
+            merge_width_ratio=1.3,
+        ),
+        # assumed mount: 10 cm above the RGB camera, beams' azimuth 0 along the camera's optical axis
+        extrinsics=Extrinsics(rgb_from_sensor=_translation(0.0, -0.10, 0.0, _CAMERA_FROM_VELODYNE)),
+        range_max_m=rng_max,
+        range_min_m=0.5,
+        sources=sources
+        + ("assumed: pulse energy, pulse width, aperture, bin width, APD as Poisson counter",),
+    )
+
+
+def _vlp16():
+    return _velodyne(
+        "vlp16",
+        VLP16_ELEVATION_DEG,
+        (),
+        VLP16_VERTICAL_OFFSET_M,
+        100.0,
+        0.2,
+        400,
+        "Velodyne VLP-16 (Puck): 16 lasers -15..+15 deg in 2 deg steps, 903 nm, 100 m, +-3 cm",
+        (
+            "Velodyne VLP-16 User Manual 63-9243: 16 channels, 30 deg vertical FoV (2 deg), 360 deg; "
+            "azimuth 0.1-0.4 deg at 5-20 Hz; 100 m; +-3 cm typical; 903 nm; firing cycle 55.296 us",
+        ),
+        18_084.0,
+    )
+
+
+def _vlp32c():
+    return _velodyne(
+        "vlp32c",
+        VLP32C_ELEVATION_DEG,
+        VLP32C_AZIMUTH_OFFSET_DEG,
+        (),
+        200.0,
+        0.2,
+        700,
+        "Velodyne VLP-32C (Ultra Puck): 32 lasers -25..+15 deg non-uniform, 903 nm, 200 m, +-3 cm",
+        (
+            "Velodyne VLP-32C User Manual 63-9325: 32 channels, -25..+15 deg (min 0.33 deg), table 9-2 "
+            "elevations and azimuth offsets; 200 m; +-3 cm; 903 nm",
+        ),
+        18_084.0,
+    )
+
+
+def _hdl32e():
+    return _velodyne(
+        "hdl32e",
+        HDL32E_ELEVATION_DEG,
+        (),
+        (),
+        100.0,
+        0.16,
+        400,
+        "Velodyne HDL-32E: 32 lasers -30.67..+10.67 deg in 1.333 deg steps, 903 nm, 100 m, < 2 cm",
+        (
+            "Velodyne HDL-32E User Manual 63-9113: 32 lasers, +10.67..-30.67 deg, 1.33 deg; 80-100 m; "
+            "< 2 cm accuracy; 903 nm; 5-20 Hz (0.16 deg at 10 Hz); firing cycle 46.08 us",
+        ),
+        21_701.0,
+    )
+
+
+_BUILDERS = {
+    "vl53l5cx_4x4": lambda: _vl53l5cx(4),
+    "vl53l5cx_8x8": lambda: _vl53l5cx(8),
+    "apple_lidar": _apple_lidar,
+    "subvga_flash": _subvga_flash,
+    "vlp16": _vlp16,
+    "vlp32c": _vlp32c,
+    "hdl32e": _hdl32e,
+}
+
+
+def list_presets() -> list[str]:
+    """Names of the built-in presets."""
+    return list(_BUILDERS)
+
+
+def get_preset(name: str) -> SensorPreset:
+    """A built-in preset by name; an unknown name raises PresetError listing the valid names."""
+    if name not in _BUILDERS:
+        raise PresetError(f"unknown sensor preset {name!r}; valid presets: {', '.join(_BUILDERS)}")
+    return _BUILDERS[name]()
+
+
+def resolve_preset(name_or_path: str | Path | SensorPreset) -> SensorPreset:
+    """A preset from a built-in name, a path to a .toml/.json file, or a preset (returned as is)."""
+    if isinstance(name_or_path, SensorPreset):
+        return name_or_path
+    s = str(name_or_path)
+    if s in _BUILDERS:
+        return get_preset(s)
+    if s.lower().endswith((".toml", ".json")):
+        return load_preset(s)
+    return get_preset(s)  # raises with the list of valid names

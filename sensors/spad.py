@@ -1,0 +1,476 @@
+"""SPAD dToF histogram physics in plain numpy: impulse response, photon budget, counting.
+
+Chain (docs/sensors.md "SPAD physics" has the equations)::
+
+    transient T_j (radiance per unit emitter intensity, m^-2, per OPL bin j; from the adapter)
+      -> signal s_i = kappa * sum_j M_ij T_j       expected signal detections per bin per cycle
+      -> flux   r_i = s_i + b                      b = (ambient rate + dark rate) * bin width
+      -> counts N_i over L cycles                  Poisson (low flux) or first-photon pile-up /
+                                                   dead time (sequential binomial, exact)
+      -> Coates' estimate r_hat_i                  undoes pile-up before estimation
+
+Adapter contract (what sensors/mitsuba hands to :func:`signal_photons`): ``transient[..., j]`` is
+the radiance arriving at the receiver with optical path length in ``[start_opl_m + j w,
+start_opl_m + (j + 1) w)`` (w = transient bin width in OPL metres), in W m^-2 sr^-1, averaged
+(mean, not sum) over the zone's / dot's / beam's footprint, for an emitter of radiant intensity
+1 W/sr that is uniform over the illuminated solid angle (whole FoV for flash sensors, one dot or
+beam cone otherwise). Its unit is therefore m^-2 (radiance per unit intensity). A Lambertian plane
+of reflectance rho at range r, incidence theta, seen by a co-located emitter, gives
+sum_j T_j = rho cos(theta) / (pi r^2) in the bin holding OPL 2r. Ray mode hands per-sub-ray
+(opl_m, amplitude) pairs with the same unit to :func:`signal_from_returns`.
+
+Flux unit everywhere below: expected detections per bin per laser cycle for the whole zone
+(summed over its SPADs, PDE included). Pile-up acts per SPAD: each of the zone's ``spads`` SPADs
+sees flux / spads (a uniform zone), and their histograms add up, which is the same as
+``spads * cycles`` independent first-photon trials.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.special import ndtr
+
+from sensors.presets import C_M_S, SensorPreset, Timing
+
+H_J_S = 6.62607015e-34
+"""Planck constant, J s (exact)."""
+
+_SQRT_2PI = math.sqrt(2.0 * math.pi)
+
+
+def fwhm_to_sigma(fwhm):
+    """Gaussian standard deviation from its full width at half maximum (same unit)."""
+    return np.asarray(fwhm) / (2.0 * math.sqrt(2.0 * math.log(2.0)))
+
+
+# ---------------------------------------------------------------------------------------------
+# impulse response
+
+
+def impulse_response(arrival_time_s, timing: Timing, sigma_s: float | None = None) -> np.ndarray:
+    """Bin-integrated Gaussian impulse response for delta arrivals.
+
+    arrival_time_s: (...) seconds after the pulse peak (OPL / c). Returns (..., n_bins): the
+    fraction of a return's detections that fall in each bin, exactly
+    Phi((t_{i+1} - t) / sigma) - Phi((t_i - t) / sigma) with sigma = timing.irf_sigma_s."""
+    sigma = timing.irf_sigma_s if sigma_s is None else float(sigma_s)
+    edges = timing.bin_edges_s()
+    t = np.asarray(arrival_time_s, dtype=float)[..., None]
+    cdf = ndtr((edges - t) / sigma)
+    return np.diff(cdf, axis=-1)
+
+
+def _phi_antiderivative(x: np.ndarray) -> np.ndarray:
+    """G(x) = x Phi(x) + phi(x), the antiderivative of the standard normal CDF."""
+    return x * ndtr(x) + np.exp(-0.5 * x * x) / _SQRT_2PI
+
+
+def transient_to_bins_matrix(
+    timing: Timing,
+    start_opl_m: float,
+    bin_width_opl_m: float,
+    n_transient_bins: int,
+    sigma_s: float | None = None,
+) -> np.ndarray:
+    """Matrix M (n_bins, n_transient_bins): energy in transient bin j (spread uniformly over its
+    OPL interval, which is what a box-filtered transient film records) convolved with the Gaussian
+    IRF and integrated over histogram bin i, exactly (closed form through G = x Phi + phi)::
+
+        M_ij = sigma / (b_j - a_j) [G((d_i - a_j)/s) - G((d_i - b_j)/s) - G((c_i - a_j)/s) + G((c_i - b_j)/s)]
+
+    with [a_j, b_j) the transient bin in seconds and [c_i, d_i) the histogram bin. Columns sum to
+    the fraction of the return inside the histogram window (1 well inside it)."""
+    if not (bin_width_opl_m > 0.0) or n_transient_bins < 1:
+        raise ValueError(
+            f"transient bin_width_opl_m = {bin_width_opl_m!r}, n_transient_bins = "
+            f"{n_transient_bins!r}: need a positive width and at least one bin"
+        )
+    return _transient_matrix_cached(
+        timing,
+        float(start_opl_m),
+        float(bin_width_opl_m),
+        int(n_transient_bins),
+        timing.irf_sigma_s if sigma_s is None else float(sigma_s),
+    )
+
+
+@functools.lru_cache(maxsize=16)
+def _transient_matrix_cached(timing: Timing, start_opl_m, bin_width_opl_m, n_transient_bins, sigma):
+    a = (start_opl_m + bin_width_opl_m * np.arange(n_transient_bins)) / C_M_S
+    b = a + bin_width_opl_m / C_M_S
+    edges = timing.bin_edges_s()
+    c, d = edges[:-1, None], edges[1:, None]
+    G = _phi_antiderivative
+    M = sigma / (b - a) * (G((d - a) / sigma) - G((d - b) / sigma) - G((c - a) / sigma) + G((c - b) / sigma))
+    M = np.clip(M, 0.0, 1.0)
+    M.flags.writeable = False  # shared by the cache
+    return M
+
+
+# ---------------------------------------------------------------------------------------------
+# photon budget
+
+
+def _zone_cos(preset: SensorPreset) -> np.ndarray | float:
+    g = preset.geometry
+    if g.kind == "flash":
+        return g.zone_directions()[..., 2]
+    return 1.0
+
+
+def photons_per_unit_transient(preset: SensorPreset) -> np.ndarray:
+    """kappa: expected detected photons per laser cycle per unit transient (m^-2).
+
+    kappa = (E_pulse / Omega_illum) * A_aperture cos(theta_zone) * Omega_zone * eta_optics * PDE
+            / (h c / lambda)
+
+    E_pulse / Omega_illum is the pulse's radiant intensity (J/sr) that replaces the renderer's
+    1 W/sr emitter; A cos(theta) Omega_zone is the receiver etendue of the zone. Returns an array
+    (zones_y, zones_x) (flash zones differ by solid angle and aperture foreshortening; dots and
+    beams share one value)."""
+    g, b = preset.geometry, preset.budget
+    intensity_j_sr = b.pulse_energy_j / g.illuminated_solid_angle_sr()
+    etendue = b.aperture_area_m2 * _zone_cos(preset) * g.zone_solid_angle_sr()
+    return intensity_j_sr * etendue * b.optics_efficiency * b.pde / b.photon_energy_j
+
+
+def _broadcast_zone_array(values: np.ndarray, lead_shape: tuple[int, ...], what: str) -> np.ndarray:
+    """Fit a per-zone (zones_y, zones_x) array to a transient's leading shape."""
+    values = np.asarray(values, dtype=float)
+    if values.ndim == 0 or np.all(values == values.flat[0]):
+        return np.full(lead_shape, float(values.flat[0])) if lead_shape else np.asarray(values.flat[0])
+    if lead_shape[-values.ndim :] == values.shape:
+        return np.broadcast_to(values, lead_shape)
+    if lead_shape[-1:] == (values.size,):
+        return np.broadcast_to(values.reshape(-1), lead_shape)
+    raise ValueError(f"{what}: leading shape {lead_shape} does not match the preset's zones {values.shape}")
+
+
+def signal_photons(
+    transient: np.ndarray,
+    preset: SensorPreset,
+    start_opl_m: float,
+    bin_width_opl_m: float,
+    kappa: np.ndarray | float | None = None,
+) -> np.ndarray:
+    """Expected signal detections per histogram bin per laser cycle, (..., n_bins).
+
+    transient: (..., T) radiance per unit emitter intensity (module docstring), leading shape
+    (zones_y, zones_x), (n_zones,) or anything when kappa is given / uniform. Non-negative."""
+    transient = np.asarray(transient, dtype=float)
+    if transient.ndim < 1:
+        raise ValueError("transient: needs a trailing time axis")
+    if np.any(transient < 0) or not np.all(np.isfinite(transient)):
+        raise ValueError("transient: values must be finite and >= 0 (radiance per unit intensity, m^-2)")
+    M = transient_to_bins_matrix(preset.timing, start_opl_m, bin_width_opl_m, transient.shape[-1])
+    k = photons_per_unit_transient(preset) if kappa is None else kappa
+    k = _broadcast_zone_array(k, transient.shape[:-1], "transient")
+    return (transient @ M.T) * np.asarray(k)[..., None]
+
+
+def signal_from_returns(
+    opl_m: np.ndarray,
+    amplitude: np.ndarray,
+    preset: SensorPreset,
+    kappa: np.ndarray | float | None = None,
+) -> np.ndarray:
+    """Ray-mode signal: discrete returns (..., S) (OPL in metres, amplitude = radiance per unit
+    intensity, e.g. f_r cos(theta) / r^2, m^-2) averaged over the S sub-rays of each footprint ->
+    expected signal detections per bin per cycle (..., n_bins). amplitude 0 marks a miss."""
+    opl = np.asarray(opl_m, dtype=float)
+    amp = np.asarray(amplitude, dtype=float)
+    if opl.shape != amp.shape:
+        raise ValueError(f"opl_m {opl.shape} and amplitude {amp.shape} must have the same shape")
+    if np.any(amp < 0):
+        raise ValueError("amplitude: must be >= 0")
+    mean = _returns_to_bins(opl / C_M_S, amp, preset.timing) / opl.shape[-1]
+    k = photons_per_unit_transient(preset) if kappa is None else kappa
+    k = _broadcast_zone_array(k, opl.shape[:-1], "opl_m")
+    return mean * np.asarray(k)[..., None]
+
+
+def _returns_to_bins(t_s: np.ndarray, amp: np.ndarray, timing: Timing) -> np.ndarray:
+    """sum_s amp_s * impulse_response(t_s) over the last axis, (..., n_bins), evaluated only within
+    +-6 sigma of each return (the rest is < 1e-9 of it) and accumulated with bincount."""
+    n, dt, sigma = timing.n_bins, timing.bin_width_s, timing.irf_sigma_s
+    lead = t_s.shape[:-1]
+    Z = int(np.prod(lead)) if lead else 1
+    R = int(math.ceil(6.0 * sigma / dt)) + 1
+    a = amp.reshape(Z, -1)
+    t = np.where(a > 0, t_s.reshape(Z, -1), 0.0)  # misses may carry inf / nan path lengths
+    c = np.floor((t - timing.start_s) / dt).astype(np.int64)
+    idx = c[..., None] + np.arange(-R, R + 1)  # (Z, S, W)
+    lo = timing.start_s + idx * dt
+    vals = a[..., None] * (ndtr((lo + dt - t[..., None]) / sigma) - ndtr((lo - t[..., None]) / sigma))
+    keep = (idx >= 0) & (idx < n) & (a[..., None] > 0)
+    flat = (np.arange(Z)[:, None, None] * n + idx)[keep]
+    out = np.bincount(flat, weights=vals[keep], minlength=Z * n)
+    return out.reshape(lead + (n,))
+
+
+def lambertian_amplitude(reflectance, cos_incidence, range_m) -> np.ndarray:
+    """Radiance per unit emitter intensity returned by a Lambertian surface, m^-2:
+    rho cos(theta) / (pi r^2) (co-located emitter and receiver)."""
+    r = np.asarray(range_m, dtype=float)
+    return np.asarray(reflectance, dtype=float) * np.clip(cos_incidence, 0.0, 1.0) / (math.pi * r * r)
+
+
+def ambient_rate_from_radiance_hz(preset: SensorPreset, radiance_w_m2_sr) -> np.ndarray:
+    """Detected ambient photon rate per zone, Hz, from the in-band ambient radiance seen by each
+    zone (W m^-2 sr^-1): L A cos(theta) Omega_zone eta PDE / (h c / lambda)."""
+    g, b = preset.geometry, preset.budget
+    L = np.asarray(radiance_w_m2_sr, dtype=float)
+    if np.any(L < 0):
+        raise ValueError("radiance_w_m2_sr: must be >= 0")
+    etendue = b.aperture_area_m2 * _zone_cos(preset) * g.zone_solid_angle_sr()
+    per_zone = etendue * b.optics_efficiency * b.pde / b.photon_energy_j
+    return L * _broadcast_zone_array(per_zone, L.shape, "radiance_w_m2_sr") if L.ndim else L * per_zone
+
+
+def ambient_rate_hz(preset: SensorPreset, nir_irradiance_w_m2, reflectance) -> np.ndarray:
+    """Detected ambient photon rate per zone, Hz, for a Lambertian surface of NIR reflectance rho
+    under in-band NIR irradiance E (W/m^2 within the receiver's filter): radiance rho E / pi.
+    Independent of range: the footprint grows as r^2 while the solid angle per area falls as 1/r^2."""
+    E = np.asarray(nir_irradiance_w_m2, dtype=float)
+    rho = np.asarray(reflectance, dtype=float)
+    if np.any(E < 0):
+        raise ValueError("nir_irradiance_w_m2: must be >= 0")
+    if np.any((rho < 0) | (rho > 1)):
+        raise ValueError("reflectance: must be in [0, 1]")
+    return ambient_rate_from_radiance_hz(preset, rho * E / math.pi)
+
+
+def background_per_bin(preset: SensorPreset, ambient_rate_hz=0.0) -> np.ndarray:
+    """Expected background detections per bin per cycle per zone: (ambient + dark) * bin width.
+    ambient_rate_hz already includes PDE (from :func:`ambient_rate_hz`); dark counts add
+    dark_count_rate_hz for each of the zone's SPADs."""
+    b = preset.budget
+    rate = np.asarray(ambient_rate_hz, dtype=float) + b.dark_count_rate_hz * b.spads_per_zone
+    return rate * preset.timing.bin_width_s
+
+
+# ---------------------------------------------------------------------------------------------
+# counting
+
+
+@dataclass(frozen=True)
+class Histogram:
+    """Photon-count histograms of many zones, with what is needed to invert them."""
+
+    counts: np.ndarray
+    """(..., n_bins) int64 detections per bin summed over cycles and the zone's SPADs."""
+    cycles: int
+    """Laser cycles accumulated (L), >= 1."""
+    spads: int
+    """SPADs summed per zone, >= 1."""
+    dead_time_bins: int
+    """Bins a SPAD stays blind after the detecting bin; >= n_bins means first-photon only."""
+    pileup: np.ndarray
+    """(...) bool: True where the counts were drawn with the pile-up (first-photon / dead-time)
+    model, False where with the low-flux Poisson model."""
+    bin_width_s: float
+    """Bin width, seconds."""
+    start_s: float = 0.0
+    """Leading edge of bin 0 after the pulse peak, seconds."""
+
+    @property
+    def n_bins(self) -> int:
+        return self.counts.shape[-1]
+
+    @property
+    def trials(self) -> int:
+        """Independent first-photon trials per zone: cycles * spads."""
+        return self.cycles * self.spads
+
+
+def detections_per_cycle_per_spad(flux: np.ndarray, spads: int = 1) -> np.ndarray:
+    """Probability that a SPAD detects at least one photon in the window per cycle, (...)."""
+    return -np.expm1(-np.sum(np.asarray(flux, dtype=float), axis=-1) / spads)
+
+
+def choose_pileup(
+    flux: np.ndarray, spads: int = 1, mode: str = "auto", threshold: float = 0.05
+) -> np.ndarray:
+    """Per zone, whether the pile-up model applies: 'pileup' -> all, 'poisson' -> none, 'auto' ->
+    where detections per cycle per SPAD exceed ``threshold`` (about 5%: below it pile-up biases
+    the peak by less than a few percent of the IRF)."""
+    lead = np.shape(flux)[:-1]
+    if mode == "pileup":
+        return np.ones(lead, dtype=bool)
+    if mode == "poisson":
+        return np.zeros(lead, dtype=bool)
+    if mode != "auto":
+        raise ValueError(f"mode = {mode!r}: must be 'auto', 'poisson' or 'pileup'")
+    return detections_per_cycle_per_spad(flux, spads) > threshold
+
+
+def _alive_recursion(q: np.ndarray, dead_bins: int, trials, draw=None) -> np.ndarray:
+    """Shared recursion of the pile-up model: A_i = A_{i-1} - D_{i-1} + D_{i-1-d} (a detection at
+    bin j blinds the SPAD for bins j+1..j+d). With ``draw`` (rng.binomial) returns sampled D;
+    without, the expected D (a real-valued chain)."""
+    n_bins = q.shape[-1]
+    D = np.zeros(q.shape, dtype=np.int64 if draw is not None else float)
+    A = np.broadcast_to(np.asarray(trials, dtype=D.dtype), q.shape[:-1]).copy()
+    recover = dead_bins < n_bins
+    for i in range(n_bins):
+        if i > 0:
+            A = A - D[..., i - 1]
+            if recover and i - 1 - dead_bins >= 0:
+                A = A + D[..., i - 1 - dead_bins]
+        D[..., i] = draw(A, q[..., i]) if draw is not None else A * q[..., i]
+    return D
+
+
+def expected_counts(
+    flux: np.ndarray,
+    cycles: int,
+    spads: int = 1,
+    dead_time_bins: int | None = None,
+    pileup: bool | np.ndarray = True,
+) -> np.ndarray:
+    """Mean counts (..., n_bins). Poisson model: L r_i. Pile-up model: n L a_i q_i with
+    q_i = 1 - exp(-r_i / n), a_i the probability a SPAD is armed at bin i (first-photon:
+    a_i = prod_{j<i} (1 - q_j))."""
+    flux = np.asarray(flux, dtype=float)
+    n_bins = flux.shape[-1]
+    dead = n_bins if dead_time_bins is None else int(dead_time_bins)
+    poisson = cycles * flux
+    q = -np.expm1(-flux / spads)
+    piled = _alive_recursion(q, dead, float(cycles * spads))
+    mask = np.broadcast_to(np.asarray(pileup, dtype=bool), flux.shape[:-1])[..., None]
+    return np.where(mask, piled, poisson)
+
+
+def simulate_counts(
+    flux: np.ndarray,
+    cycles: int,
+    rng: np.random.Generator,
+    *,
+    spads: int = 1,
+    dead_time_bins: int | None = None,
+    mode: str = "auto",
+    pileup_threshold: float = 0.05,
+    bin_width_s: float = 1.0,
+    start_s: float = 0.0,
+) -> Histogram:
+    """Draw photon-count histograms.
+
+    flux: (..., n_bins) expected detections per bin per cycle per zone (signal + background).
+    Low flux: N_i ~ Poisson(L r_i), bins independent. Pile-up: each of the n L trials (n SPADs x
+    L cycles) detects at most one photon until it re-arms d bins later; drawn exactly with
+    sequential binomials D_i ~ Binomial(A_i, q_i) over the armed trials A_i, which for
+    d >= n_bins is the multinomial Multinomial(n L, p), p_i = q_i prod_{j<i} (1 - q_j)."""
+    if not isinstance(rng, np.random.Generator):
+        raise TypeError("rng: pass a numpy.random.Generator (no global RNG)")
+    flux = np.asarray(flux, dtype=float)
+    if flux.ndim < 1:
+        raise ValueError("flux: needs a trailing bin axis")
+    if np.any(flux < 0) or not np.all(np.isfinite(flux)):
+        raise ValueError("flux: must be finite and >= 0 (detections per bin per cycle)")
+    if int(cycles) < 1 or int(spads) < 1:
+        raise ValueError(f"cycles = {cycles!r}, spads = {spads!r}: both must be >= 1")
+    n_bins = flux.shape[-1]
+    dead = n_bins if dead_time_bins is None else int(dead_time_bins)
+    pileup = choose_pileup(flux, spads, mode, pileup_threshold)
+    low = ~pileup
+    if not np.any(pileup):  # fast paths: no boolean gathers of big arrays
+        counts = rng.poisson(cycles * flux).astype(np.int64, copy=False)
+    elif not np.any(low):
+        counts = _alive_recursion(-np.expm1(-flux / spads), dead, cycles * spads, draw=rng.binomial)
+    else:
+        counts = np.zeros(flux.shape, dtype=np.int64)
+        counts[low] = rng.poisson(cycles * flux[low])
+        q = -np.expm1(-flux[pileup] / spads)
+        counts[pileup] = _alive_recursion(q, dead, cycles * spads, draw=rng.binomial)
+    return Histogram(
+        counts=counts,
+        cycles=int(cycles),
+        spads=int(spads),
+        dead_time_bins=dead,
+        pileup=np.asarray(pileup),
+        bin_width_s=float(bin_width_s),
+        start_s=float(start_s),
+    )
+
+
+def simulate_histogram(
+    preset: SensorPreset, flux: np.ndarray, rng: np.random.Generator, mode: str | None = None
+) -> Histogram:
+    """:func:`simulate_counts` with the preset's cycles, SPADs, dead time and counting mode."""
+    t, e = preset.timing, preset.estimation
+    return simulate_counts(
+        flux,
+        t.cycles_per_frame,
+        rng,
+        spads=preset.budget.spads_per_zone,
+        dead_time_bins=t.dead_time_bins,
+        mode=mode or e.counting,
+        pileup_threshold=e.pileup_threshold,
+        bin_width_s=t.bin_width_s,
+        start_s=t.start_s,
+    )
+
+
+def simulate(
+    preset: SensorPreset,
+    rng: np.random.Generator,
+    *,
+    transient: np.ndarray | None = None,
+    start_opl_m: float = 0.0,
+    bin_width_opl_m: float | None = None,
+    signal: np.ndarray | None = None,
+    ambient_rate_hz=0.0,
+    mode: str | None = None,
+) -> tuple[Histogram, np.ndarray]:
+    """Transient (or precomputed expected signal per bin per cycle) + ambient -> histograms.
+
+    Returns (histogram, flux) where flux (..., n_bins) is the expected per-cycle flux that was
+    counted (signal + ambient + dark)."""
+    if (transient is None) == (signal is None):
+        raise ValueError("simulate: pass exactly one of transient= or signal=")
+    if transient is not None:
+        if bin_width_opl_m is None:
+            bin_width_opl_m = C_M_S * preset.timing.bin_width_s
+        signal = signal_photons(transient, preset, start_opl_m, bin_width_opl_m)
+    signal = np.asarray(signal, dtype=float)
+    bg = background_per_bin(preset, ambient_rate_hz)
+    flux = signal + np.asarray(bg)[..., None] if np.ndim(bg) else signal + bg
+    return simulate_histogram(preset, flux, rng, mode), flux
+
+
+def armed_trials(
+    counts: np.ndarray, cycles: int, spads: int = 1, dead_time_bins: int | None = None
+) -> np.ndarray:
+    """Trials (SPAD-cycles) still armed at each bin given the observed counts, (..., n_bins):
+    A_i = n L - sum_{j=i-d}^{i-1} N_j (first-photon: n L - sum_{j<i} N_j)."""
+    N = np.asarray(counts).astype(float)
+    n_bins = N.shape[-1]
+    dead = n_bins if dead_time_bins is None else int(dead_time_bins)
+    cum = np.cumsum(N, axis=-1)
+    before = np.concatenate([np.zeros(N.shape[:-1] + (1,)), cum[..., :-1]], axis=-1)  # sum_{j<i}
+    if dead < n_bins:
+        lag = np.zeros_like(before)
+        lag[..., dead + 1 :] = cum[..., : n_bins - dead - 1]  # sum_{j <= i-d-1}
+        return float(cycles * spads) - (before - lag)
+    return float(cycles * spads) - before
+
+
+def coates_correction(
+    counts: np.ndarray, cycles: int, spads: int = 1, dead_time_bins: int | None = None
+) -> np.ndarray:
+    """Coates' estimate of the per-cycle flux from pile-up-distorted counts, (..., n_bins).
+
+    r_hat_i = -n ln(1 - N_i / A_i), A_i = n L - sum_{j=i-d}^{i-1} N_j the trials still armed at
+    bin i (first-photon: n L - sum_{j<i} N_j). It is the maximum-likelihood flux per bin and the
+    "log" in the log-matched filter. Bins with no armed trials give 0; a bin where every armed
+    trial fired is clipped at N = A - 1/2."""
+    N = np.asarray(counts).astype(float)
+    armed = armed_trials(N, cycles, spads, dead_time_bins)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        frac = np.where(armed > 0, np.minimum(N, armed - 0.5) / np.maximum(armed, 1e-300), 0.0)
+        r = -spads * np.log1p(-np.clip(frac, 0.0, None))
+    return np.where(armed > 0, r, 0.0)
