@@ -1,0 +1,153 @@
+"""MoGe-2-style multi-scale DPT decoder (paper section 3.3).
+
+Image-branch features of the tapped blocks (after the final norm, at the token grid) are projected
+by 1x1 convolutions to the first width and summed. A conv stack then runs over five scales, the
+token grid and four successive 2x upsamplings, with residual widths 384, 256, 64, 32, 16 (the
+paper's reduction of MoGe-2's widths). At every scale a normalised view-plane UV map (2 channels)
+enters: concatenated at the first scale, added through a 1x1 conv at the others. There are no
+normalisation layers (GroupNorm breaks at 16 channels). Upsampling is a 2x2 stride-2 transposed
+convolution initialised nearest-like (the four taps equal), followed by a 3x3 convolution. Two
+light heads read the last scale: the normalised depth D_hat and the mask logits; both are
+resized bilinearly to the image size.
+
+The depth-prompting ablation (PromptDA-like) adds the depth branch's features, projected by
+zero-initialised 1x1 convolutions and resized to the image token grid, into the neck (the first
+scale), the only place depth enters in that variant.
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+
+def view_plane_uv(height: int, width: int, aspect: float, device=None, dtype=torch.float32) -> torch.Tensor:
+    """(1, 2, height, width) UV of pixel centres on the view plane, normalised by the half diagonal.
+
+    aspect = image width / height (of the original image, not of this feature map), so that the
+    UV maps of all scales span the same extent: u in +-aspect/sqrt(1+aspect^2), v in +-1/sqrt(1+aspect^2),
+    at pixel centres.
+    """
+    span_u = aspect / (1.0 + aspect**2) ** 0.5
+    span_v = 1.0 / (1.0 + aspect**2) ** 0.5
+    u = (torch.arange(width, device=device, dtype=dtype) + 0.5) / width * 2.0 - 1.0
+    v = (torch.arange(height, device=device, dtype=dtype) + 0.5) / height * 2.0 - 1.0
+    vv, uu = torch.meshgrid(v * span_v, u * span_u, indexing="ij")
+    return torch.stack([uu, vv], dim=0).unsqueeze(0)
+
+
+class ResidualConvBlock(nn.Module):
+    """x + conv3x3(relu(conv3x3(relu(x)))), no normalisation."""
+
+    def __init__(self, channels: int) -> None:
+        super().__init__()
+        self.conv1 = nn.Conv2d(channels, channels, 3, padding=1, padding_mode="replicate")
+        self.conv2 = nn.Conv2d(channels, channels, 3, padding=1, padding_mode="replicate")
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return x + self.conv2(F.relu(self.conv1(F.relu(x))))
+
+
+class Upsample2x(nn.Module):
+    """2x upsampling: transposed conv (kernel 2, stride 2, nearest-like init) then a 3x3 conv."""
+
+    def __init__(self, in_channels: int, out_channels: int) -> None:
+        super().__init__()
+        self.up = nn.ConvTranspose2d(in_channels, out_channels, kernel_size=2, stride=2)
+        with torch.no_grad():
+            # All four taps equal: the layer starts as nearest upsampling followed by a 1x1 conv.
+            self.up.weight[:] = self.up.weight[:, :, :1, :1].clone()
+        self.conv = nn.Conv2d(out_channels, out_channels, 3, padding=1, padding_mode="replicate")
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.conv(self.up(x))
+
+
+class Head(nn.Module):
+    """conv3x3 -> ReLU -> conv1x1 to one channel."""
+
+    def __init__(self, channels: int, bias: float = 0.0) -> None:
+        super().__init__()
+        self.conv1 = nn.Conv2d(channels, channels, 3, padding=1, padding_mode="replicate")
+        self.conv2 = nn.Conv2d(channels, 1, 1)
+        nn.init.constant_(self.conv2.bias, bias)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.conv2(F.relu(self.conv1(x)))
+
+
+class DPTDecoder(nn.Module):
+    """Multi-scale conv decoder from tapped ViT features to (normalised depth, mask logits)."""
+
+    def __init__(
+        self,
+        in_dim: int,
+        num_taps: int,
+        widths: tuple[int, ...] = (384, 256, 64, 32, 16),
+        prompt_dim: int | None = None,
+        num_res_blocks: int = 1,
+    ) -> None:
+        super().__init__()
+        if len(widths) < 1:
+            raise ValueError("DPTDecoder: widths must not be empty")
+        self.widths = tuple(int(w) for w in widths)
+        self.projections = nn.ModuleList(nn.Conv2d(in_dim, self.widths[0], 1) for _ in range(num_taps))
+        if prompt_dim is not None:
+            self.prompt_projections = nn.ModuleList(
+                nn.Conv2d(prompt_dim, self.widths[0], 1) for _ in range(num_taps)
+            )
+            for conv in self.prompt_projections:  # zero-init: training starts from the RGB-only decoder
+                nn.init.zeros_(conv.weight)
+                nn.init.zeros_(conv.bias)
+        else:
+            self.prompt_projections = None
+        self.input0 = nn.Conv2d(self.widths[0] + 2, self.widths[0], 1)
+        self.uv_inputs = nn.ModuleList(nn.Conv2d(2, w, 1) for w in self.widths[1:])
+        self.upsamplers = nn.ModuleList(Upsample2x(a, b) for a, b in zip(self.widths[:-1], self.widths[1:]))
+        self.res_blocks = nn.ModuleList(
+            nn.Sequential(*(ResidualConvBlock(w) for _ in range(num_res_blocks))) for w in self.widths
+        )
+        self.depth_head = Head(self.widths[-1], bias=0.5)  # D_hat of the measured range is in [0, 1]
+        self.mask_head = Head(self.widths[-1], bias=0.0)
+
+    def forward(
+        self,
+        features: list[torch.Tensor],
+        out_hw: tuple[int, int],
+        prompt_features: list[torch.Tensor] | None = None,
+    ) -> dict[str, torch.Tensor]:
+        """features: tapped maps (B, in_dim, gh, gw); out_hw: image (H, W) the outputs are resized to;
+        prompt_features: depth-branch maps (any grid), only for the prompting variant."""
+        if len(features) != len(self.projections):
+            raise ValueError(
+                f"DPTDecoder: expected {len(self.projections)} feature maps, got {len(features)}"
+            )
+        x = sum(proj(f) for proj, f in zip(self.projections, features))
+        gh, gw = int(x.shape[-2]), int(x.shape[-1])
+        if self.prompt_projections is not None:
+            if prompt_features is None or len(prompt_features) != len(self.prompt_projections):
+                raise ValueError("DPTDecoder: the prompting decoder needs one depth feature map per tap")
+            for proj, f in zip(self.prompt_projections, prompt_features):
+                p = proj(f)
+                if p.shape[-2:] != (gh, gw):
+                    p = F.interpolate(p, size=(gh, gw), mode="bilinear", align_corners=False)
+                x = x + p
+        aspect = out_hw[1] / out_hw[0]
+        uv = view_plane_uv(gh, gw, aspect, device=x.device, dtype=x.dtype)
+        x = self.input0(torch.cat([x, uv.expand(x.shape[0], -1, -1, -1)], dim=1))
+        x = self.res_blocks[0](x)
+        for i, (up, uv_in) in enumerate(zip(self.upsamplers, self.uv_inputs), start=1):
+            x = up(x)
+            uv = view_plane_uv(int(x.shape[-2]), int(x.shape[-1]), aspect, device=x.device, dtype=x.dtype)
+            x = x + uv_in(uv)
+            x = self.res_blocks[i](x)
+        depth = self.depth_head(x)
+        mask = self.mask_head(x)
+        out = torch.cat([depth, mask], dim=1)
+        if out.shape[-2:] != tuple(out_hw):
+            out = F.interpolate(out, size=tuple(out_hw), mode="bilinear", align_corners=False)
+        return {"depth": out[:, :1], "mask_logits": out[:, 1:]}
+
+
+__all__ = ["DPTDecoder", "Head", "ResidualConvBlock", "Upsample2x", "view_plane_uv"]

@@ -1,0 +1,240 @@
+"""The depth-guided dual-branch model: two DINOv2-layout ViTs with masked joint attention in every
+block, and the MoGe-2-style DPT decoder on the image branch (paper sections 3.2 and 3.3)."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from trainer.models.attention import FUSION_MODES, joint_attention
+from trainer.models.decoder import DPTDecoder
+from trainer.models.vit import ViTBranch, ViTConfig
+
+
+@dataclass(frozen=True)
+class DtofModelConfig:
+    """Architecture of a depth-completion model; JSON-able via ``as_dict``."""
+
+    name: str = "dtof_vits"
+    """Registry name this configuration was built from."""
+    embed_dim: int = 384
+    """ViT token width (both branches)."""
+    depth: int = 12
+    """Transformer blocks per branch."""
+    num_heads: int = 6
+    """Attention heads per block."""
+    mlp_ratio: float = 4.0
+    """MLP hidden width / embed_dim."""
+    patch_size: int = 14
+    """Patch side in pixels."""
+    pos_grid: int = 37
+    """Side of the stored position-embedding grid (DINOv2: 37)."""
+    pos_interp_offset: float = 0.1
+    """DINOv2's position-embedding interpolation offset (0.1 as released; 0 = plain resize)."""
+    num_register_tokens: int = 0
+    """Register tokens per branch (4 for DINOv2 ``_reg4`` checkpoints)."""
+    taps: tuple[int, ...] = (5, 11)
+    """Block indices whose (final-normed) image tokens feed the decoder; "layers 6 and 12" = (5, 11)."""
+    decoder_widths: tuple[int, ...] = (384, 256, 64, 32, 16)
+    """Residual widths of the decoder's scales, token grid first; each later scale is 2x larger."""
+    fusion: str = "masked"
+    """Encoder fusion: "masked" (paper), "joint" (no directional mask) or "prompt" (independent
+    branches, depth features added into the decoder neck as PromptDA)."""
+    default_rgb_tokens: int | None = None
+    """Token count of the image grid when the caller gives none (None = from the input size)."""
+    default_depth_tokens: int | None = None
+    """Token count of the depth grid when the caller gives none (None = from the input size)."""
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "taps", tuple(int(t) for t in self.taps))
+        object.__setattr__(self, "decoder_widths", tuple(int(w) for w in self.decoder_widths))
+        if self.fusion not in ("masked", "joint", "prompt"):
+            raise ValueError(
+                f"DtofModelConfig: fusion must be 'masked', 'joint' or 'prompt', got {self.fusion!r}"
+            )
+        if not self.taps or any(not 0 <= t < self.depth for t in self.taps):
+            raise ValueError(f"DtofModelConfig: taps {self.taps} must be block indices in [0, {self.depth})")
+        self.vit_config()  # validates dims
+
+    def vit_config(self) -> ViTConfig:
+        return ViTConfig(
+            embed_dim=self.embed_dim,
+            depth=self.depth,
+            num_heads=self.num_heads,
+            mlp_ratio=self.mlp_ratio,
+            patch_size=self.patch_size,
+            pos_grid=self.pos_grid,
+            pos_interp_offset=self.pos_interp_offset,
+            num_register_tokens=self.num_register_tokens,
+        )
+
+    def as_dict(self) -> dict:
+        d = dataclasses.asdict(self)
+        d["taps"] = list(self.taps)
+        d["decoder_widths"] = list(self.decoder_widths)
+        return d
+
+
+def token_grid(hw: tuple[int, int], tokens: int | None, patch_size: int) -> tuple[int, int]:
+    """Token grid (gh, gw) for an input of size hw: about ``tokens`` tokens with the aspect kept,
+    or, with tokens None, round(H / patch), round(W / patch) (at least 1 x 1)."""
+    H, W = hw
+    if tokens is None:
+        return max(1, round(H / patch_size)), max(1, round(W / patch_size))
+    if tokens < 1:
+        raise ValueError(f"token count must be >= 1, got {tokens}")
+    gh = max(1, round(math.sqrt(tokens * H / W)))
+    gw = max(1, round(math.sqrt(tokens * W / H)))
+    return gh, gw
+
+
+def resize_to_grid(x: torch.Tensor, grid: tuple[int, int], patch_size: int) -> torch.Tensor:
+    """Resize (B, C, H, W) bilinearly (antialiased when shrinking) to (gh * patch, gw * patch)."""
+    size = (grid[0] * patch_size, grid[1] * patch_size)
+    if tuple(x.shape[-2:]) == size:
+        return x
+    shrink = size[0] < x.shape[-2] or size[1] < x.shape[-1]
+    return F.interpolate(x, size=size, mode="bilinear", align_corners=False, antialias=shrink)
+
+
+class DualViTEncoder(nn.Module):
+    """Two isomorphic ViT branches (``rgb`` and ``depth``) run block by block with joint attention."""
+
+    def __init__(self, cfg: DtofModelConfig) -> None:
+        super().__init__()
+        vit = cfg.vit_config()
+        self.rgb = ViTBranch(vit)
+        self.depth = ViTBranch(vit)
+        self.attention_fusion = "none" if cfg.fusion == "prompt" else cfg.fusion
+        assert self.attention_fusion in FUSION_MODES
+        self.taps = cfg.taps
+
+    def blocks(self, image: torch.Tensor, depth_input: torch.Tensor, n_blocks: int, update_last_depth: bool):
+        """Run the first ``n_blocks`` joint blocks; yields (block index, image tokens, depth tokens,
+        image grid, depth grid) after each. With ``update_last_depth`` False the depth tokens'
+        own update in the last block is skipped (nothing reads it unless depth is tapped)."""
+        t_img, g_img = self.rgb.tokens(image)
+        t_dep, g_dep = self.depth.tokens(depth_input)
+        for i in range(n_blocks):
+            b_img, b_dep = self.rgb.blocks[i], self.depth.blocks[i]
+            q_i, k_i, v_i = b_img.attn.heads(b_img.norm1(t_img))
+            q_d, k_d, v_d = b_dep.attn.heads(b_dep.norm1(t_dep))
+            o_i, o_d = joint_attention(q_i, k_i, v_i, q_d, k_d, v_d, self.attention_fusion)
+            t_img = b_img.attn_residual(t_img, o_i)
+            if i < n_blocks - 1 or update_last_depth:
+                t_dep = b_dep.attn_residual(t_dep, o_d)
+            yield i, t_img, t_dep, g_img, g_dep
+
+    def forward(
+        self, image: torch.Tensor, depth_input: torch.Tensor, return_depth_taps: bool = False
+    ) -> tuple[list[torch.Tensor], list[torch.Tensor]]:
+        """image, depth_input: already at patch-multiple sizes. Returns (image taps, depth taps);
+        depth taps are filled only when asked for (the prompting variant)."""
+        img_taps, dep_taps = [], []
+        # Blocks after the last tap feed nothing; in the last tapped block the depth tokens' own
+        # update feeds nothing either (image tokens read the depth keys/values entering the block).
+        n_blocks = max(self.taps) + 1
+        for i, t_img, t_dep, g_img, g_dep in self.blocks(image, depth_input, n_blocks, return_depth_taps):
+            if i in self.taps:
+                img_taps.append(self.rgb.patch_map(t_img, g_img))
+                if return_depth_taps:
+                    dep_taps.append(self.depth.patch_map(t_dep, g_dep))
+        return img_taps, dep_taps
+
+    def token_outputs(
+        self, image: torch.Tensor, depth_input: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Final-normed tokens (prefix + patches) of both branches after all blocks (tests, analysis)."""
+        *_, (_, t_img, t_dep, _, _) = self.blocks(image, depth_input, len(self.rgb.blocks), True)
+        return self.rgb.norm(t_img), self.depth.norm(t_dep)
+
+
+class DtofDepthModel(nn.Module):
+    """RGB + sparse-depth -> normalised depth D_hat and mask logits, at the image's resolution.
+
+    ``forward(image, depth_input, *, rgb_tokens=None, depth_tokens=None)``:
+    image (B, 3, H, W) ImageNet-normalised; depth_input (B, 3, h, w) = ``DepthInput.input``.
+    Each is resized to a patch-14 grid of about the requested token count (aspect kept; None =
+    ``config.default_*_tokens`` or the input's own size). Returns {"depth": (B, 1, H, W) D_hat,
+    "mask_logits": (B, 1, H, W)}; metric depth is ``preprocess.denormalize(D_hat, alpha, beta)``.
+    """
+
+    def __init__(self, cfg: DtofModelConfig) -> None:
+        super().__init__()
+        self.cfg = cfg
+        self.encoder = DualViTEncoder(cfg)
+        self.decoder = DPTDecoder(
+            cfg.embed_dim,
+            len(cfg.taps),
+            cfg.decoder_widths,
+            prompt_dim=cfg.embed_dim if cfg.fusion == "prompt" else None,
+        )
+        for p in self.unused_parameters():
+            p.requires_grad_(False)
+
+    def unused_parameters(self) -> list[nn.Parameter]:
+        """Parameters kept for the DINOv2 checkpoint layout that no output depends on: both
+        ``mask_token``s (masked-image pretraining only), the blocks after the last tap and, unless the
+        depth branch is tapped (prompting), the depth branch's last-block update (attn.proj, ls1,
+        norm2, mlp, ls2) and final norm: image tokens read the depth keys/values *entering* that
+        block. They are frozen (requires_grad False) so that optimisers and DDP never wait for their
+        gradients; they still load and save with the state dict."""
+        enc = self.encoder
+        out = [enc.rgb.mask_token, enc.depth.mask_token]
+        last = max(self.cfg.taps)
+        for branch in (enc.rgb, enc.depth):
+            for blk in branch.blocks[last + 1 :]:
+                out.extend(blk.parameters())
+        if self.cfg.fusion != "prompt":
+            blk = enc.depth.blocks[last]
+            for m in (blk.attn.proj, blk.ls1, blk.norm2, blk.mlp, blk.ls2, enc.depth.norm):
+                out.extend(m.parameters())
+        return out
+
+    @property
+    def config(self) -> dict:
+        """JSON-able architecture; ``build_model(**model.config)`` rebuilds it."""
+        return self.cfg.as_dict()
+
+    def encoder_parameters(self) -> list[nn.Parameter]:
+        """Trainable parameters of both ViT branches (the pretrained part; lower learning rate)."""
+        return [p for p in self.encoder.parameters() if p.requires_grad]
+
+    def decoder_parameters(self) -> list[nn.Parameter]:
+        """Trainable parameters of the decoder (trained from scratch; higher learning rate)."""
+        return [p for p in self.decoder.parameters() if p.requires_grad]
+
+    def forward(
+        self,
+        image: torch.Tensor,
+        depth_input: torch.Tensor,
+        *,
+        rgb_tokens: int | None = None,
+        depth_tokens: int | None = None,
+    ) -> dict[str, torch.Tensor]:
+        if image.ndim != 4 or image.shape[1] != 3:
+            raise ValueError(f"DtofDepthModel: image must be (B, 3, H, W), got {tuple(image.shape)}")
+        if depth_input.ndim != 4 or depth_input.shape[1] != 3 or depth_input.shape[0] != image.shape[0]:
+            raise ValueError(
+                f"DtofDepthModel: depth_input must be (B={image.shape[0]}, 3, h, w), "
+                f"got {tuple(depth_input.shape)}"
+            )
+        p = self.cfg.patch_size
+        H, W = int(image.shape[-2]), int(image.shape[-1])  # python ints (also when traced for ONNX)
+        rgb_tokens = self.cfg.default_rgb_tokens if rgb_tokens is None else rgb_tokens
+        depth_tokens = self.cfg.default_depth_tokens if depth_tokens is None else depth_tokens
+        img = resize_to_grid(image, token_grid((H, W), rgb_tokens, p), p)
+        h, w = int(depth_input.shape[-2]), int(depth_input.shape[-1])
+        dep = resize_to_grid(depth_input, token_grid((h, w), depth_tokens, p), p)
+        prompt = self.cfg.fusion == "prompt"
+        img_taps, dep_taps = self.encoder(img, dep, return_depth_taps=prompt)
+        out = self.decoder(img_taps, (H, W), prompt_features=dep_taps if prompt else None)
+        return {k: v.float() for k, v in out.items()}
+
+
+__all__ = ["DtofDepthModel", "DtofModelConfig", "DualViTEncoder", "resize_to_grid", "token_grid"]
