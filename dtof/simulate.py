@@ -1,0 +1,117 @@
+"""``dtof simulate renders/NAME --sensor PRESET``: physically based dToF measurements per frame."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("dataset", help="dataset folder (renders/NAME) holding finished frame folders")
+    parser.add_argument(
+        "--sensor",
+        required=True,
+        help="preset name (vl53l5cx_4x4, vl53l5cx_8x8, apple_lidar, subvga_flash, vlp16, vlp32c, "
+        "hdl32e) or a .toml/.json preset file",
+    )
+    parser.add_argument(
+        "--mode",
+        choices=("transient", "ray"),
+        default="transient",
+        help="transient: mitransient path tracing with multipath; ray: first return + "
+        "specular bounce (fast, for spinning LiDARs)",
+    )
+    parser.add_argument(
+        "--variant",
+        default=None,
+        help="Mitsuba variant (default llvm_ad_mono; 'auto' picks cuda_ad_mono on a GPU)",
+    )
+    parser.add_argument(
+        "--frames",
+        default=None,
+        help="frame indices to simulate, e.g. '0,3,5-9' (default: all finished frames)",
+    )
+    parser.add_argument("--spp", type=int, default=64, help="transient mode: samples per sub-pixel")
+    parser.add_argument(
+        "--subpixels", type=int, default=None, help="sub-pixels per footprint side (default: the preset's)"
+    )
+    parser.add_argument(
+        "--max-depth",
+        type=int,
+        default=4,
+        help="transient path depth (2 = direct only, >= 3 multipath, -1 = unbounded)",
+    )
+    parser.add_argument(
+        "--ambient-w-m2",
+        type=float,
+        default=None,
+        help="uniform in-band NIR irradiance on the scene, W/m^2 (indoor ~0.05, sun ~5); default: render "
+        "the ambient from the scene's own NIR emitters (sun, sky, lamps) over the receiver's filter band",
+    )
+    parser.add_argument(
+        "--baseline-m",
+        type=float,
+        nargs=3,
+        default=None,
+        metavar=("X", "Y", "Z"),
+        help="laser position in the receiver frame, metres (default: the preset's)",
+    )
+    parser.add_argument(
+        "--azimuth-step-deg",
+        type=float,
+        default=None,
+        help="spinning LiDARs: azimuth resolution override, degrees",
+    )
+    parser.add_argument("--seed", type=int, default=0, help="dataset seed of the photon counting")
+    parser.add_argument(
+        "--overwrite", action="store_true", help="re-simulate frames that already have output"
+    )
+
+
+def parse_frames(text: str | None) -> list[int] | None:
+    """'0,3,5-9' -> [0, 3, 5, 6, 7, 8, 9]."""
+    if not text:
+        return None
+    out: list[int] = []
+    for part in text.split(","):
+        part = part.strip()
+        if "-" in part:
+            a, b = part.split("-", 1)
+            out.extend(range(int(a), int(b) + 1))
+        elif part:
+            out.append(int(part))
+    return out
+
+
+def run(args: argparse.Namespace) -> int:
+    import sys
+
+    try:
+        return _run(args)
+    except ValueError as exc:  # FrameError, PresetError and bad settings all name what is wrong
+        print(f"dtof simulate: error: {exc}", file=sys.stderr)
+        return 2
+
+
+def _run(args: argparse.Namespace) -> int:
+    from sensors.mitsuba.settings import RenderSettings
+    from sensors.presets import resolve_preset
+    from sensors.simulate import SimulationOptions, simulate_dataset
+
+    preset = resolve_preset(args.sensor)
+    render = RenderSettings(
+        mode=args.mode,
+        subpixels=args.subpixels,
+        spp=args.spp,
+        max_depth=args.max_depth,
+        baseline_m=None if args.baseline_m is None else tuple(args.baseline_m),
+        azimuth_step_deg=args.azimuth_step_deg,
+        seed=args.seed,
+    )
+    options = SimulationOptions(
+        render=render, ambient_irradiance_w_m2=args.ambient_w_m2, seed=args.seed, variant=args.variant
+    )
+    written = simulate_dataset(
+        args.dataset, preset, options, frames=parse_frames(args.frames), overwrite=args.overwrite
+    )
+    print(f"simulate {preset.name} ({args.mode}): wrote {len(written)} frame(s) under {args.dataset}")
+    return 0

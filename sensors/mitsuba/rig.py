@@ -1,0 +1,266 @@
+"""Sensor rig on a studio frame: load ``renders/D/<frame>/scene/scene.xml`` and place the receiver
+and the laser from ``camera.json`` (``world_from_camera``) and the preset's extrinsics.
+
+Poses (4x4, metres):
+  world_from_sensor = world_from_camera @ rgb_from_sensor          (receiver)
+  world_from_laser  = world_from_sensor @ T(emitter_offset_m)       (laser aperture; baseline)
+Flash/dot sensors use OpenCV axes; spinning LiDARs their Velodyne frame (x forward, y left, z up),
+as ``sensors.presets`` defines it.
+"""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from pathlib import Path
+
+import mitsuba as mi
+import numpy as np
+
+from ..io import FrameError, read_json
+from ..presets import SensorPreset
+from . import geometry, laser
+from .geometry import Footprints, LaserPattern
+
+
+@dataclass(frozen=True)
+class SensorRig:
+    """Receiver footprints, laser pattern and their poses in the world."""
+
+    preset_name: str
+    """Name of the preset the rig was built from."""
+    footprints: Footprints
+    """Receiver footprints in the sensor frame."""
+    pattern: LaserPattern
+    """Directions lit by the laser, laser frame."""
+    world_from_sensor: np.ndarray
+    """4x4 float64 receiver pose (sensor frame -> world), metres."""
+    world_from_laser: np.ndarray
+    """4x4 float64 laser aperture pose (laser frame -> world), metres."""
+    camera_from_sensor: np.ndarray
+    """4x4 float64 receiver frame -> RGB camera frame (OpenCV), metres."""
+    laser_radius_m: float
+    """Radius of the laser's exit aperture (the emitting disk), metres, > 0."""
+
+
+def footprints_for_preset(
+    preset: SensorPreset,
+    azimuth_step_deg: float | None = None,
+    azimuth_count: int | None = None,
+    azimuth_start_deg: float = 0.0,
+    flash_margin: float = 1.1,
+    dot_cell_fill: float = 1.0,
+    emitter_offset_m=None,
+) -> tuple[Footprints, LaserPattern]:
+    """Receiver footprints and laser pattern of a preset, in the sensor frame.
+
+    Flash: zones tile fov_x x fov_y; the flash lights ``flash_margin`` (>= 1, tangent units) times
+    that so edge zones stay lit despite the emitter-receiver baseline. Dots: the laser lights one
+    divergence-sized dot per grid cell; the receiver footprint of a dot is ``dot_cell_fill`` (0, 1]
+    of its cell (1 = the whole cell), shifted along the baseline (``emitter_offset_m``, default the
+    preset's) by the margin between dot and cell edge: a dot's image moves by b / range, so the
+    shifted cell holds the whole dot from range b / (2 margin) to infinity (apple_lidar: 0.29 m).
+    Rotating: lasers x azimuth steps (a full turn unless
+    ``azimuth_count`` is given).
+    """
+    g = preset.geometry
+    if g.kind == "flash":
+        fp = geometry.planar_grid_footprints(
+            g.zones_y, g.zones_x, g.fov_x_deg, g.fov_y_deg, 1.0, kind="zones"
+        )
+        return fp, geometry.flash_pattern(g.fov_x_deg, g.fov_y_deg, margin=flash_margin)
+    if g.kind == "dots":
+        pitch_u = 2 * np.tan(np.radians(g.fov_x_deg) / 2) / g.zones_x
+        pitch_v = 2 * np.tan(np.radians(g.fov_y_deg) / 2) / g.zones_y
+        half = np.tan(np.radians(g.beam_divergence_deg) / 2)
+        fill_u, fill_v = 2 * half / pitch_u, 2 * half / pitch_v
+        if not (0 < fill_u <= 1 and 0 < fill_v <= 1):
+            raise ValueError(
+                f"{preset.name}: geometry.beam_divergence_deg={g.beam_divergence_deg} does not "
+                "fit the dot pitch (dots would overlap or have no size)"
+            )
+        # The receiver's macro-pixel for a dot is the dot's whole grid cell: with an emitter
+        # baseline b the dot's image moves by b / range along the baseline (1 cm at 0.5 m is
+        # 1.1 deg, more than the dot itself), and a real receiver collects it wherever it lands in
+        # its cell. Ambient is collected over the same cell.
+        fp = geometry.planar_grid_footprints(
+            g.zones_y, g.zones_x, g.fov_x_deg, g.fov_y_deg, dot_cell_fill, kind="dots"
+        )
+        e = np.asarray(
+            preset.extrinsics.emitter_offset_m if emitter_offset_m is None else emitter_offset_m, float
+        )
+        if np.any(e[:2]):
+            margin = np.array([fp.half_u[0] - half, fp.half_v[0] - half])
+            shift = e[:2] / np.linalg.norm(e[:2]) * margin
+            fp = Footprints(
+                anchor=fp.anchor + np.array([shift[0], shift[1], 0.0]),
+                axis_u=fp.axis_u,
+                axis_v=fp.axis_v,
+                half_u=fp.half_u,
+                half_v=fp.half_v,
+                aperture_normal=fp.aperture_normal,
+                grid_shape=fp.grid_shape,
+                kind="dots",
+            )
+        pat = geometry.planar_grid_pattern(g.zones_y, g.zones_x, g.fov_x_deg, g.fov_y_deg)
+        pat = LaserPattern(
+            coords="planar",
+            col_start=pat.col_start,
+            col_step=pat.col_step,
+            cols=pat.cols,
+            row_centres=pat.row_centres,
+            half_col=half,
+            half_row=half,
+        )
+        return fp, pat
+    if g.kind == "rotating":
+        step = g.azimuth_step_deg if azimuth_step_deg is None else azimuth_step_deg
+        return geometry.spinning_footprints(
+            g.elevation_deg,
+            step,
+            g.beam_divergence_deg,
+            azimuth_offsets_deg=g.azimuth_offset_deg,
+            # The VLP-16's +-11 mm per-laser origin offsets are left out: one laser aperture at the
+            # sensor origin lights every beam, and an 11 mm offset is 1.3 deg of parallax at 0.5 m.
+            vertical_offsets_m=None,
+            azimuth_start_deg=azimuth_start_deg,
+            azimuth_count=azimuth_count,
+        )
+    raise ValueError(f"{preset.name}: geometry.kind {g.kind!r} not supported")
+
+
+def build_rig(
+    preset: SensorPreset,
+    world_from_camera: np.ndarray,
+    baseline_m=None,
+    laser_radius_m: float = 1.5e-3,
+    **footprint_options,
+) -> SensorRig:
+    """Place a preset's receiver and laser relative to an RGB camera pose.
+
+    ``baseline_m``: laser position in the receiver frame (3 values, metres), overriding the
+    preset's ``extrinsics.emitter_offset_m``.
+    """
+    wfc = np.asarray(world_from_camera, dtype=np.float64)
+    if wfc.shape != (4, 4) or not np.all(np.isfinite(wfc)):
+        raise ValueError(f"world_from_camera must be a finite 4x4 matrix, got shape {wfc.shape}")
+    if not laser_radius_m > 0:
+        raise ValueError(f"laser_radius_m must be > 0, got {laser_radius_m}")
+    cfs = preset.extrinsics.matrix()
+    offset = np.asarray(preset.extrinsics.emitter_offset_m if baseline_m is None else baseline_m, float)
+    if offset.shape != (3,) or not np.all(np.isfinite(offset)):
+        raise ValueError(f"baseline_m must be 3 finite values (metres), got {baseline_m!r}")
+    sfl = np.eye(4)
+    sfl[:3, 3] = offset
+    wfs = wfc @ cfs
+    footprint_options.setdefault("emitter_offset_m", offset)
+    fp, pat = footprints_for_preset(preset, **footprint_options)
+    return SensorRig(
+        preset_name=preset.name,
+        footprints=fp,
+        pattern=pat,
+        world_from_sensor=wfs,
+        world_from_laser=wfs @ sfl,
+        camera_from_sensor=cfs,
+        laser_radius_m=float(laser_radius_m),
+    )
+
+
+# ------------------------------------------------------------------------------------------------
+# scenes
+
+_DROP = {"sensor", "integrator", "emitter"}
+
+
+def _strip_xml(xml_text: str, where: str, drop=frozenset(_DROP)) -> str:
+    try:
+        root = ET.fromstring(xml_text)
+    except ET.ParseError as exc:
+        raise FrameError(f"{where}: not valid XML ({exc})") from exc
+    if root.tag != "scene":
+        raise FrameError(f"{where}: root element is <{root.tag}>, expected <scene>")
+
+    def strip(node):
+        for child in list(node):
+            if child.tag in drop:
+                node.remove(child)
+            else:
+                strip(child)
+
+    strip(root)
+    return ET.tostring(root, encoding="unicode")
+
+
+def _load_stripped(scene_xml: str | Path, drop) -> mi.Scene:
+    path = Path(scene_xml)
+    if not path.is_file():
+        raise FrameError(f"{path}: Mitsuba scene file not found")
+    text = _strip_xml(path.read_text(), str(path), frozenset(drop))
+    resolver = mi.file_resolver()
+    folder = str(path.parent.resolve())
+    resolver.prepend(folder)
+    try:
+        scene = mi.load_string(text)
+    except Exception as exc:  # Mitsuba raises RuntimeError with its own message
+        raise FrameError(f"{path}: Mitsuba could not load the scene: {exc}") from exc
+    finally:
+        try:
+            resolver.remove(folder)
+        except Exception:  # noqa: BLE001 - older resolvers: leave the path, it is harmless
+            pass
+    return scene
+
+
+def load_scene_shapes(scene_xml: str | Path) -> list:
+    """Shapes of a Mitsuba scene file with its sensors, integrator and emitters removed (the dToF
+    rig brings its own laser; the scene's light is the ambient, see :func:`load_ambient_scene`)."""
+    shapes = list(_load_stripped(scene_xml, _DROP).shapes())
+    if not shapes:
+        raise FrameError(f"{scene_xml}: scene has no shapes")
+    return shapes
+
+
+def load_ambient_scene(scene_xml: str | Path) -> mi.Scene | None:
+    """The scene with its own emitters (the studio exports NIR sun, sky and lamps in spectral units
+    per nm) and without sensors/integrator: what the receiver sees as ambient light. None when the
+    scene has no emitters."""
+    scene = _load_stripped(scene_xml, {"sensor", "integrator"})
+    return scene if len(scene.emitters()) else None
+
+
+def build_scene(shapes: list, rig: SensorRig | None = None) -> mi.Scene:
+    """A scene of ``shapes`` plus, when ``rig`` is given, its laser aperture (transient mode)."""
+    d: dict = {"type": "scene"}
+    for i, s in enumerate(shapes):
+        d[f"shape_{i:05d}"] = s
+    if rig is not None:
+        d["dtof_laser"] = laser.laser_aperture(rig.world_from_laser, rig.pattern, rig.laser_radius_m)
+    return mi.load_dict(d)
+
+
+def frame_scene_path(frame_dir: str | Path) -> Path:
+    """``<frame>/scene/scene.xml``; a frame without it raises FrameError naming the frame."""
+    frame_dir = Path(frame_dir)
+    p = frame_dir / "scene" / "scene.xml"
+    if not p.is_file():
+        raise FrameError(
+            f"{frame_dir}: frame has no Mitsuba export (expected {p}); re-render it with the "
+            "studio's Mitsuba export enabled"
+        )
+    return p
+
+
+def frame_camera(frame_dir: str | Path) -> dict:
+    """camera.json of a frame, with K and world_from_camera as arrays (errors name the key)."""
+    frame_dir = Path(frame_dir)
+    cam = read_json(frame_dir / "camera.json")
+    for key in ("K", "world_from_camera", "width", "height"):
+        if key not in cam:
+            raise FrameError(f"{frame_dir / 'camera.json'}: missing key '{key}'")
+    K = np.asarray(cam["K"], dtype=np.float64)
+    w = np.asarray(cam["world_from_camera"], dtype=np.float64)
+    if K.shape != (3, 3):
+        raise FrameError(f"{frame_dir / 'camera.json'}: key 'K' must be 3x3, got {K.shape}")
+    if w.shape != (4, 4):
+        raise FrameError(f"{frame_dir / 'camera.json'}: key 'world_from_camera' must be 4x4, got {w.shape}")
+    return {**cam, "K": K, "world_from_camera": w, "width": int(cam["width"]), "height": int(cam["height"])}

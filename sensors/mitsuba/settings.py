@@ -1,0 +1,61 @@
+"""Render settings of the Mitsuba adapter (plain data; importing this module loads no renderer)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+MODES = ("transient", "ray")
+
+
+@dataclass(frozen=True)
+class RenderSettings:
+    """How the returns are rendered."""
+
+    mode: str = "transient"
+    """'transient' (mitransient path tracing, multipath) or 'ray' (first return + specular bounce)."""
+    subpixels: int | None = None
+    """Sub-pixels per footprint side (>= 1); None = the preset's geometry.subpixels."""
+    spp: int = 64
+    """Transient mode: samples per sub-pixel (>= 1)."""
+    ray_spp: int = 1
+    """Ray mode (and the reflectance probe of transient mode): rays per sub-pixel (>= 1)."""
+    max_depth: int = 4
+    """Transient mode path depth (Mitsuba convention: 2 = direct only, >= 3 multipath, -1 = no limit)."""
+    specular_bounce: bool = True
+    """Ray mode: follow one delta-BSDF bounce (mirror, glass) from the first hit."""
+    oversample: int | None = None
+    """Transient bins per histogram bin (>= 1); finer transients reduce mitransient's box
+    quantisation of arrival times (+-half a transient bin). None = enough for bins <= 250 ps."""
+    laser_radius_m: float = 1.5e-3
+    """Radius of the laser's exit aperture, metres (> 0): finite so specular paths connect."""
+    baseline_m: tuple[float, float, float] | None = None
+    """Laser position in the receiver frame, metres; None = the preset's extrinsics.emitter_offset_m."""
+    azimuth_step_deg: float | None = None
+    """Rotating sensors: azimuth resolution override, degrees (> 0); None = the preset's."""
+    seed: int = 0
+    """Seed of the renderer's sampler (>= 0)."""
+
+    def __post_init__(self):
+        if self.mode not in MODES:
+            raise ValueError(f"RenderSettings.mode {self.mode!r}: valid modes are {', '.join(MODES)}")
+        for name in ("spp", "ray_spp", "oversample"):
+            if getattr(self, name) is not None and int(getattr(self, name)) < 1:
+                raise ValueError(f"RenderSettings.{name} must be >= 1, got {getattr(self, name)}")
+        if self.subpixels is not None and int(self.subpixels) < 1:
+            raise ValueError(f"RenderSettings.subpixels must be >= 1, got {self.subpixels}")
+        if self.max_depth != -1 and self.max_depth < 2:
+            raise ValueError(f"RenderSettings.max_depth must be -1 or >= 2, got {self.max_depth}")
+        if not self.laser_radius_m > 0:
+            raise ValueError(f"RenderSettings.laser_radius_m must be > 0, got {self.laser_radius_m}")
+        if self.azimuth_step_deg is not None and not self.azimuth_step_deg > 0:
+            raise ValueError(f"RenderSettings.azimuth_step_deg must be > 0, got {self.azimuth_step_deg}")
+        if self.seed < 0:
+            raise ValueError(f"RenderSettings.seed must be >= 0, got {self.seed}")
+
+    def oversample_for(self, bin_width_s: float) -> int:
+        """Transient bins per histogram bin for a histogram bin width."""
+        if self.oversample is not None:
+            return int(self.oversample)
+        return max(1, int(np.ceil(bin_width_s / 250e-12 - 1e-9)))

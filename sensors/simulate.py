@@ -1,0 +1,411 @@
+"""``dtof simulate``: physically based dToF measurements for every frame of a dataset.
+
+Per frame: load ``scene/scene.xml`` and ``camera.json``; render the preset's returns with the
+Mitsuba adapter (``transient`` or ``ray`` mode); turn them into photon-count histograms with the
+SPAD model (signal from the photon budget, ambient from the in-band NIR irradiance times the
+reflectance each footprint sees, dark counts, Poisson or pile-up counting); estimate up to K
+targets per zone; project the targets into the RGB camera (real extrinsics, z-buffer) and write
+``<frame>/dtof/<preset>.npz`` atomically. Finished outputs are skipped, so a killed run resumes.
+The npz layout is documented in docs/sensors.md ("Simulated sensor files").
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from . import estimate, spad
+from .frame import list_frames, load_frame
+from .io import FrameError, save_npz_atomic
+from .mitsuba.settings import RenderSettings
+from .presets import SensorPreset, resolve_preset
+from .project import SparseDepth, points_from_ranges, project_to_camera
+
+FORMAT_VERSION = 1
+"""Version of the npz layout written by :func:`simulate_frame`."""
+
+
+@dataclass(frozen=True)
+class SimulationOptions:
+    """Everything besides the preset that decides a simulated measurement."""
+
+    render: RenderSettings = field(default_factory=RenderSettings)
+    """How Mitsuba renders the returns (mode, sub-pixels, spp, depth, baseline...)."""
+    ambient_irradiance_w_m2: float | None = None
+    """None: ambient light is rendered from the scene's own NIR emitters (the studio exports sun,
+    sky and lamps in W m^-2 nm^-1 / W m^-2 sr^-1 nm^-1 / W sr^-1 nm^-1) and integrated over the
+    receiver's filter band (budget.filter_bandwidth_m). A number: a uniform in-band irradiance on
+    the scene instead, W/m^2 (>= 0), times the reflectance each footprint sees (indoor at 940 nm
+    through 20 nm: ~0.01-0.1; overcast daylight ~1; direct sun ~5-10)."""
+    seed: int = 0
+    """Dataset seed of the photon counting; frame i uses SeedSequence([seed, i]) (>= 0)."""
+    variant: str | None = None
+    """Mitsuba variant ('llvm_ad_mono' default, 'cuda_ad_mono' on a GPU, None/'auto' = best)."""
+
+    def __post_init__(self):
+        e = self.ambient_irradiance_w_m2
+        if e is not None and not (np.isfinite(e) and e >= 0):
+            raise ValueError(
+                f"SimulationOptions.ambient_irradiance_w_m2 must be >= 0, got {self.ambient_irradiance_w_m2}"
+            )
+        if self.seed < 0:
+            raise ValueError(f"SimulationOptions.seed must be >= 0, got {self.seed}")
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """The SPAD model's output for one frame (numpy only)."""
+
+    signal: np.ndarray
+    """(rows, cols, n_bins) expected signal detections per bin per laser cycle."""
+    flux: np.ndarray
+    """(rows, cols, n_bins) expected detections per bin per cycle (signal + ambient + dark)."""
+    histogram: spad.Histogram
+    """Photon counts over the frame's cycles, (rows, cols, n_bins)."""
+    targets: estimate.Targets
+    """Up to K targets per zone."""
+    ambient_rate_hz: np.ndarray
+    """(rows, cols) detected ambient photon rate that was simulated (ground truth), Hz."""
+    directions: np.ndarray
+    """(rows, cols, 3) unit centre direction of each footprint, sensor frame."""
+    laser_directions: np.ndarray | None
+    """(rows, cols, 3) unit direction of each dot from the laser (dot sensors), else None."""
+    preset: SensorPreset
+    """The preset used (with the rig's baseline as extrinsics.emitter_offset_m)."""
+
+
+def effective_preset(preset: SensorPreset, baseline_m) -> SensorPreset:
+    """The preset with its emitter offset replaced by an explicit baseline (the estimator inverts
+    the two-leg optical path with it)."""
+    if baseline_m is None:
+        return preset
+    return preset.replace_fields({"extrinsics.emitter_offset_m": [float(x) for x in baseline_m]})
+
+
+def measure_signal(returns, preset: SensorPreset) -> np.ndarray:
+    """Expected signal detections per bin per laser cycle, (rows, cols, n_bins), from rendered
+    returns (m^-2 per J emitted) and the preset's photon budget."""
+    b, g = preset.budget, preset.geometry
+    # The adapter's laser emits 1 J spread over all its cells; a dot/beam preset's pulse energy
+    # is per dot/beam, a flash preset's is the whole flash.
+    cells = 1 if g.kind == "flash" else returns.rig.pattern.cell_count
+    kappa = b.pulse_energy_j * cells * b.aperture_area_m2 * b.optics_efficiency * b.pde / b.photon_energy_j
+    if returns.ray_energy is None:
+        return spad.signal_photons(
+            returns.transient, preset, returns.bins.start_opl_m, returns.bins.width_opl_m, kappa=kappa
+        )
+    # ray mode: every sub-ray's exact arrival time through the IRF (chunks bound the memory of the
+    # (zones, sub-rays, bins) intermediate)
+    rows, cols = returns.rig.footprints.grid_shape
+    opl, energy = returns.ray_opl_m, returns.ray_energy
+    n, s = energy.shape
+    out = np.zeros((n, preset.timing.n_bins))
+    chunk = max(1, int(4_000_000 // max(s * preset.timing.n_bins, 1)))
+    for i in range(0, n, chunk):
+        sl = slice(i, min(n, i + chunk))
+        # signal_from_returns averages over sub-rays; our energies are already integrals
+        out[sl] = spad.signal_from_returns(opl[sl], energy[sl] * s, preset, kappa=kappa)
+    return out.reshape(rows, cols, -1)
+
+
+def ambient_rate(returns, preset: SensorPreset, ambient_irradiance_w_m2: float | None) -> np.ndarray:
+    """(rows, cols) detected ambient photon rate, Hz (see SimulationOptions.ambient_irradiance_w_m2)."""
+    if ambient_irradiance_w_m2 is None:
+        if returns.ambient_radiance is None:
+            return np.zeros(returns.rig.footprints.grid_shape)
+        band_nm = preset.budget.filter_bandwidth_m * 1e9
+        radiance = np.clip(returns.ambient_radiance, 0.0, None) * band_nm  # W m^-2 sr^-1 in band
+        return np.asarray(spad.ambient_rate_from_radiance_hz(preset, radiance), dtype=float)
+    return np.asarray(spad.ambient_rate_hz(preset, ambient_irradiance_w_m2, returns.reflectance), dtype=float)
+
+
+def _dot_directions(returns) -> np.ndarray | None:
+    fp, pat = returns.rig.footprints, returns.rig.pattern
+    if fp.kind != "dots" or pat.coords != "planar":
+        return None
+    rows, cols = fp.grid_shape
+    x = pat.col_start + pat.col_step * np.arange(cols)
+    gx, gy = np.meshgrid(x, np.asarray(pat.row_centres, float))
+    d = np.stack([gx, gy, np.ones_like(gx)], axis=-1)
+    return d / np.linalg.norm(d, axis=-1, keepdims=True)
+
+
+def measure(
+    returns, preset: SensorPreset, ambient_irradiance_w_m2: float | None, rng: np.random.Generator
+) -> Measurement:
+    """Rendered returns (``sensors.mitsuba.returns.SensorReturns``) -> histograms and targets.
+    ``ambient_irradiance_w_m2``: None = the rendered scene ambient (``returns.ambient_radiance``),
+    a number = uniform in-band irradiance times the footprint reflectance."""
+    preset = effective_preset(preset, returns.settings.baseline_m)
+    rows, cols = returns.rig.footprints.grid_shape
+    signal = measure_signal(returns, preset)
+    ambient = ambient_rate(returns, preset, ambient_irradiance_w_m2)
+    ambient = np.broadcast_to(ambient, (rows, cols))
+    hist, flux = spad.simulate(preset, rng, signal=signal, ambient_rate_hz=ambient)
+    dirs = returns.rig.footprints.centre_directions().reshape(rows, cols, 3)
+    targets = estimate.estimate_targets(hist, preset, directions=dirs)
+    return Measurement(
+        signal=signal,
+        flux=flux,
+        histogram=hist,
+        targets=targets,
+        ambient_rate_hz=ambient,
+        directions=dirs,
+        laser_directions=_dot_directions(returns),
+        preset=preset,
+    )
+
+
+def target_points(m: Measurement, origins: np.ndarray | None = None) -> np.ndarray:
+    """(rows, cols, K, 3) sensor-frame points of the targets (NaN where none).
+
+    Flash zones and beams: the range along the footprint's centre ray from the receiver. Dots: the
+    point lies on the projector's known dot ray, so it is placed along the laser's dot direction
+    from the laser origin, at the distance that explains the two-leg optical path (the receiver
+    only knows which cell the dot fell in, the projector knows where it sent it)."""
+    K = m.targets.distance_m.shape[-1]
+    valid = m.targets.valid
+    if m.laser_directions is not None:
+        e = np.asarray(m.preset.extrinsics.emitter_offset_m, dtype=float)  # laser in the receiver frame
+        dl = np.broadcast_to(m.laser_directions[:, :, None, :], m.laser_directions.shape[:2] + (K, 3))
+        opl = np.where(valid, m.targets.opl_m, 0.0)
+        t = estimate.range_from_opl(opl, dl, -e) if np.any(e) else opl / 2.0
+        return points_from_ranges(dl, np.where(valid, t, 0.0), np.broadcast_to(e, dl.shape))
+    dirs = np.broadcast_to(m.directions[:, :, None, :], m.directions.shape[:2] + (K, 3))
+    rng_m = np.where(valid, m.targets.distance_m, 0.0)
+    o = None if origins is None else np.broadcast_to(origins[:, :, None, :], dirs.shape)
+    return points_from_ranges(dirs, rng_m, o)
+
+
+def sparse_depth(
+    m: Measurement,
+    camera_from_sensor: np.ndarray,
+    K: np.ndarray,
+    width: int,
+    height: int,
+    origins: np.ndarray | None = None,
+) -> SparseDepth:
+    """Every valid target projected into the RGB camera, nearest wins."""
+    pts = target_points(m, origins).reshape(-1, 3)
+    conf = np.where(m.targets.valid, m.targets.confidence(), 0.0).reshape(-1)
+    return project_to_camera(pts, camera_from_sensor, K, width, height, confidence=np.clip(conf, 0, 1))
+
+
+def densify(
+    points_cam: np.ndarray,
+    confidence: np.ndarray,
+    K: np.ndarray,
+    src_size: tuple[int, int],
+    dst_size: tuple[int, int],
+) -> tuple[np.ndarray, np.ndarray]:
+    """ARKit-style dense map: the dot points (camera frame) interpolated linearly over a dst_size
+    (width, height) version of the RGB camera; confidence level 2/1/0 (ARConfidenceLevel) from the
+    interpolated dot confidence, one level lower more than half a dot pitch from any dot."""
+    from scipy.interpolate import LinearNDInterpolator
+    from scipy.spatial import cKDTree
+
+    w, h = dst_size
+    sx, sy = w / src_size[0], h / src_size[1]
+    Kd = np.array(
+        [
+            [K[0, 0] * sx, 0, (K[0, 2] + 0.5) * sx - 0.5],
+            [0, K[1, 1] * sy, (K[1, 2] + 0.5) * sy - 0.5],
+            [0, 0, 1],
+        ]
+    )
+    ok = np.isfinite(points_cam).all(axis=1) & (points_cam[:, 2] > 0)
+    depth = np.zeros((h, w), np.float32)
+    level = np.zeros((h, w), np.uint8)
+    if ok.sum() < 3:
+        return depth, level
+    p = points_cam[ok]
+    uv = np.stack([Kd[0, 0] * p[:, 0] / p[:, 2] + Kd[0, 2], Kd[1, 1] * p[:, 1] / p[:, 2] + Kd[1, 2]], axis=1)
+    gu, gv = np.meshgrid(np.arange(w, dtype=float), np.arange(h, dtype=float))
+    q = np.stack([gu.ravel(), gv.ravel()], axis=1)
+    try:
+        z = LinearNDInterpolator(uv, p[:, 2])(q)
+        c = LinearNDInterpolator(uv, confidence[ok])(q)
+    except Exception:  # noqa: BLE001 - degenerate (collinear) dots: no dense map
+        return depth, level
+    inside = np.isfinite(z)
+    dist, _ = cKDTree(uv).query(q)
+    pitch = np.sqrt(w * h / max(len(uv), 1))
+    lv = estimate.arkit_confidence_level(np.where(inside, c, 0.0)).astype(int)
+    lv = np.where(dist > pitch / 2, np.maximum(lv - 1, 0), lv)
+    depth.ravel()[inside] = z[inside]
+    level.ravel()[inside] = lv[inside]
+    return depth, level
+
+
+def frame_record(returns, m: Measurement, K: np.ndarray, width: int, height: int, extra_meta: dict) -> dict:
+    """The npz arrays of one frame (docs/sensors.md)."""
+    rig = returns.rig
+    t = m.targets
+    g = m.preset.geometry
+    rows, cols = rig.footprints.grid_shape
+    origins = None if rig.footprints.origin is None else rig.footprints.origin.reshape(rows, cols, 3)
+    sd = sparse_depth(m, rig.camera_from_sensor, K, width, height, origins)
+    Kt = t.distance_m.shape[-1]
+    out = {
+        "depth": sd.depth,
+        "confidence": sd.confidence,
+        "target_distance_m": t.distance_m,
+        "target_sigma_m": t.range_sigma_m,
+        "target_signal_counts": t.signal_counts,
+        "target_signal_per_spad_kcps": t.signal_per_spad_kcps,
+        "target_status": t.status,
+        "target_confidence": np.where(t.valid, t.confidence(), 0.0).astype(np.float32),
+        "target_pixel_uv": sd.pixel.reshape(rows, cols, Kt, 2).astype(np.float32),
+        "nb_target_detected": t.nb_target_detected,
+        "ambient_per_spad_kcps": t.ambient_per_spad_kcps,
+        "ambient_rate_hz": t.ambient_rate_hz,
+        "zone_directions": m.directions.astype(np.float32),
+        "ambient_simulated_hz": np.asarray(m.ambient_rate_hz, dtype=np.float32),
+        "zone_hit_fraction": returns.hit_fraction.astype(np.float32),
+        "zone_first_range_m": returns.first_range_m.astype(np.float32),
+        "world_from_sensor": rig.world_from_sensor,
+        "world_from_laser": rig.world_from_laser,
+        "camera_from_sensor": rig.camera_from_sensor,
+        "camera_K": np.asarray(K, dtype=np.float64),
+        "bin_width_s": np.float64(m.preset.timing.bin_width_s),
+        "start_s": np.float64(m.preset.timing.start_s),
+        "n_bins": np.int64(m.preset.timing.n_bins),
+        "cycles": np.int64(m.histogram.cycles),
+    }
+    if g.kind in ("flash", "dots"):
+        out["sensor_K"] = g.zone_intrinsics()
+        out["histogram"] = np.asarray(m.histogram.counts).astype(np.uint32)
+        out["histogram_pileup"] = np.asarray(m.histogram.pileup, dtype=bool)
+    if g.kind == "rotating":
+        valid = t.valid
+        pts = target_points(m, origins)
+        r_idx, c_idx, k_idx = np.nonzero(valid)
+        az = np.degrees(np.arctan2(-m.directions[..., 1], m.directions[..., 0]))
+        out["points_xyz_m"] = pts[r_idx, c_idx, k_idx].astype(np.float32)
+        out["points_range_m"] = t.distance_m[r_idx, c_idx, k_idx]
+        out["points_intensity"] = t.signal_counts[r_idx, c_idx, k_idx]
+        out["points_ring"] = r_idx.astype(np.uint16)
+        out["points_azimuth_deg"] = np.mod(az[r_idx, c_idx], 360.0).astype(np.float32)
+        out["points_return"] = k_idx.astype(np.uint8)
+    if g.kind == "dots" and g.dense_width > 0 and g.dense_height > 0:
+        pts = target_points(m, origins)[:, :, 0].reshape(-1, 3)
+        T = rig.camera_from_sensor
+        pc = pts @ T[:3, :3].T + T[:3, 3]
+        conf = out["target_confidence"][:, :, 0].reshape(-1)
+        dd, dl = densify(pc, conf, K, (width, height), (g.dense_width, g.dense_height))
+        out["dense_depth"] = dd
+        out["dense_confidence"] = dl
+    meta = {
+        "format_version": FORMAT_VERSION,
+        "preset": m.preset.to_dict(),
+        "render": asdict(returns.settings),
+        "grid_shape": [rows, cols],
+        "transient_bin_width_s": returns.bins.width_s,
+        "laser_radius_m": rig.laser_radius_m,
+        **extra_meta,
+    }
+    out["meta_json"] = np.array(json.dumps(meta))
+    return out
+
+
+def output_path(frame_dir: str | Path, preset_name: str) -> Path:
+    return Path(frame_dir) / "dtof" / f"{preset_name}.npz"
+
+
+def simulate_frame(
+    frame_dir: str | Path,
+    preset: SensorPreset | str,
+    options: SimulationOptions = SimulationOptions(),
+    frame_index: int | None = None,
+    overwrite: bool = False,
+) -> Path:
+    """Simulate one frame folder; returns the npz path (skipped when it exists unless overwrite)."""
+    from .mitsuba import backend
+
+    preset = resolve_preset(preset)
+    frame_dir = Path(frame_dir)
+    out = output_path(frame_dir, preset.name)
+    if out.exists() and not overwrite:
+        return out
+    variant = backend.use_variant(options.variant)
+    from .mitsuba import rig as rig_mod
+    from .mitsuba.returns import render_returns
+
+    scene_xml = rig_mod.frame_scene_path(frame_dir)
+    frame = load_frame(frame_dir, fields=())
+    if frame_index is None:
+        try:
+            frame_index = int(frame_dir.name)
+        except ValueError:
+            frame_index = 0
+    rng = np.random.default_rng(np.random.SeedSequence([options.seed, frame_index]))
+    t0 = time.perf_counter()
+    shapes = rig_mod.load_scene_shapes(scene_xml)
+    amb_scene = rig_mod.load_ambient_scene(scene_xml) if options.ambient_irradiance_w_m2 is None else None
+    returns = render_returns(shapes, preset, frame.world_from_camera, options.render, ambient_scene=amb_scene)
+    t_render = time.perf_counter() - t0
+    m = measure(returns, preset, options.ambient_irradiance_w_m2, rng)
+    meta = {
+        "frame": str(frame_dir),
+        "frame_index": frame_index,
+        "variant": variant,
+        "ambient_irradiance_w_m2": options.ambient_irradiance_w_m2,
+        "ambient_source": "uniform"
+        if options.ambient_irradiance_w_m2 is not None
+        else ("scene emitters" if amb_scene is not None else "none (the scene has no emitters)"),
+        "seed": options.seed,
+        "render_seconds": round(t_render, 3),
+        "versions": backend.versions(),
+    }
+    record = frame_record(returns, m, frame.K, frame.width, frame.height, meta)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    return save_npz_atomic(out, **record)
+
+
+def simulate_dataset(
+    dataset_dir: str | Path,
+    preset: SensorPreset | str,
+    options: SimulationOptions = SimulationOptions(),
+    frames: list[int] | None = None,
+    overwrite: bool = False,
+    progress: bool = True,
+) -> list[Path]:
+    """Simulate every finished frame of a dataset (or the listed frame indices), resumably."""
+    from tqdm import tqdm
+
+    preset = resolve_preset(preset)
+    dataset_dir = Path(dataset_dir)
+    if not dataset_dir.is_dir():
+        raise FrameError(f"{dataset_dir}: dataset folder not found")
+    folders = list_frames(dataset_dir)
+    if frames is not None:
+        by_index = {int(f.name): f for f in folders}
+        missing = [i for i in frames if i not in by_index]
+        if missing:
+            raise FrameError(f"{dataset_dir}: no finished frame(s) {missing}")
+        folders = [by_index[i] for i in frames]
+    if not folders:
+        raise FrameError(f"{dataset_dir}: no finished frames")
+    written = []
+    todo = [f for f in folders if overwrite or not output_path(f, preset.name).exists()]
+    for f in tqdm(todo, desc=f"simulate {preset.name}", unit="frame", disable=not progress):
+        written.append(simulate_frame(f, preset, options, frame_index=int(f.name), overwrite=overwrite))
+    return written
+
+
+def load_measurement(path: str | Path) -> dict:
+    """Read a simulated npz back: arrays by key plus ``meta`` (the decoded meta_json)."""
+    path = Path(path)
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            data = {k: z[k] for k in z.files}
+    except FileNotFoundError:
+        raise FrameError(f"{path}: file not found") from None
+    if "meta_json" not in data or "depth" not in data:
+        raise FrameError(f"{path}: not a dtof simulate output (missing 'meta_json' or 'depth')")
+    data["meta"] = json.loads(str(data.pop("meta_json")))
+    return data

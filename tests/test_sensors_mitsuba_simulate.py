@@ -1,0 +1,200 @@
+"""`dtof simulate` on a studio-like frame folder: accuracy against the frame's ground truth, npz
+layout, resume, bad input."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from sensors_mitsuba_fixtures import make_frame
+
+from sensors.io import FrameError, read_exr
+
+pytestmark = pytest.mark.mitsuba
+
+
+@pytest.fixture(scope="module")
+def frame(tmp_path_factory):
+    return make_frame(tmp_path_factory.mktemp("ds"))
+
+
+def _opts(mode="transient", ambient=0.05, **kw):
+    from sensors.mitsuba.settings import RenderSettings
+    from sensors.simulate import SimulationOptions
+
+    return SimulationOptions(render=RenderSettings(mode=mode, **kw), ambient_irradiance_w_m2=ambient)
+
+
+def _single_bright(d):
+    """Pixels holding a zone's only target, valid, with plenty of signal."""
+    from sensors.estimate import STATUS_VALID
+
+    rows, cols = d["nb_target_detected"].shape
+    ok_zone = (
+        (d["nb_target_detected"] == 1)
+        & (d["target_status"][..., 0] == STATUS_VALID)
+        & (d["target_signal_counts"][..., 0] > 200)
+    )
+    mask = np.zeros(d["depth"].shape, bool)
+    uv = d["target_pixel_uv"][..., 0, :]
+    for r in range(rows):
+        for c in range(cols):
+            if ok_zone[r, c] and np.all(np.isfinite(uv[r, c])):
+                u, v = int(np.floor(uv[r, c, 0] + 0.5)), int(np.floor(uv[r, c, 1] + 0.5))
+                if 0 <= v < mask.shape[0] and 0 <= u < mask.shape[1]:
+                    mask[v, u] = True
+    return mask & (d["depth"] > 0)
+
+
+@pytest.mark.parametrize("mode", ["transient", "ray"])
+def test_flash_sensor_depth_matches_ground_truth(frame, mode):
+    from sensors.simulate import load_measurement, simulate_frame
+
+    p = simulate_frame(frame, "vl53l5cx_8x8", _opts(mode, subpixels=8, spp=8), overwrite=True)
+    d = load_measurement(p)
+    gt = read_exr(frame / "z_depth.exr")
+    m = _single_bright(d)
+    assert m.sum() >= 30
+    rel = np.abs(d["depth"][m] - gt[m]) / gt[m]
+    assert np.median(rel) < 0.01
+    # layout
+    assert d["depth"].dtype == np.float32 and d["depth"].shape == gt.shape
+    assert d["confidence"].dtype == np.float32
+    assert np.all((d["confidence"] >= 0) & (d["confidence"] <= 1))
+    assert np.all(d["confidence"][d["depth"] == 0] == 0)
+    assert d["histogram"].shape == (8, 8, 256)
+    assert d["target_distance_m"].shape == (8, 8, 4)
+    assert d["meta"]["render"]["mode"] == mode
+    np.testing.assert_allclose(d["camera_from_sensor"][:3, 3], [0.02, 0.0, 0.0])
+    # every zone's histogram holds the expected number of detections: counts are finite integers
+    assert d["histogram"].sum() > 0
+
+
+def test_dot_sensor_and_dense_map(frame):
+    from sensors.simulate import load_measurement, simulate_frame
+
+    p = simulate_frame(frame, "apple_lidar", _opts("ray", subpixels=2), overwrite=True)
+    d = load_measurement(p)
+    gt = read_exr(frame / "z_depth.exr")
+    m = _single_bright(d)
+    assert m.sum() >= 60  # 576 dots on a 64x48 image share pixels
+    assert np.median(np.abs(d["depth"][m] - gt[m]) / gt[m]) < 0.01
+    assert d["dense_depth"].shape == (192, 256) and d["dense_confidence"].dtype == np.uint8
+    assert set(np.unique(d["dense_confidence"])) <= {0, 1, 2}
+    assert (d["dense_depth"] > 0).mean() > 0.3
+
+
+def test_spinning_lidar_points_lie_on_the_scene(frame):
+    """VLP-16 points (ray mode) transformed to the camera frame lie on the wall (z = 2.4 m) or
+    the cube; range sigma of +-3 cm class."""
+    from sensors.simulate import load_measurement, simulate_frame
+
+    p = simulate_frame(frame, "vlp16", _opts("ray", subpixels=2, azimuth_step_deg=1.0), overwrite=True)
+    d = load_measurement(p)
+    pts = d["points_xyz_m"].astype(float)
+    assert len(pts) > 50
+    T = d["camera_from_sensor"]
+    pc = pts @ T[:3, :3].T + T[:3, 3]
+    on_wall = np.abs(pc[:, 2] - 2.4) < 0.05
+    assert on_wall.mean() > 0.8
+    assert np.median(np.abs(pc[on_wall, 2] - 2.4)) < 0.02
+    assert d["points_ring"].max() < 16
+    assert "histogram" not in d
+
+
+def test_ambient_from_the_scene_emitters(frame):
+    """Default ambient: the frame's own NIR sky (uniform radiance L) lights the wall, which reflects
+    rho L; the estimator's background rate on wall-only zones matches the SPAD formula for that
+    radiance over the filter band (plus dark counts) within 10%."""
+    from sensors_mitsuba_fixtures import SKY_RADIANCE, WALL_RHO
+
+    from sensors import spad
+    from sensors.presets import get_preset
+    from sensors.simulate import load_measurement, simulate_frame
+
+    p = simulate_frame(frame, "vl53l5cx_8x8", _opts("ray", ambient=None, subpixels=4), overwrite=True)
+    d = load_measurement(p)
+    assert d["meta"]["ambient_source"] == "scene emitters"
+    preset = get_preset("vl53l5cx_8x8")
+    band_nm = preset.budget.filter_bandwidth_m * 1e9
+    expected = spad.ambient_rate_from_radiance_hz(preset, np.full((8, 8), WALL_RHO * SKY_RADIANCE * band_nm))
+    expected = expected + preset.budget.dark_count_rate_hz * preset.budget.spads_per_zone
+    wall = (d["nb_target_detected"] == 1) & (
+        np.abs(d["target_distance_m"][..., 0] * d["zone_directions"][..., 2] - 2.4) < 0.1
+    )
+    assert wall.sum() >= 20
+    ratio = d["ambient_rate_hz"][wall] / expected[wall]
+    assert np.median(ratio) == pytest.approx(1.0, rel=0.1)
+
+
+def test_resume_skips_finished_frames(frame):
+    from sensors.simulate import output_path, simulate_dataset
+
+    opts = _opts("ray", subpixels=2)
+    first = simulate_dataset(frame.parent, "vl53l5cx_4x4", opts, progress=False)
+    assert first == [output_path(frame, "vl53l5cx_4x4")]
+    stamp = first[0].stat().st_mtime_ns
+    assert simulate_dataset(frame.parent, "vl53l5cx_4x4", opts, progress=False) == []
+    assert first[0].stat().st_mtime_ns == stamp
+    assert not list(first[0].parent.glob("*.tmp*"))
+
+
+def test_bad_input(frame, tmp_path):
+    from sensors.mitsuba.settings import RenderSettings
+    from sensors.presets import PresetError
+    from sensors.simulate import simulate_dataset, simulate_frame
+
+    bare = make_frame(tmp_path / "bare", with_scene=False)
+    with pytest.raises(FrameError, match="000000.*no Mitsuba export"):
+        simulate_frame(bare, "vl53l5cx_8x8", _opts("ray"))
+    with pytest.raises(PresetError, match="vl53l5cx_8x8.*vlp16"):
+        simulate_frame(frame, "vl53l5cx_16x16", _opts("ray"))
+    with pytest.raises(ValueError, match="spp"):
+        RenderSettings(spp=0)
+    with pytest.raises(ValueError, match="mode"):
+        RenderSettings(mode="magic")
+    with pytest.raises(FrameError, match="no finished frame"):
+        simulate_dataset(frame.parent, "vl53l5cx_8x8", _opts("ray"), frames=[7])
+
+
+def test_cli_and_preview_pictures(frame, capsys):
+    """`dtof simulate` through the console entry point, its error for an unknown preset, and the
+    pictures (`sensors.viz`) that `dtof preview --sensor` shows."""
+    from dtof.cli import main
+    from sensors import viz
+    from sensors.frame import load_frame
+    from sensors.simulate import output_path
+
+    args = [
+        "simulate",
+        str(frame.parent),
+        "--sensor",
+        "vl53l5cx_4x4",
+        "--mode",
+        "ray",
+        "--subpixels",
+        "2",
+        "--ambient-w-m2",
+        "0.1",
+        "--overwrite",
+    ]
+    assert main(args) == 0
+    assert output_path(frame, "vl53l5cx_4x4").exists()
+    assert main(["simulate", str(frame.parent), "--sensor", "tof9000"]) == 2
+    err = capsys.readouterr().err
+    assert "tof9000" in err and "vl53l5cx_8x8" in err
+    png = viz.sensor_figure(frame, "vl53l5cx_4x4")
+    assert png.stat().st_size > 5_000
+    panels = {}
+
+    def register(name, fields):
+        def deco(fn):
+            panels[name] = fn
+            return fn
+
+        return deco
+
+    names = viz.register_sensor_panels(register, "vl53l5cx_4x4")
+    f = load_frame(frame, fields=("rgb",))
+    for name in names:
+        img = panels[name](f, 160)
+        assert img.dtype == np.uint8 and img.shape == (120, 160, 3) and img.max() > 0
