@@ -1,0 +1,546 @@
+"""Recipes: TOML files that state every distribution a scene is sampled from.
+
+A recipe is validated strictly against :data:`SCHEMAS` before anything is sampled: an unknown
+section or key, a wrong type or an out-of-range value raises :class:`RecipeError` whose message
+starts with ``<file>: <key.path>:``.
+
+A numeric field takes a constant or a distribution (inline table, exactly one of):
+
+- ``1.5``                                   constant
+- ``{uniform = [lo, hi]}``                  uniform on [lo, hi]
+- ``{loguniform = [lo, hi]}``               log-uniform on [lo, hi] (lo > 0)
+- ``{normal = [mean, std]}``                normal, clipped to the field's range
+- ``{choice = [a, b, ...], weights = [..]}`` one of the values (weights optional)
+- integer fields: ``3``, ``{int = [lo, hi]}`` (inclusive) or ``{choice = [...]}``
+
+A colour field takes ``[r, g, b]`` (linear, 0..1), ``{uniform = [[r,g,b], [r,g,b]]}`` (per channel)
+or ``{choice = [[r,g,b], ...]}``. A material field names a class of ``[materials.<class>]`` or
+``{choice = ["class", ...], weights = [...]}``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import math
+import tomllib
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+
+class RecipeError(ValueError):
+    """A recipe file is invalid. The message names the file and the key path at fault."""
+
+
+# --------------------------------------------------------------------------- distributions
+
+
+@dataclasses.dataclass(frozen=True)
+class Dist:
+    """A validated distribution of one scalar (float or int), colour or material-class field."""
+
+    kind: str
+    """``const``, ``uniform``, ``loguniform``, ``normal``, ``choice``, ``int``."""
+    params: tuple
+    """Parameters of ``kind`` (see module docstring)."""
+    lo: float
+    """Lower bound of the field (normal draws are clipped to it)."""
+    hi: float
+    """Upper bound of the field."""
+    weights: tuple[float, ...] = ()
+    """Normalised choice weights (empty = equal)."""
+    integer: bool = False
+    """Whether the field is an integer."""
+
+    def sample(self, rng: np.random.Generator):
+        k, p = self.kind, self.params
+        if k == "const":
+            return p[0]
+        if k == "choice":
+            i = int(rng.choice(len(p), p=np.asarray(self.weights) if self.weights else None))
+            return p[i]
+        if k == "int":
+            return int(rng.integers(p[0], p[1] + 1))
+        if k == "uniform":
+            if isinstance(p[0], tuple):
+                return tuple(float(rng.uniform(a, b)) for a, b in zip(p[0], p[1]))
+            return float(rng.uniform(p[0], p[1]))
+        if k == "loguniform":
+            return float(math.exp(rng.uniform(math.log(p[0]), math.log(p[1]))))
+        if k == "normal":
+            return float(np.clip(rng.normal(p[0], p[1]), self.lo, self.hi))
+        raise AssertionError(k)
+
+    def support(self) -> tuple[float, float]:
+        """Smallest and largest value a numeric distribution can produce."""
+        if self.kind in ("const", "choice"):
+            return min(self.params), max(self.params)
+        if self.kind == "normal":
+            return self.lo, self.hi
+        return self.params[0], self.params[1]
+
+
+@dataclasses.dataclass(frozen=True)
+class Field:
+    """Schema entry of one recipe key."""
+
+    kind: str
+    """``float``, ``int``, ``color``, ``material``, ``shape``, ``str``, ``bool``, ``path``."""
+    lo: float = -math.inf
+    """Smallest allowed value (numbers)."""
+    hi: float = math.inf
+    """Largest allowed value (numbers)."""
+    default: Any = None
+    """Used when the key is absent; ``None`` = required."""
+    doc: str = ""
+    """Unit and meaning, shown in docs/studio.md."""
+    choices: tuple[str, ...] = ()
+    """Allowed strings for ``str`` fields."""
+
+
+def F(lo, hi, default=None, doc=""):  # noqa: N802 - short schema constructors read like a table
+    return Field("float", lo, hi, default, doc)
+
+
+def I(lo, hi, default=None, doc=""):  # noqa: N802, E743
+    return Field("int", lo, hi, default, doc)
+
+
+def C(default=None, doc=""):  # noqa: N802
+    return Field("color", 0.0, 1.0, default, doc)
+
+
+def M(default=None, doc=""):  # noqa: N802
+    return Field("material", default=default, doc=doc)
+
+
+PRIMITIVES = ("box", "cylinder", "sphere", "cone", "torus", "blob")
+ALL_PRIMITIVES = {"choice": list(PRIMITIVES)}
+
+
+def S(doc=""):  # noqa: N802
+    return Field("shape", default=ALL_PRIMITIVES, doc=doc)
+
+
+# --------------------------------------------------------------------------- schema
+
+MATERIAL_FIELDS: dict[str, Field] = {
+    "base_color": C(doc="linear RGB albedo seen by the RGB camera"),
+    "nir_reflectance": F(0.0, 1.0, doc="reflectance at ~905-940 nm seen by the dToF sensor"),
+    "roughness": F(0.0, 1.0, 0.5, "principled roughness"),
+    "metallic": F(0.0, 1.0, 0.0, "0 dielectric .. 1 metal"),
+    "transmission": F(0.0, 1.0, 0.0, "0 opaque .. 1 clear glass"),
+    "ior": F(1.0, 3.0, 1.5, "index of refraction"),
+}
+
+COMMON: dict[str, dict[str, Field]] = {
+    "recipe": {
+        "name": Field("str", doc="recipe name, recorded in spec.json"),
+        "layout": Field("str", choices=("room", "street", "tabletop"), doc="scene generator"),
+        "description": Field("str", default="", doc="free text"),
+    },
+    "camera": {
+        "width": I(8, 8192, doc="image width, pixels"),
+        "height": I(8, 8192, doc="image height, pixels"),
+        "hfov_deg": F(10.0, 150.0, doc="horizontal field of view, degrees"),
+        "height_m": F(0.05, 50.0, doc="camera height above the ground/table top, metres"),
+        "pitch_deg": F(-89.0, 89.0, doc="elevation of the optical axis, degrees (negative = down)"),
+        "roll_deg": F(-45.0, 45.0, 0.0, "roll about the optical axis, degrees"),
+        "clip_start_m": F(0.001, 10.0, 0.01, "near clip, metres"),
+        "clip_end_m": F(1.0, 10000.0, 200.0, "far clip, metres (beyond = no hit)"),
+        "min_clearance_m": F(0.0, 5.0, 0.2, "reject poses closer than this to any object's box"),
+        "min_view_distance_m": F(0.0, 10.0, 0.3, "rays hitting closer than this count as blocked"),
+        "max_blocked_fraction": F(0.0, 1.0, 0.3, "reject poses with more blocked test rays"),
+        "max_attempts": I(1, 10000, 200, "pose attempts before the frame fails"),
+    },
+    "world": {
+        "sky_color": C([0.6, 0.7, 0.9], "linear RGB of the sky/background"),
+        "sky_strength": F(0.0, 10.0, 1.0, "Blender background strength"),
+        "nir_sky_radiance": F(0.0, 1.0, 0.0, "sky radiance at the sensor wavelength, W m^-2 sr^-1 nm^-1"),
+    },
+    "sun": {
+        "probability": F(0.0, 1.0, 1.0, "chance that the scene has a sun"),
+        "strength": F(0.0, 20.0, 3.0, "sun irradiance, W/m^2 (Blender units)"),
+        "elevation_deg": F(0.0, 90.0, 45.0, "sun elevation above the horizon, degrees"),
+        "azimuth_deg": F(-360.0, 360.0, {"uniform": [0.0, 360.0]}, "sun azimuth, degrees"),
+        "angle_deg": F(0.0, 10.0, 0.53, "angular diameter, degrees"),
+        "color": C([1.0, 0.96, 0.9], "linear RGB tint"),
+        "nir_irradiance": F(0.0, 2.0, 0.5, "spectral irradiance at the sensor wavelength, W m^-2 nm^-1"),
+    },
+}
+
+ROOM: dict[str, Field] = {
+    "width_m": F(1.5, 30.0, doc="room extent along x, metres"),
+    "depth_m": F(1.5, 30.0, doc="room extent along y, metres"),
+    "height_m": F(2.0, 10.0, doc="floor to ceiling, metres"),
+    "wall_thickness_m": F(0.01, 1.0, 0.1, "metres"),
+    "open_side_probability": F(0.0, 1.0, 0.0, "chance that one wall is missing (sun and sky get in)"),
+    "floor_material": M(doc="material class of the floor"),
+    "wall_material": M(doc="material class of each wall"),
+    "ceiling_material": M(doc="material class of the ceiling"),
+    "tables": I(0, 20, doc="tables (top + 4 thin legs)"),
+    "chairs": I(0, 40, doc="chairs (seat, back, 4 thin legs)"),
+    "shelves": I(0, 20, doc="shelves along walls (sides, boards, items)"),
+    "cabinets": I(0, 20, doc="bevelled cabinets"),
+    "sofas": I(0, 10, 0, "sofas against walls (bevelled + subdivided seat, back, armrests)"),
+    "lamps": I(0, 20, doc="floor lamps (thin pole + shade)"),
+    "mirrors": I(0, 10, doc="wall mirrors"),
+    "windows": I(0, 10, doc="glass panes on walls"),
+    "clutter": I(0, 200, doc="loose objects on the floor and on tables"),
+    "clutter_size_m": F(0.02, 2.0, doc="clutter object size, metres"),
+    "clutter_shapes": S("primitive of each clutter object (box/cylinder/sphere/cone/torus/blob)"),
+    "furniture_material": M(doc="class of tables, chairs, cabinets"),
+    "leg_material": M(doc="class of thin legs and poles"),
+    "shelf_material": M(doc="class of shelves"),
+    "mirror_material": M(doc="class of wall mirrors (e.g. a mirror/polished metal class)"),
+    "window_material": M(doc="class of window panes (e.g. a glass class)"),
+    "clutter_material": M(doc="class of clutter and shelf items"),
+    "mesh_dir": Field("path", default="", doc="optional folder of OBJ/PLY/glTF meshes used as clutter"),
+    "mesh_probability": F(0.0, 1.0, 0.0, "chance that a clutter object is a user mesh"),
+    "ceiling_lights": I(0, 20, 2, "area lights under the ceiling"),
+    "light_power_w": F(0.0, 5000.0, 200.0, "power of each ceiling light, W"),
+    "light_nir_intensity": F(0.0, 1.0, 0.0, "NIR radiant intensity of each lamp, W sr^-1 nm^-1"),
+}
+
+STREET: dict[str, Field] = {
+    "length_m": F(10.0, 500.0, doc="street length along y, metres"),
+    "road_width_m": F(3.0, 40.0, doc="carriageway width, metres"),
+    "sidewalk_width_m": F(0.5, 10.0, doc="each sidewalk, metres"),
+    "kerb_height_m": F(0.0, 0.5, 0.15, "metres"),
+    "buildings_per_side": I(0, 50, doc="buildings on each side"),
+    "building_height_m": F(2.0, 200.0, doc="metres"),
+    "building_depth_m": F(2.0, 100.0, 10.0, "metres"),
+    "windows_per_building": I(0, 100, 6, "glass panes on the facade"),
+    "cars": I(0, 100, doc="cars (bevelled body, cabin, wheels, glass)"),
+    "poles": I(0, 100, doc="lamp/utility poles"),
+    "pole_radius_m": F(0.01, 0.5, 0.06, "metres"),
+    "wires": Field("bool", default=True, doc="wires between consecutive poles on one side"),
+    "wire_radius_m": F(0.001, 0.1, 0.01, "metres"),
+    "trees": I(0, 100, 0, "trees (trunk + displaced canopy)"),
+    "road_material": M(doc="class of the road"),
+    "sidewalk_material": M(doc="class of sidewalks and kerbs"),
+    "building_material": M(doc="class of facades"),
+    "car_material": M(doc="class of car bodies"),
+    "tyre_material": M(doc="class of wheels"),
+    "glass_material": M(doc="class of windows"),
+    "pole_material": M(doc="class of poles and wires"),
+    "tree_material": M(doc="class of trees"),
+}
+
+TABLETOP: dict[str, Field] = {
+    "table_width_m": F(0.3, 5.0, doc="table extent along x, metres"),
+    "table_depth_m": F(0.3, 5.0, doc="table extent along y, metres"),
+    "table_material": M(doc="class of the table top"),
+    "back_wall": Field("bool", default=True, doc="a wall behind the table"),
+    "wall_material": M(doc="class of the wall and floor"),
+    "objects": I(0, 200, doc="objects on the table"),
+    "object_size_m": F(0.005, 1.0, doc="object size, metres"),
+    "object_shapes": S("primitive of each object (box/cylinder/sphere/cone/torus/blob)"),
+    "object_material": M(doc="class of the objects"),
+    "thin_objects": I(0, 50, 2, "pens, wires and sticks (radius below 5 mm)"),
+    "mesh_dir": Field("path", default="", doc="optional folder of OBJ/PLY/glTF meshes"),
+    "mesh_probability": F(0.0, 1.0, 0.0, "chance that an object is a user mesh"),
+    "lamp_power_w": F(0.0, 2000.0, 50.0, "power of the lamp above the table, W"),
+    "lamp_nir_intensity": F(0.0, 1.0, 0.0, "NIR radiant intensity of the lamp, W sr^-1 nm^-1"),
+}
+
+SCHEMAS: dict[str, dict[str, dict[str, Field]]] = {
+    "room": {**COMMON, "room": ROOM},
+    "street": {**COMMON, "street": STREET},
+    "tabletop": {**COMMON, "tabletop": TABLETOP},
+}
+
+# Pose fields whose meaning depends on the layout (documented in docs/studio.md).
+CAMERA_DISTANCE = {"tabletop": F(0.1, 5.0, doc="distance from the look-at point on the table, metres")}
+
+
+# --------------------------------------------------------------------------- recipe
+
+
+@dataclasses.dataclass(frozen=True)
+class Recipe:
+    """A validated recipe: sections of :class:`Dist` / plain values, plus material classes."""
+
+    name: str
+    """``[recipe] name``."""
+    layout: str
+    """``room``, ``street`` or ``tabletop``."""
+    path: str
+    """The TOML file it came from."""
+    sha256: str
+    """SHA-256 of the file's bytes."""
+    sections: Mapping[str, Mapping[str, Any]]
+    """section -> key -> Dist or plain value (str/bool/path)."""
+    materials: Mapping[str, Mapping[str, Dist]]
+    """material class -> field -> Dist."""
+
+    def get(self, section: str, key: str):
+        return self.sections[section][key]
+
+    def draw(self, section: str, key: str, rng: np.random.Generator):
+        value = self.sections[section][key]
+        return value.sample(rng) if isinstance(value, Dist) else value
+
+
+def load_recipe(path: str | Path) -> Recipe:
+    """Read and validate a recipe TOML file; raises :class:`RecipeError` naming file and key."""
+    path = Path(path)
+    try:
+        raw = path.read_bytes()
+    except FileNotFoundError:
+        raise RecipeError(f"{path}: recipe file not found") from None
+    try:
+        data = tomllib.loads(raw.decode("utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise RecipeError(f"{path}: not valid TOML ({exc})") from None
+    return parse_recipe(data, path, hashlib.sha256(raw).hexdigest())
+
+
+def parse_recipe(data: dict, path: str | Path, sha256: str = "") -> Recipe:
+    """Validate an already-parsed TOML dict (``path`` is used in messages only)."""
+    where = str(path)
+
+    def fail(key: str, msg: str):
+        raise RecipeError(f"{where}: {key}: {msg}")
+
+    recipe_table = data.get("recipe")
+    if not isinstance(recipe_table, dict):
+        fail("recipe", "missing [recipe] table")
+    layout = recipe_table.get("layout")
+    if layout not in SCHEMAS:
+        fail("recipe.layout", f"must be one of {sorted(SCHEMAS)}, got {layout!r}")
+    schema = {k: dict(v) for k, v in SCHEMAS[layout].items()}
+    if layout in CAMERA_DISTANCE:
+        schema["camera"]["distance_m"] = CAMERA_DISTANCE[layout]
+        del schema["camera"]["height_m"]  # look-at cameras are placed by distance and pitch
+
+    for section in data:
+        if section not in schema and section != "materials":
+            fail(section, f"unknown section (valid: {', '.join(sorted([*schema, 'materials']))})")
+
+    materials: dict[str, dict[str, Dist]] = {}
+    mats = data.get("materials")
+    if not isinstance(mats, dict) or not mats:
+        fail("materials", "needs at least one [materials.<class>] table")
+    for cls, table in mats.items():
+        key = f"materials.{cls}"
+        if not isinstance(table, dict):
+            fail(key, "must be a table")
+        materials[cls] = _validate_table(table, MATERIAL_FIELDS, key, fail, None)
+
+    sections = {}
+    for section, fields in schema.items():
+        table = data.get(section, {})
+        if not isinstance(table, dict):
+            fail(section, "must be a table")
+        sections[section] = _validate_table(table, fields, section, fail, materials)
+    path_str = str(path)
+    base = Path(path).parent
+    for section, fields in schema.items():
+        for key, field in fields.items():
+            if field.kind == "path" and sections[section][key]:
+                p = Path(sections[section][key])
+                p = p if p.is_absolute() else base / p
+                if not p.is_dir():
+                    fail(f"{section}.{key}", f"mesh folder {p} not found")
+                sections[section][key] = str(p)
+    cam = sections["camera"]
+    if cam["clip_start_m"].support()[1] >= cam["clip_end_m"].support()[0]:
+        fail("camera.clip_end_m", "must exceed camera.clip_start_m")
+    return Recipe(
+        name=sections["recipe"]["name"],
+        layout=layout,
+        path=path_str,
+        sha256=sha256,
+        sections=sections,
+        materials=materials,
+    )
+
+
+def _validate_table(table, fields, prefix, fail, materials):
+    out = {}
+    for key in table:
+        if key not in fields:
+            fail(f"{prefix}.{key}", f"unknown key (valid: {', '.join(sorted(fields))})")
+    for key, field in fields.items():
+        kp = f"{prefix}.{key}"
+        if key in table:
+            value = table[key]
+        elif field.default is not None:
+            value = field.default
+        else:
+            fail(kp, "required key missing")
+        out[key] = _validate_value(value, field, kp, fail, materials)
+    return out
+
+
+def _is_num(v) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool)
+
+
+def _validate_value(value, field: Field, kp: str, fail, materials):
+    kind = field.kind
+    if kind == "str":
+        if not isinstance(value, str):
+            fail(kp, f"expected a string, got {type(value).__name__} {value!r}")
+        if field.choices and value not in field.choices:
+            fail(kp, f"must be one of {list(field.choices)}, got {value!r}")
+        return value
+    if kind == "path":
+        if not isinstance(value, str):
+            fail(kp, f"expected a path string, got {type(value).__name__}")
+        return value
+    if kind == "bool":
+        if not isinstance(value, bool):
+            fail(kp, f"expected true/false, got {type(value).__name__} {value!r}")
+        return value
+    if kind == "shape":
+
+        def check_shape(name, k):
+            if name not in PRIMITIVES:
+                fail(k, f"unknown shape {name!r} (valid: {', '.join(PRIMITIVES)})")
+            return name
+
+        if isinstance(value, str):
+            return Dist("const", (check_shape(value, kp),), 0, 0)
+        return _validate_choice(value, kp, fail, check_shape)
+    if kind == "material":
+        names = materials or {}
+
+        def check(name, k):
+            if not isinstance(name, str):
+                fail(k, f"expected a material class name, got {name!r}")
+            if name not in names:
+                fail(k, f"unknown material class {name!r} (defined: {', '.join(sorted(names))})")
+            return name
+
+        if isinstance(value, str):
+            return Dist("const", (check(value, kp),), 0, 0)
+        return _validate_choice(value, kp, fail, check)
+    if kind == "color":
+
+        def check_color(c, k):
+            if not (isinstance(c, list) and len(c) == 3 and all(_is_num(x) for x in c)):
+                fail(k, f"expected [r, g, b] numbers, got {c!r}")
+            for i, x in enumerate(c):
+                if not 0.0 <= x <= 1.0:
+                    fail(f"{k}[{i}]", f"must be in [0, 1], got {x}")
+            return tuple(float(x) for x in c)
+
+        if isinstance(value, list):
+            return Dist("const", (check_color(value, kp),), 0, 1)
+        if isinstance(value, dict) and set(value) == {"uniform"}:
+            pair = value["uniform"]
+            if not (isinstance(pair, list) and len(pair) == 2):
+                fail(f"{kp}.uniform", "expected [[r,g,b], [r,g,b]]")
+            a, b = (check_color(c, f"{kp}.uniform[{i}]") for i, c in enumerate(pair))
+            if any(x > y for x, y in zip(a, b)):
+                fail(f"{kp}.uniform", "lower colour exceeds upper colour")
+            return Dist("uniform", (a, b), 0, 1)
+        return _validate_choice(value, kp, fail, check_color)
+
+    integer = kind == "int"
+    lo, hi = field.lo, field.hi
+
+    def check_num(v, k):
+        if integer:
+            if not isinstance(v, int) or isinstance(v, bool):
+                fail(k, f"expected an integer, got {type(v).__name__} {v!r}")
+        elif not _is_num(v):
+            fail(k, f"expected a number, got {type(v).__name__} {v!r}")
+        if not (lo <= v <= hi) or (isinstance(v, float) and not math.isfinite(v)):
+            fail(k, f"value {v} out of range [{lo:g}, {hi:g}]")
+        return int(v) if integer else float(v)
+
+    if _is_num(value) or isinstance(value, bool):
+        return Dist("const", (check_num(value, kp),), lo, hi, integer=integer)
+    if not isinstance(value, dict):
+        what = "an integer" if integer else "a number"
+        fail(kp, f"expected {what} or a distribution table, got {type(value).__name__} {value!r}")
+    dist_keys = set(value) - {"weights"}
+    if len(dist_keys) != 1:
+        fail(
+            kp,
+            f"a distribution needs exactly one of uniform/loguniform/normal/choice/int, got {sorted(value)}",
+        )
+    (dk,) = dist_keys
+    if dk == "choice":
+        return _validate_choice(value, kp, fail, check_num, lo, hi, integer)
+    if "weights" in value:
+        fail(f"{kp}.weights", "weights only go with choice")
+    allowed = ("int", "choice") if integer else ("uniform", "loguniform", "normal", "choice")
+    if dk not in allowed:
+        fail(
+            f"{kp}.{dk}",
+            f"unknown distribution for a{'n integer' if integer else ' number'} field "
+            f"(valid: {', '.join(allowed)})",
+        )
+    pair = value[dk]
+    if not (isinstance(pair, list) and len(pair) == 2):
+        fail(f"{kp}.{dk}", f"expected [a, b], got {pair!r}")
+    if dk == "normal":
+        mean = check_num(pair[0], f"{kp}.normal[0]")
+        if not _is_num(pair[1]) or pair[1] < 0:
+            fail(f"{kp}.normal[1]", f"std must be a number >= 0, got {pair[1]!r}")
+        return Dist("normal", (mean, float(pair[1])), lo, hi)
+    a, b = (check_num(x, f"{kp}.{dk}[{i}]") for i, x in enumerate(pair))
+    if a > b:
+        fail(f"{kp}.{dk}", f"lower bound {a} exceeds upper bound {b}")
+    if dk == "loguniform" and a <= 0:
+        fail(f"{kp}.loguniform[0]", "must be > 0")
+    return Dist(dk, (a, b), lo, hi, integer=integer)
+
+
+def _validate_choice(value, kp, fail, check, lo=0.0, hi=0.0, integer=False):
+    if not isinstance(value, dict) or "choice" not in value or set(value) - {"choice", "weights"}:
+        fail(kp, f"expected a value or {{choice = [...]}}, got {value!r}")
+    items = value["choice"]
+    if not isinstance(items, list) or not items:
+        fail(f"{kp}.choice", "expected a non-empty list")
+    params = tuple(check(v, f"{kp}.choice[{i}]") for i, v in enumerate(items))
+    weights: tuple[float, ...] = ()
+    if "weights" in value:
+        w = value["weights"]
+        if not (isinstance(w, list) and len(w) == len(items) and all(_is_num(x) and x >= 0 for x in w)):
+            fail(f"{kp}.weights", f"expected {len(items)} non-negative numbers, got {w!r}")
+        total = float(sum(w))
+        if total <= 0:
+            fail(f"{kp}.weights", "weights sum to 0")
+        weights = tuple(float(x) / total for x in w)
+    return Dist("choice", params, lo, hi, weights, integer)
+
+
+def schema_markdown() -> str:
+    """The recipe schema as Markdown tables (pasted into docs/studio.md)."""
+
+    def fmt_default(f: Field) -> str:
+        if f.default is None:
+            return "required"
+        return f"`{f.default!r}`".replace("'", '"')
+
+    def fmt_range(f: Field) -> str:
+        if f.kind in ("float", "int"):
+            return f"{f.lo:g} .. {f.hi:g}"
+        if f.choices:
+            return " / ".join(f.choices)
+        return ""
+
+    lines = []
+    sections = {"materials.<class>": MATERIAL_FIELDS, **COMMON}
+    sections["camera"] = {
+        **COMMON["camera"],
+        "distance_m (tabletop only, replaces height_m)": CAMERA_DISTANCE["tabletop"],
+    }
+    sections.update(
+        {"room (layout room)": ROOM, "street (layout street)": STREET, "tabletop (layout tabletop)": TABLETOP}
+    )
+    for name, fields in sections.items():
+        lines += [f"#### `[{name}]`", "", "| key | type | range | default | meaning |"]
+        lines += ["|---|---|---|---|---|"]
+        for key, f in fields.items():
+            lines.append(f"| `{key}` | {f.kind} | {fmt_range(f)} | {fmt_default(f)} | {f.doc} |")
+        lines.append("")
+    return "\n".join(lines)

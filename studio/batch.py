@@ -1,0 +1,330 @@
+"""Batch rendering: shards, resume, atomic frame folders and ``manifest.jsonl``.
+
+One Blender process renders many frames; the scene is reset between frames (not the process).
+
+- Frame ``i`` of a dataset is folder ``f"{i:06d}"``. It is assembled in a hidden temporary folder
+  ``.NNNNNN.tmp-<pid>`` and renamed when complete, so a killed or interrupted run never leaves a
+  half-written frame under its final name; stale temporary folders are removed on the next run.
+- ``shard = (i, n)`` renders the frames whose index is ``i`` modulo ``n`` (deterministic, disjoint).
+- Reruns skip finished frames; failed frames are retried.
+- ``manifest.jsonl`` gets one JSON line per attempted frame (status ``ok`` / ``failed`` /
+  ``interrupted``, seed, timings, versions). A frame may have several lines (e.g. failed, then ok);
+  the last one counts. Lines are appended with one ``write`` on an ``O_APPEND`` descriptor so
+  that shards running in parallel on one folder do not interleave.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import json
+import os
+import shutil
+import signal
+import sys
+import time
+import traceback
+from collections.abc import Callable
+from pathlib import Path
+
+import bpy
+
+import studio
+from scenes.recipe import Dist, Recipe, load_recipe
+from scenes.sample import sample
+from scenes.spec import SPEC_VERSION, spec_from_json, spec_to_json
+from studio import compat
+from studio.build import blender_matrix_world, build_scene, reset_scene
+from studio.export_mitsuba import export_scene
+from studio.passes import (
+    RenderSettings,
+    configure,
+    ground_truth_maps,
+    render_beauty,
+    render_ground_truth,
+    write_maps,
+)
+
+
+@dataclasses.dataclass(frozen=True)
+class BatchConfig:
+    """One batch: which frames of which recipe, where, and how to render them."""
+
+    recipe_path: str | None
+    """Recipe TOML file (may be None when replaying spec files)."""
+    out_dir: str
+    """Dataset folder (created if missing)."""
+    count: int
+    """Number of frames in the dataset (indices ``start .. start+count-1``), >= 1."""
+    seed: int = 0
+    """Dataset seed, >= 0."""
+    start: int = 0
+    """First frame index, >= 0."""
+    shard: tuple[int, int] = (0, 1)
+    """``(i, n)``: this process renders indices with ``index % n == i``."""
+    width: int | None = None
+    """Override the recipe's image width, pixels."""
+    height: int | None = None
+    """Override the recipe's image height, pixels."""
+    render: RenderSettings = RenderSettings()
+    """Cycles settings of the RGB render."""
+    export_mitsuba: bool = True
+    """Write ``scene/`` (Mitsuba XML + PLY)."""
+    quiet: bool = True
+    """Silence Cycles' per-tile console output (progress lines are still printed)."""
+
+
+def shard_indices(count: int, start: int, shard: tuple[int, int]) -> list[int]:
+    i, n = shard
+    if n < 1 or not 0 <= i < n:
+        raise ValueError(f"shard {i}/{n}: need 0 <= i < n")
+    return [k for k in range(start, start + count) if k % n == i]
+
+
+def override_recipe(recipe: Recipe, width: int | None, height: int | None) -> Recipe:
+    """The recipe with constant camera width/height (overrides draw no random numbers, so the rest
+    of the spec is unchanged)."""
+    cam = dict(recipe.sections["camera"])
+    for key, value in (("width", width), ("height", height)):
+        if value is not None:
+            if not 8 <= value <= 8192:
+                raise ValueError(f"--{key} {value}: must be in [8, 8192]")
+            cam[key] = Dist("const", (int(value),), 8, 8192, integer=True)
+    return dataclasses.replace(recipe, sections={**recipe.sections, "camera": cam})
+
+
+@contextlib.contextmanager
+def _quiet_stdout(enabled: bool):
+    """Redirect the process's stdout file descriptor (Cycles prints from C) to /dev/null."""
+    if not enabled:
+        yield
+        return
+    sys.stdout.flush()
+    saved = os.dup(1)
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, 1)
+        yield
+    finally:
+        sys.stdout.flush()
+        os.dup2(saved, 1)
+        os.close(saved)
+        os.close(devnull)
+
+
+class Interrupted(KeyboardInterrupt):
+    """SIGINT/SIGTERM arrived; ``signum`` says which (the exit status is 128 + signum)."""
+
+    def __init__(self, signum: int):
+        super().__init__(f"signal {signum}")
+        self.signum = signum
+
+
+_stop: dict[str, int] = {}
+
+
+def _on_signal(signum, _frame):
+    # Python runs this between bytecodes: during Cycles' C render that is when the render returns
+    # (or in one of its Python callbacks), where the render operator swallows the exception and
+    # still writes its image. The flag makes _check_stop() discard that frame.
+    _stop["signum"] = signum
+    raise Interrupted(signum)
+
+
+def _check_stop() -> None:
+    if "signum" in _stop:
+        raise Interrupted(_stop["signum"])
+
+
+@contextlib.contextmanager
+def _signals_interrupt():
+    try:
+        old = {s: signal.signal(s, _on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    except ValueError:  # not the main thread: leave signal handling alone
+        yield
+        return
+    try:
+        yield
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+
+
+def _append_manifest(path: Path, record: dict) -> None:
+    line = (json.dumps(record, sort_keys=True) + "\n").encode("utf-8")
+    fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+    try:
+        os.write(fd, line)
+    finally:
+        os.close(fd)
+
+
+def camera_json(spec, versions: dict) -> dict:
+    cam = spec.camera
+    return {
+        "K": cam.K(),
+        "width": cam.width,
+        "height": cam.height,
+        "world_from_camera": [list(r) for r in cam.world_from_camera],
+        "convention": "OpenCV camera axes (x right, y down, z forward); world = Blender world (z up), metres",
+        "hfov_deg": cam.hfov_deg,
+        "clip_start_m": cam.clip_start_m,
+        "clip_end_m": cam.clip_end_m,
+        "blender_matrix_world": blender_matrix_world(cam.world_from_camera),
+        "versions": versions,
+    }
+
+
+def render_frame(scene, spec, base_dir: Path, folder: Path, cfg: BatchConfig, versions: dict) -> dict:
+    """Render one spec into ``folder`` (which must be a fresh temporary folder); returns timings."""
+    t = {}
+    t0 = time.perf_counter()
+    reset_scene(scene)
+    objects = build_scene(scene, spec, base_dir)
+    t["build"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    with _quiet_stdout(cfg.quiet):
+        render_beauty(scene, cfg.render, folder / "rgb.png", seed=spec.frame_entropy[0] ^ spec.index)
+    _check_stop()
+    t["render"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    gt_path = folder / ".ground_truth.exr"
+    with _quiet_stdout(cfg.quiet):
+        render_ground_truth(scene, gt_path)
+    _check_stop()
+    t["ground_truth_render"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    maps = ground_truth_maps(gt_path, spec)
+    gt_path.unlink()
+    write_maps(folder, maps)
+    (folder / "camera.json").write_text(json.dumps(camera_json(spec, versions), indent=2) + "\n")
+    (folder / "spec.json").write_text(spec_to_json(spec))
+    t["write"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    if cfg.export_mitsuba:
+        export_scene(spec, objects, folder / "scene")
+    t["export"] = time.perf_counter() - t0
+    return t
+
+
+def run_batch(
+    cfg: BatchConfig, log: Callable[[str], None] | None = None, spec_paths: list[str] | None = None
+) -> dict:
+    """Render every missing frame of this shard. Returns counts ``{"ok", "failed", "skipped"}``.
+
+    With ``spec_paths``, render those ``spec.json`` files instead of sampling the recipe (replay);
+    each goes to the folder of its own ``index`` (``cfg.count``/``seed``/``shard`` are ignored, the
+    recipe, optional then, is only used to resolve relative mesh paths; else the spec's folder is).
+
+    ``KeyboardInterrupt`` removes the frame in progress, records it as ``interrupted`` and is re-raised.
+    """
+    log = log or (lambda s: print(s, file=sys.stderr, flush=True))
+    recipe = override_recipe(load_recipe(cfg.recipe_path), cfg.width, cfg.height) if cfg.recipe_path else None
+    if recipe is None and not spec_paths:
+        raise ValueError("a recipe is required unless spec files are replayed")
+    base_dirs = {}
+    replay = {}
+    for p in spec_paths or []:
+        try:
+            spec = spec_from_json(Path(p).read_text(encoding="utf-8"))
+        except (OSError, ValueError) as exc:
+            raise ValueError(f"{p}: not a readable spec.json ({exc})") from None
+        replay[spec.index] = spec
+        base_dirs[spec.index] = Path(recipe.path).parent if recipe else Path(p).parent
+    out = Path(cfg.out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    manifest = out / "manifest.jsonl"
+    scene = bpy.context.scene
+    backend = configure(scene, cfg.render)
+    versions = {
+        **compat.version_info(),
+        "dtof_studio": studio.__version__,
+        "spec_version": SPEC_VERSION,
+        "python": sys.version.split()[0],
+    }
+    indices = sorted(replay) if spec_paths else shard_indices(cfg.count, cfg.start, cfg.shard)
+    todo = [i for i in indices if not (out / f"{i:06d}" / "camera.json").is_file()]
+    counts = {"ok": 0, "failed": 0, "skipped": len(indices) - len(todo)}
+    log(
+        f"dtof-studio: {recipe.name if recipe else 'replay'} -> {out}: {len(todo)} frame(s) to render, "
+        f"{counts['skipped']} finished "
+        f"(shard {cfg.shard[0]}/{cfg.shard[1]}, Cycles {backend}, {cfg.render.samples} spp)"
+    )
+    t_batch = time.perf_counter()
+    _stop.clear()
+    with _signals_interrupt():
+        _render_all(
+            todo,
+            out,
+            recipe,
+            replay,
+            base_dirs,
+            spec_paths,
+            cfg,
+            scene,
+            versions,
+            manifest,
+            counts,
+            log,
+            t_batch,
+        )
+    log(f"done: {counts['ok']} ok, {counts['failed']} failed, {counts['skipped']} skipped")
+    return counts
+
+
+def _render_all(
+    todo, out, recipe, replay, base_dirs, spec_paths, cfg, scene, versions, manifest, counts, log, t_batch
+):
+    for n, index in enumerate(todo, 1):
+        name = f"{index:06d}"
+        for stale in out.glob(f".{name}.tmp-*"):
+            shutil.rmtree(stale, ignore_errors=True)
+        tmp = out / f".{name}.tmp-{os.getpid()}"
+        tmp.mkdir()
+        record = {
+            "frame": name,
+            "index": index,
+            "recipe": replay[index].recipe if spec_paths else recipe.name,
+            "recipe_path": str(cfg.recipe_path),
+            "seed": replay[index].dataset_seed if spec_paths else cfg.seed,
+            "shard": f"{cfg.shard[0]}/{cfg.shard[1]}",
+            "versions": versions,
+            "render": dataclasses.asdict(cfg.render),
+        }
+        t0 = time.perf_counter()
+        try:
+            spec = replay[index] if spec_paths else sample(recipe, cfg.seed, index)
+            t_sample = time.perf_counter() - t0
+            record["frame_entropy"] = list(spec.frame_entropy)
+            record["width"], record["height"] = spec.camera.width, spec.camera.height
+            base_dir = base_dirs[index] if spec_paths else Path(recipe.path).parent
+            timings = render_frame(scene, spec, base_dir, tmp, cfg, versions)
+            timings["sample"] = t_sample
+            _check_stop()
+            os.rename(tmp, out / name)
+            timings["total"] = time.perf_counter() - t0
+            record.update(status="ok", timings_s={k: round(v, 4) for k, v in timings.items()})
+            counts["ok"] += 1
+        except KeyboardInterrupt:
+            shutil.rmtree(tmp, ignore_errors=True)
+            record.update(status="interrupted", timings_s={"total": round(time.perf_counter() - t0, 4)})
+            _append_manifest(manifest, record)
+            log(f"interrupted at frame {name}; it was not written")
+            raise
+        except Exception as exc:  # a failed frame is recorded and the batch goes on
+            shutil.rmtree(tmp, ignore_errors=True)
+            record.update(
+                status="failed",
+                error=f"{type(exc).__name__}: {exc}",
+                traceback=traceback.format_exc(limit=6),
+                timings_s={"total": round(time.perf_counter() - t0, 4)},
+            )
+            counts["failed"] += 1
+        _append_manifest(manifest, record)
+        elapsed = time.perf_counter() - t_batch
+        eta = elapsed / n * (len(todo) - n)
+        status = record["status"] if record["status"] == "ok" else f"FAILED ({record['error']})"
+        log(
+            f"[{n}/{len(todo)}] frame {name} {status} {record['timings_s']['total']:.2f} s; "
+            f"elapsed {elapsed:.0f} s, eta {eta:.0f} s"
+        )

@@ -1,0 +1,303 @@
+"""SceneSpec -> Blender objects, materials, lights, world and camera.
+
+Geometry sizes are baked into the mesh data (object scale stays 1) so that bevel widths and
+displacement amplitudes are in metres. Every object gets ``pass_index = instance_id``, every
+material ``pass_index = material_id`` and two shader AOVs: ``albedo`` (colour, the RGB base
+colour) and ``nir`` (value, the NIR reflectance), which the ground-truth pass writes per pixel.
+Custom properties ``dtof_nir_reflectance`` etc. carry the same figures on the material.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import bmesh
+import bpy
+import numpy as np
+
+from scenes.spec import LightSpec, MaterialSpec, ObjectSpec, SceneSpec
+from studio import compat
+
+AOV_ALBEDO = "albedo"
+AOV_NIR = "nir"
+
+
+class BuildError(RuntimeError):
+    """The spec cannot be built (e.g. a mesh file is missing); the message names it."""
+
+
+def reset_scene(scene) -> None:
+    """Remove every object, mesh, material, light, camera, world, image and texture (fast reset
+    between frames, keeping the scene's render settings)."""
+    for coll in list(scene.collection.children):
+        scene.collection.children.unlink(coll)
+    ids = []
+    for data in (
+        bpy.data.objects,
+        bpy.data.meshes,
+        bpy.data.materials,
+        bpy.data.lights,
+        bpy.data.cameras,
+        bpy.data.worlds,
+        bpy.data.images,
+        bpy.data.textures,
+        bpy.data.collections,
+    ):
+        ids.extend(i for i in data if not (data is bpy.data.images and i.name in ("Render Result",)))
+    if ids:
+        bpy.data.batch_remove(ids)
+
+
+def build_scene(scene, spec: SceneSpec, base_dir: Path | None = None) -> dict[str, bpy.types.Object]:
+    """Create everything ``spec`` describes in ``scene``; returns object name -> object."""
+    materials = {m.material_id: _material(m) for m in spec.materials}
+    objects = {}
+    for o in spec.objects:
+        obj = _object(o, materials[o.material_id], base_dir)
+        scene.collection.objects.link(obj)
+        objects[o.name] = obj
+    for light in spec.lights:
+        scene.collection.objects.link(_light(light))
+    _world(scene, spec)
+    _camera(scene, spec)
+    return objects
+
+
+# --------------------------------------------------------------------------- materials
+
+
+def _material(m: MaterialSpec):
+    mat = bpy.data.materials.new(m.name)
+    compat.enable_nodes(mat)
+    mat.pass_index = m.material_id
+    nt = mat.node_tree
+    bsdf = next(n for n in nt.nodes if n.type == "BSDF_PRINCIPLED")
+    color = (*m.base_color, 1.0)
+    compat.principled_input(bsdf, "Base Color").default_value = color
+    compat.principled_input(bsdf, "Roughness").default_value = m.roughness
+    compat.principled_input(bsdf, "Metallic").default_value = m.metallic
+    compat.principled_input(bsdf, "Transmission Weight").default_value = m.transmission
+    compat.principled_input(bsdf, "IOR").default_value = m.ior
+    aov_c = nt.nodes.new("ShaderNodeOutputAOV")
+    aov_c.aov_name = AOV_ALBEDO
+    aov_c.inputs["Color"].default_value = color
+    aov_v = nt.nodes.new("ShaderNodeOutputAOV")
+    aov_v.aov_name = AOV_NIR
+    aov_v.inputs["Value"].default_value = m.nir_reflectance
+    mat.diffuse_color = color
+    for key in ("nir_reflectance", "roughness", "metallic", "transmission", "ior"):
+        mat[f"dtof_{key}"] = float(getattr(m, key))
+    mat["dtof_kind"] = m.kind
+    return mat
+
+
+# --------------------------------------------------------------------------- geometry
+
+
+def _segments(o: ObjectSpec) -> int:
+    r = 0.5 * max(o.size_m[0], o.size_m[1])
+    return 12 if r < 0.02 else 24 if r < 0.15 else 40
+
+
+def _bm_for(o: ObjectSpec, base_dir: Path | None):
+    bm = bmesh.new()
+    smooth = False
+    sx, sy, sz = o.size_m
+    if o.shape == "box":
+        bmesh.ops.create_cube(bm, size=1.0)
+    elif o.shape in ("cylinder", "cone"):
+        bmesh.ops.create_cone(
+            bm,
+            cap_ends=True,
+            cap_tris=False,
+            segments=_segments(o),
+            radius1=0.5,
+            radius2=0.5 if o.shape == "cylinder" else 0.0,
+            depth=1.0,
+        )
+        smooth = "sides"
+    elif o.shape == "sphere":
+        bmesh.ops.create_uvsphere(bm, u_segments=32, v_segments=16, radius=0.5)
+        smooth = True
+    elif o.shape == "blob":
+        bmesh.ops.create_icosphere(bm, subdivisions=3, radius=0.5)
+        smooth = True
+    elif o.shape == "plane":
+        bmesh.ops.create_grid(bm, x_segments=1, y_segments=1, size=0.5)
+        sz = 1.0
+    elif o.shape == "torus":
+        _torus(bm, sx, sz)
+        sx = sy = sz = 1.0
+        smooth = True
+    elif o.shape == "mesh":
+        _import_mesh(bm, o, base_dir)
+        smooth = True
+    else:
+        raise BuildError(f"{o.name}: unknown shape {o.shape!r}")
+    bmesh.ops.scale(bm, vec=(sx, sy, sz), verts=bm.verts)
+    if o.displacement_m > 0:
+        if o.shape not in ("blob", "sphere", "torus", "mesh"):
+            bmesh.ops.subdivide_edges(bm, edges=bm.edges[:], cuts=6, use_grid_fill=True)
+        _displace(bm, o)
+    return bm, smooth
+
+
+def _torus(bm, diameter: float, thickness: float, n_major: int = 40, n_minor: int = 16):
+    r = thickness / 2
+    R = max(diameter / 2 - r, r * 1.05)
+    u = np.linspace(0, 2 * np.pi, n_major, endpoint=False)[:, None]
+    v = np.linspace(0, 2 * np.pi, n_minor, endpoint=False)[None, :]
+    x, y, z = (R + r * np.cos(v)) * np.cos(u), (R + r * np.cos(v)) * np.sin(u), r * np.sin(v) + 0 * u
+    verts = [bm.verts.new(p) for p in np.stack([x, y, z], -1).reshape(-1, 3).tolist()]
+    for i in range(n_major):
+        for j in range(n_minor):
+            a, b = i * n_minor + j, ((i + 1) % n_major) * n_minor + j
+            c, d = ((i + 1) % n_major) * n_minor + (j + 1) % n_minor, i * n_minor + (j + 1) % n_minor
+            bm.faces.new((verts[a], verts[b], verts[c], verts[d]))
+
+
+def _displace(bm, o: ObjectSpec):
+    """Displace vertices along their normals by a seeded sum of 8 plane waves, amplitude metres."""
+    rng = np.random.default_rng(o.displacement_seed)
+    bm.normal_update()
+    co = np.array([v.co[:] for v in bm.verts])
+    nrm = np.array([v.normal[:] for v in bm.verts])
+    scale = max(max(o.size_m), 1e-6)
+    k = rng.normal(size=(8, 3)) * (2 * np.pi * rng.uniform(1.0, 3.0, size=(8, 1)) / scale)
+    phase = rng.uniform(0, 2 * np.pi, size=8)
+    amp = rng.uniform(0.5, 1.0, size=8)
+    d = (amp * np.sin(co @ k.T + phase)).sum(axis=1) / amp.sum()
+    new = co + nrm * (o.displacement_m * d)[:, None]
+    for v, p in zip(bm.verts, new.tolist()):
+        v.co = p
+
+
+def _import_mesh(bm, o: ObjectSpec, base_dir: Path | None):
+    path = Path(o.mesh_path)
+    if not path.is_absolute() and base_dir is not None:
+        path = base_dir / path
+    if not path.is_file():
+        raise BuildError(f"{o.name}: mesh file not found: {path}")
+    before = set(bpy.data.objects)
+    suffix = path.suffix.lower()
+    if suffix == ".obj":
+        bpy.ops.wm.obj_import(filepath=str(path))
+    elif suffix == ".ply":
+        bpy.ops.wm.ply_import(filepath=str(path))
+    elif suffix in (".glb", ".gltf"):
+        bpy.ops.import_scene.gltf(filepath=str(path))
+    else:
+        raise BuildError(f"{o.name}: unsupported mesh format {path}")
+    new = [ob for ob in bpy.data.objects if ob not in before]
+    meshes = [ob for ob in new if ob.type == "MESH"]
+    if not meshes:
+        raise BuildError(f"{o.name}: {path} contains no mesh")
+    for ob in meshes:
+        tmp = bmesh.new()
+        tmp.from_mesh(ob.data)
+        tmp.transform(ob.matrix_world)
+        m = bpy.data.meshes.new("tmp_import")
+        tmp.to_mesh(m)
+        tmp.free()
+        bm.from_mesh(m)
+        bpy.data.meshes.remove(m)
+    bpy.data.batch_remove(new)
+    co = np.array([v.co[:] for v in bm.verts])
+    lo, hi = co.min(axis=0), co.max(axis=0)
+    ext = np.maximum(hi - lo, 1e-9)
+    # Fit into a unit box centred at the origin; the caller scales it to size_m.
+    for v, p in zip(bm.verts, ((co - (lo + hi) / 2) / ext).tolist()):
+        v.co = p
+
+
+def _object(o: ObjectSpec, material, base_dir: Path | None):
+    bm, smooth = _bm_for(o, base_dir)
+    mesh = bpy.data.meshes.new(o.name)
+    bm.to_mesh(mesh)
+    bm.free()
+    if smooth == "sides":
+        compat.shade_smooth(mesh, [len(p.vertices) == 4 for p in mesh.polygons])
+    elif smooth:
+        compat.shade_smooth(mesh)
+    mesh.materials.append(material)
+    obj = bpy.data.objects.new(o.name, mesh)
+    obj.location = o.location_m
+    obj.rotation_mode = "XYZ"
+    obj.rotation_euler = tuple(math.radians(a) for a in o.rotation_deg)
+    obj.pass_index = o.instance_id
+    obj["dtof_instance_id"] = o.instance_id
+    obj["dtof_group"] = o.group
+    obj["dtof_role"] = o.role
+    if o.bevel_m > 0:
+        mod = obj.modifiers.new("bevel", "BEVEL")
+        mod.width = o.bevel_m
+        mod.segments = 3
+        mod.limit_method = "ANGLE"
+    if o.subdivision > 0:
+        mod = obj.modifiers.new("subdivision", "SUBSURF")
+        mod.levels = mod.render_levels = o.subdivision
+    return obj
+
+
+# --------------------------------------------------------------------------- lights, world, camera
+
+
+def _light(spec: LightSpec):
+    kind = {"sun": "SUN", "point": "POINT", "area": "AREA"}[spec.kind]
+    light = bpy.data.lights.new(spec.name, kind)
+    light.energy = spec.strength
+    light.color = spec.color
+    if spec.kind == "sun":
+        light.angle = math.radians(spec.size_m)
+    elif spec.kind == "point":
+        light.shadow_soft_size = spec.size_m
+    else:
+        light.shape = "SQUARE"
+        light.size = spec.size_m
+    compat.physical_light(light)
+    light["dtof_nir_strength"] = spec.nir_strength
+    obj = bpy.data.objects.new(spec.name, light)
+    obj.location = spec.location_m
+    obj.rotation_mode = "XYZ"
+    obj.rotation_euler = tuple(math.radians(a) for a in spec.rotation_deg)
+    return obj
+
+
+def _world(scene, spec: SceneSpec):
+    world = bpy.data.worlds.new("world")
+    compat.enable_nodes(world)
+    bg = next(n for n in world.node_tree.nodes if n.type == "BACKGROUND")
+    bg.inputs["Color"].default_value = (*spec.world.sky_color, 1.0)
+    bg.inputs["Strength"].default_value = spec.world.sky_strength
+    world["dtof_nir_sky_radiance"] = spec.world.nir_sky_radiance
+    scene.world = world
+
+
+def blender_matrix_world(world_from_camera) -> list[list[float]]:
+    """Blender camera matrix_world from an OpenCV world_from_camera (negate the y and z columns)."""
+    M = np.array(world_from_camera, dtype=np.float64)
+    M[:3, 1] *= -1.0
+    M[:3, 2] *= -1.0
+    return M.tolist()
+
+
+def _camera(scene, spec: SceneSpec):
+    c = spec.camera
+    cam = bpy.data.cameras.new("camera")
+    cam.type = "PERSP"
+    cam.sensor_fit = "HORIZONTAL"
+    cam.sensor_width = 36.0
+    cam.lens = 36.0 / (2.0 * math.tan(math.radians(c.hfov_deg) / 2.0))
+    cam.shift_x = cam.shift_y = 0.0
+    cam.clip_start, cam.clip_end = c.clip_start_m, c.clip_end_m
+    obj = bpy.data.objects.new("camera", cam)
+    scene.collection.objects.link(obj)
+    from mathutils import Matrix
+
+    obj.matrix_world = Matrix(blender_matrix_world(c.world_from_camera))
+    scene.camera = obj
+    scene.render.resolution_x, scene.render.resolution_y = c.width, c.height
+    scene.render.resolution_percentage = 100
+    scene.render.pixel_aspect_x = scene.render.pixel_aspect_y = 1.0
+    return obj

@@ -1,0 +1,143 @@
+"""``dtof render`` and ``studio/render.py``: argument parsing for batch rendering (thin).
+
+The same arguments work as ``dtof render ...``, ``python studio/render.py ...`` and
+``blender -b -P studio/render.py -- ...``. bpy is imported only in :func:`run`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+
+def _shard(text: str) -> tuple[int, int]:
+    try:
+        i, n = (int(x) for x in text.split("/"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--shard {text!r}: expected i/N, e.g. 0/4") from None
+    if n < 1 or not 0 <= i < n:
+        raise argparse.ArgumentTypeError(f"--shard {text!r}: need 0 <= i < N")
+    return i, n
+
+
+def _positive(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{text}: must be >= 1")
+    return value
+
+
+def _non_negative(text: str) -> int:
+    value = int(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"{text}: must be >= 0")
+    return value
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from studio.passes_defaults import DEFAULTS
+
+    parser.add_argument("--recipe", help="recipe TOML, e.g. scenes/indoor_room.toml (optional with --spec)")
+    parser.add_argument(
+        "--count", type=_positive, help="number of frames in the dataset (required without --spec)"
+    )
+    parser.add_argument(
+        "--spec",
+        nargs="+",
+        metavar="SPEC_JSON",
+        help="replay these spec.json files instead of sampling (each to its own index)",
+    )
+    parser.add_argument("--seed", type=_non_negative, default=0, help="dataset seed (default 0)")
+    parser.add_argument("--out", required=True, help="dataset folder, e.g. renders/NAME")
+    parser.add_argument("--start", type=_non_negative, default=0, help="first frame index (default 0)")
+    parser.add_argument(
+        "--shard", type=_shard, default=(0, 1), help="render frames with index %% N == i (i/N)"
+    )
+    parser.add_argument("--width", type=_positive, help="override the recipe's image width, pixels")
+    parser.add_argument("--height", type=_positive, help="override the recipe's image height, pixels")
+    parser.add_argument(
+        "--samples",
+        type=_positive,
+        default=DEFAULTS["samples"],
+        help=f"Cycles samples per pixel of the RGB render (default {DEFAULTS['samples']})",
+    )
+    parser.add_argument(
+        "--adaptive-threshold",
+        type=float,
+        default=DEFAULTS["adaptive_threshold"],
+        help="adaptive sampling noise threshold, 0 = off (default %(default)s)",
+    )
+    parser.add_argument(
+        "--no-denoise", action="store_true", help="disable OpenImageDenoise on the RGB render"
+    )
+    parser.add_argument(
+        "--max-bounces",
+        type=_non_negative,
+        default=DEFAULTS["max_bounces"],
+        help="total light bounces (default %(default)s)",
+    )
+    parser.add_argument("--diffuse-bounces", type=_non_negative, default=DEFAULTS["diffuse_bounces"])
+    parser.add_argument("--glossy-bounces", type=_non_negative, default=DEFAULTS["glossy_bounces"])
+    parser.add_argument(
+        "--transmission-bounces", type=_non_negative, default=DEFAULTS["transmission_bounces"]
+    )
+    parser.add_argument("--device", choices=("cpu", "gpu"), default="cpu", help="Cycles device (default cpu)")
+    parser.add_argument("--threads", type=_non_negative, default=0, help="CPU threads, 0 = all")
+    parser.add_argument(
+        "--view-transform",
+        default=DEFAULTS["view_transform"],
+        help="colour view transform of rgb.png (default %(default)s)",
+    )
+    parser.add_argument("--no-mitsuba", action="store_true", help="do not write scene/ (Mitsuba export)")
+    parser.add_argument("--verbose", action="store_true", help="show Cycles' own console output")
+
+
+def config_from_args(args):
+    from studio.batch import BatchConfig
+    from studio.passes import RenderSettings
+
+    if args.adaptive_threshold < 0:
+        raise SystemExit(f"--adaptive-threshold {args.adaptive_threshold}: must be >= 0")
+    settings = RenderSettings(
+        samples=args.samples,
+        adaptive_threshold=args.adaptive_threshold,
+        denoise=not args.no_denoise,
+        max_bounces=args.max_bounces,
+        diffuse_bounces=args.diffuse_bounces,
+        glossy_bounces=args.glossy_bounces,
+        transmission_bounces=args.transmission_bounces,
+        device=args.device,
+        threads=args.threads,
+        view_transform=args.view_transform,
+    )
+    if not args.spec and (args.count is None or args.recipe is None):
+        raise SystemExit("error: --recipe and --count are required (unless --spec is given)")
+    return BatchConfig(
+        recipe_path=args.recipe,
+        out_dir=args.out,
+        count=args.count or 1,
+        seed=args.seed,
+        start=args.start,
+        shard=args.shard,
+        width=args.width,
+        height=args.height,
+        render=settings,
+        export_mitsuba=not args.no_mitsuba,
+        quiet=not args.verbose,
+    )
+
+
+def run(args) -> int:
+    from scenes.recipe import RecipeError
+    from studio.batch import run_batch
+
+    try:
+        counts = run_batch(config_from_args(args), spec_paths=args.spec)
+    except (RecipeError, ValueError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt as exc:
+        signum = getattr(exc, "signum", 2)
+        print(f"interrupted by signal {signum}; unfinished frames were discarded", file=sys.stderr)
+        return 128 + signum
+    return 1 if counts["failed"] else 0

@@ -1,0 +1,219 @@
+"""Export the built scene for Mitsuba 3: ``scene/scene.xml`` + ``scene/meshes/<object>.ply``.
+
+- Meshes: every object's evaluated mesh (bevel/subdivision applied), triangulated, in Blender
+  world coordinates (metres), binary little-endian PLY with float32 x,y,z and int32 triangles.
+  This is what ``bpy.ops.wm.ply_export(export_triangulated_mesh=True, forward_axis='Y',
+  up_axis='Z')`` writes, done directly from the mesh arrays because the operator costs a
+  selection change and a file dialog context per object.
+- BSDFs carry the NIR reflectance (the sensor's wavelength), not the RGB albedo:
+  transmission >= 0.5 -> ``dielectric``/``roughdielectric`` (int_ior = ior);
+  metallic >= 0.5 -> ``conductor``/``roughconductor`` with ``specular_reflectance`` = NIR reflectance;
+  otherwise ``diffuse`` with ``reflectance`` = NIR reflectance (Lambertian at the sensor
+  wavelength). Rough variants use ``alpha = roughness^2`` (GGX) when roughness > 0.02.
+- Lights in NIR units: the sun as ``directional`` (irradiance = spectral irradiance W m^-2 nm^-1),
+  the sky as ``constant`` (radiance W m^-2 sr^-1 nm^-1), point and area lamps as ``point``
+  (intensity W sr^-1 nm^-1; no emitter geometry, as lights are invisible to Blender's camera);
+  lights with zero NIR output are left out.
+  The dToF laser is not part of the scene (the sensor model adds it).
+- The camera as a ``perspective`` sensor (fov_axis x, box filter, film = image size), whose
+  to_world is ``world_from_camera`` with x and y negated (Mitsuba's camera looks down +z with +y up
+  and +x left).
+- ``scene/materials.json``: material id -> full material (RGB and NIR) and object -> ids, for tools
+  that need more than the XML says.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from xml.sax.saxutils import quoteattr
+
+import bpy
+import numpy as np
+
+from scenes.spec import MaterialSpec, SceneSpec, rotation_matrix_deg
+
+_FLAT_SHAPES = ("box", "plane")
+
+
+def write_ply(path: Path, vertices: np.ndarray, triangles: np.ndarray) -> None:
+    """Binary little-endian PLY: float32 x,y,z vertices and int32 triangle index lists."""
+    vertices = np.ascontiguousarray(vertices, dtype="<f4")
+    faces = np.empty(len(triangles), dtype=[("n", "u1"), ("v", "<i4", (3,))])
+    faces["n"] = 3
+    faces["v"] = triangles
+    header = (
+        "ply\nformat binary_little_endian 1.0\n"
+        "comment dtof-studio export, Blender world coordinates, metres\n"
+        f"element vertex {len(vertices)}\nproperty float x\nproperty float y\nproperty float z\n"
+        f"element face {len(faces)}\nproperty list uchar int vertex_indices\nend_header\n"
+    )
+    path.write_bytes(header.encode("ascii") + vertices.tobytes() + faces.tobytes())
+
+
+def mesh_arrays(obj, depsgraph) -> tuple[np.ndarray, np.ndarray]:
+    """World-space vertices (N,3) float64 and triangles (M,3) int32 of the evaluated object."""
+    ev = obj.evaluated_get(depsgraph)
+    me = ev.to_mesh()
+    try:
+        me.calc_loop_triangles()
+        co = np.empty(len(me.vertices) * 3, dtype=np.float32)
+        me.vertices.foreach_get("co", co)
+        tris = np.empty(len(me.loop_triangles) * 3, dtype=np.int32)
+        me.loop_triangles.foreach_get("vertices", tris)
+    finally:
+        ev.to_mesh_clear()
+    M = np.array(obj.matrix_world, dtype=np.float64)
+    co = co.reshape(-1, 3).astype(np.float64)
+    return co @ M[:3, :3].T + M[:3, 3], tris.reshape(-1, 3)
+
+
+def _f(x: float) -> str:
+    return repr(float(x))
+
+
+def _bsdf_xml(m: MaterialSpec) -> str:
+    rho = min(max(m.nir_reflectance, 0.0), 1.0)
+    alpha = m.roughness**2
+    rough = m.roughness > 0.02
+    bid = quoteattr(m.name)
+    if m.transmission >= 0.5:
+        kind = "roughdielectric" if rough else "dielectric"
+        extra = f'<float name="alpha" value="{_f(alpha)}"/>' if rough else ""
+        return (
+            f'  <bsdf type="{kind}" id={bid}>\n    <float name="int_ior" value="{_f(m.ior)}"/>\n'
+            f'    <float name="ext_ior" value="1.000277"/>{extra}\n  </bsdf>\n'
+        )
+    if m.metallic >= 0.5:
+        kind = "roughconductor" if rough else "conductor"
+        extra = f'\n    <float name="alpha" value="{_f(alpha)}"/>' if rough else ""
+        return (
+            f'  <bsdf type="{kind}" id={bid}>\n    <string name="material" value="none"/>\n'
+            f'    <float name="specular_reflectance" value="{_f(rho)}"/>{extra}\n  </bsdf>\n'
+        )
+    return f'  <bsdf type="diffuse" id={bid}>\n    <float name="reflectance" value="{_f(rho)}"/>\n  </bsdf>\n'
+
+
+def _matrix(M: np.ndarray) -> str:
+    return " ".join(_f(x) for x in np.asarray(M, dtype=np.float64).ravel())
+
+
+def mitsuba_to_world(world_from_camera) -> np.ndarray:
+    """Mitsuba sensor to_world from an OpenCV world_from_camera: negate the x and y columns."""
+    M = np.array(world_from_camera, dtype=np.float64)
+    M[:3, 0] *= -1.0
+    M[:3, 1] *= -1.0
+    return M
+
+
+def export_scene(spec: SceneSpec, objects: dict, out_dir: Path, depsgraph=None) -> dict:
+    """Write ``out_dir/scene.xml``, ``out_dir/meshes/*.ply`` and ``out_dir/materials.json``.
+
+    ``objects``: object name -> Blender object, as returned by ``build_scene``. Returns counts.
+    """
+    depsgraph = depsgraph or bpy.context.evaluated_depsgraph_get()
+    mesh_dir = out_dir / "meshes"
+    mesh_dir.mkdir(parents=True, exist_ok=True)
+    cam = spec.camera
+    parts = [
+        '<?xml version="1.0" encoding="utf-8"?>\n',
+        f"<!-- dtof-studio: recipe {spec.recipe}, seed {spec.dataset_seed}, frame {spec.index}. "
+        "World = Blender world (z up), metres. BSDF values are NIR reflectances; "
+        "emitters are spectral NIR figures "
+        "(W m^-2 nm^-1, W m^-2 sr^-1 nm^-1, W sr^-1 nm^-1). -->\n",
+        '<scene version="3.0.0">\n',
+        '  <default name="spp" value="16"/>\n',
+        '  <sensor type="perspective" id="camera">\n',
+        '    <string name="fov_axis" value="x"/>\n',
+        f'    <float name="fov" value="{_f(cam.hfov_deg)}"/>\n',
+        f'    <float name="near_clip" value="{_f(cam.clip_start_m)}"/>\n',
+        f'    <float name="far_clip" value="{_f(cam.clip_end_m)}"/>\n',
+        f'    <transform name="to_world"><matrix value="{_matrix(mitsuba_to_world(cam.world_from_camera))}"/>'
+        "</transform>\n",
+        '    <sampler type="independent"><integer name="sample_count" value="$spp"/></sampler>\n',
+        f'    <film type="hdrfilm"><integer name="width" value="{cam.width}"/>'
+        f'<integer name="height" value="{cam.height}"/><rfilter type="box"/></film>\n',
+        "  </sensor>\n",
+        '  <integrator type="path"><integer name="max_depth" value="4"/></integrator>\n',
+    ]
+    parts += [_bsdf_xml(m) for m in spec.materials]
+    n_tris = 0
+    for o in spec.objects:
+        verts, tris = mesh_arrays(objects[o.name], depsgraph)
+        if len(tris) == 0:
+            continue
+        n_tris += len(tris)
+        write_ply(mesh_dir / f"{o.name}.ply", verts, tris)
+        face_normals = (
+            "true" if o.shape in _FLAT_SHAPES and o.bevel_m == 0 and o.subdivision == 0 else "false"
+        )
+        parts.append(
+            f'  <shape type="ply" id={quoteattr(o.name)}>\n'
+            f'    <string name="filename" value="meshes/{o.name}.ply"/>\n'
+            f'    <boolean name="face_normals" value="{face_normals}"/>\n'
+            f"    <ref id={quoteattr(spec.material(o.material_id).name)}/>\n  </shape>\n"
+        )
+    n_emitters = 0
+    for light in spec.lights:
+        if light.nir_strength <= 0:
+            continue
+        n_emitters += 1
+        R = np.array(rotation_matrix_deg(light.rotation_deg))
+        if light.kind == "sun":
+            d = -R[:, 2]
+            parts.append(
+                f'  <emitter type="directional" id={quoteattr(light.name)}>\n'
+                f'    <vector name="direction" x="{_f(d[0])}" y="{_f(d[1])}" z="{_f(d[2])}"/>\n'
+                f'    <float name="irradiance" value="{_f(light.nir_strength)}"/>\n  </emitter>\n'
+            )
+        else:
+            # Area lights too: Blender does not show lights to camera rays, and a Mitsuba
+            # rectangle would be hit by the sensor's rays, so lamps are point emitters here.
+            p = light.location_m
+            parts.append(
+                f'  <emitter type="point" id={quoteattr(light.name)}>\n'
+                f'    <point name="position" x="{_f(p[0])}" y="{_f(p[1])}" z="{_f(p[2])}"/>\n'
+                f'    <float name="intensity" value="{_f(light.nir_strength)}"/>\n  </emitter>\n'
+            )
+    if spec.world.nir_sky_radiance > 0:
+        n_emitters += 1
+        parts.append(
+            f'  <emitter type="constant" id="sky">\n'
+            f'    <float name="radiance" value="{_f(spec.world.nir_sky_radiance)}"/>\n  </emitter>\n'
+        )
+    parts.append("</scene>\n")
+    (out_dir / "scene.xml").write_text("".join(parts), encoding="utf-8")
+    info = {
+        "materials": {
+            str(m.material_id): {
+                **{
+                    k: getattr(m, k)
+                    for k in (
+                        "name",
+                        "kind",
+                        "base_color",
+                        "nir_reflectance",
+                        "roughness",
+                        "metallic",
+                        "transmission",
+                        "ior",
+                    )
+                },
+                "mitsuba_bsdf": _bsdf_xml(m).split('"')[1],
+            }
+            for m in spec.materials
+        },
+        "objects": {
+            o.name: {
+                "instance_id": o.instance_id,
+                "material_id": o.material_id,
+                "group": o.group,
+                "role": o.role,
+            }
+            for o in spec.objects
+        },
+    }
+    (out_dir / "materials.json").write_text(
+        json.dumps(info, indent=1, sort_keys=True) + "\n", encoding="utf-8"
+    )
+    return {"triangles": n_tris, "nir_emitters": n_emitters, "shapes": len(spec.objects)}

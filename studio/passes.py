@@ -1,0 +1,204 @@
+"""Render passes -> frame files (design.md 3, docs/studio.md).
+
+Each frame is rendered twice with Cycles:
+
+1. **Beauty**: ``rgb.png`` (8-bit sRGB through the chosen view transform), with the quality
+   settings of :class:`RenderSettings` (samples, adaptive sampling, denoising, bounces, a
+   1.5 px Blackman-Harris pixel filter).
+2. **Ground truth**: 1 sample, 0 bounces, pixel filter width 0.01 px (Blender's minimum), so every
+   pixel sees exactly one camera ray through its centre (within +-0.005 px) and no value is mixed
+   across an edge. Cycles writes the depth, object index and material index passes from the
+   first sample only, and AOVs/normals from the only sample. Written to a temporary multilayer
+   EXR and converted here:
+
+   - ``z_depth.exr``: Cycles' Depth pass, which is planar depth along the optical axis.
+   - ``ray_distance.exr``: ``z_depth * |K^-1 (u, v, 1)|`` at pixel centres (exact for a pinhole).
+   - ``normal.exr``: Cycles' world-space shading normal rotated into the OpenCV camera frame.
+   - ``albedo.exr`` / ``nir_reflectance.exr``: the material AOVs (linear RGB; 0..1).
+   - ``instance.png`` / ``material_id.png``: 16-bit ids (0 = background); ``mask.png``: 255 where
+     a ray hit geometry before ``clip_end``.
+
+   Pixels without a hit are 0 in every float map.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+from pathlib import Path
+
+import bpy
+import numpy as np
+
+from scenes.spec import SceneSpec
+from studio import compat
+from studio.build import AOV_ALBEDO, AOV_NIR
+from studio.imageio import read_exr_channels, write_exr, write_png
+from studio.passes_defaults import DEFAULTS
+
+NO_HIT_Z = 1e9  # Cycles writes 1e10 where the camera ray escapes
+
+
+@dataclasses.dataclass(frozen=True)
+class RenderSettings:
+    """Cycles settings of the beauty (RGB) render. Ground truth always uses 1 sample, no filter."""
+
+    samples: int = DEFAULTS["samples"]
+    """Maximum samples per pixel, 1..65536."""
+    adaptive_threshold: float = DEFAULTS["adaptive_threshold"]
+    """Adaptive sampling noise threshold (0 disables adaptive sampling)."""
+    denoise: bool = True
+    """Denoise the beauty pass (OpenImageDenoise on CPU)."""
+    max_bounces: int = DEFAULTS["max_bounces"]
+    """Total light path bounces, 0..1024."""
+    diffuse_bounces: int = DEFAULTS["diffuse_bounces"]
+    """Diffuse bounces."""
+    glossy_bounces: int = DEFAULTS["glossy_bounces"]
+    """Glossy bounces (mirrors need some)."""
+    transmission_bounces: int = DEFAULTS["transmission_bounces"]
+    """Transmission bounces (a glass pane needs 2 per surface pair)."""
+    device: str = "cpu"
+    """``cpu`` or ``gpu``."""
+    threads: int = 0
+    """CPU threads (0 = all)."""
+    view_transform: str = DEFAULTS["view_transform"]
+    """Colour view transform for rgb.png (``AgX``, ``Standard``, ``Filmic``...)."""
+    exposure: float = 0.0
+    """Film exposure in stops."""
+
+
+def configure(scene, settings: RenderSettings) -> str:
+    """Set up Cycles once per process; returns the device backend used."""
+    scene.render.engine = "CYCLES"
+    backend = compat.configure_device(scene, settings.device)
+    scene.render.threads_mode = "FIXED" if settings.threads > 0 else "AUTO"
+    if settings.threads > 0:
+        scene.render.threads = settings.threads
+    scene.render.use_persistent_data = True
+    scene.render.use_file_extension = False
+    scene.render.film_transparent = False
+    scene.cycles.use_auto_tile = False
+    scene.view_settings.view_transform = settings.view_transform
+    scene.view_settings.look = "None"
+    scene.view_settings.exposure = settings.exposure
+    scene.view_settings.gamma = 1.0
+    scene.display_settings.display_device = "sRGB"
+    layer = scene.view_layers[0]
+    for name, kind in ((AOV_ALBEDO, "COLOR"), (AOV_NIR, "VALUE")):
+        if name not in [a.name for a in layer.aovs]:
+            aov = layer.aovs.add()
+            aov.name, aov.type = name, kind
+    return backend
+
+
+def _set_gt_passes(layer, on: bool) -> None:
+    layer.use_pass_z = on
+    layer.use_pass_normal = on
+    layer.use_pass_object_index = on
+    layer.use_pass_material_index = on
+
+
+def render_beauty(scene, settings: RenderSettings, png_path: Path, seed: int) -> None:
+    c = scene.cycles
+    c.samples = settings.samples
+    c.use_adaptive_sampling = settings.adaptive_threshold > 0
+    if settings.adaptive_threshold > 0:
+        c.adaptive_threshold = settings.adaptive_threshold
+    c.use_denoising = settings.denoise
+    if settings.denoise:
+        c.denoiser = "OPENIMAGEDENOISE"
+        c.denoising_input_passes = "RGB_ALBEDO_NORMAL"
+    c.max_bounces = settings.max_bounces
+    c.diffuse_bounces = settings.diffuse_bounces
+    c.glossy_bounces = settings.glossy_bounces
+    c.transmission_bounces = settings.transmission_bounces
+    c.transparent_max_bounces = 8
+    c.volume_bounces = 0
+    c.caustics_reflective = c.caustics_refractive = False
+    c.blur_glossy = 1.0
+    c.seed = seed % (2**31)
+    c.use_animated_seed = False
+    scene.render.filter_size = 1.5
+    c.pixel_filter_type = "BLACKMAN_HARRIS"
+    _set_gt_passes(scene.view_layers[0], False)
+    compat.set_png(scene.render.image_settings, "RGB", "8")
+    scene.render.filepath = str(png_path)
+    bpy.ops.render.render(write_still=True)
+    if not png_path.is_file():
+        raise RuntimeError(f"{png_path}: Cycles did not write the RGB image")
+
+
+def render_ground_truth(scene, exr_path: Path) -> None:
+    c = scene.cycles
+    c.samples = 1
+    c.use_adaptive_sampling = False
+    c.use_denoising = False
+    c.max_bounces = 0
+    c.seed = 0
+    c.pixel_filter_type = "BOX"
+    scene.render.filter_size = 0.01  # Blender's minimum: the one sample lies within 0.005 px of the centre
+    _set_gt_passes(scene.view_layers[0], True)
+    compat.set_multilayer_exr(scene.render.image_settings, "32", "NONE")
+    scene.render.filepath = str(exr_path)
+    bpy.ops.render.render(write_still=True)
+    if not exr_path.is_file():
+        raise RuntimeError(f"{exr_path}: Cycles did not write the ground-truth EXR")
+
+
+def _channel(channels: dict, suffix: str) -> np.ndarray:
+    hits = [k for k in channels if k.endswith(suffix)]
+    if len(hits) != 1:
+        raise RuntimeError(f"ground-truth EXR: expected one channel ending in {suffix!r}, found {hits}")
+    return channels[hits[0]]
+
+
+def pixel_ray_norms(K: np.ndarray, width: int, height: int) -> np.ndarray:
+    """|K^-1 (u, v, 1)| at pixel centres (u = column, v = row): ray_distance / z_depth."""
+    u, v = np.meshgrid(np.arange(width, dtype=np.float64), np.arange(height, dtype=np.float64))
+    x = (u - K[0, 2]) / K[0, 0]
+    y = (v - K[1, 2]) / K[1, 1]
+    return np.sqrt(x * x + y * y + 1.0)
+
+
+def ground_truth_maps(exr_path: Path, spec: SceneSpec) -> dict[str, np.ndarray]:
+    """Convert the ground-truth EXR into the frame's maps (see module docstring)."""
+    ch = read_exr_channels(exr_path)
+    z = _channel(ch, ".Depth.Z").astype(np.float64)
+    inst = np.rint(_channel(ch, ".Object Index.X")).astype(np.int64)
+    mat = np.rint(_channel(ch, ".Material Index.X")).astype(np.int64)
+    n_world = np.stack([_channel(ch, f".Normal.{a}") for a in "XYZ"], axis=-1).astype(np.float64)
+    albedo = np.stack([_channel(ch, f".{AOV_ALBEDO}.{a}") for a in "RGB"], axis=-1)
+    nir = _channel(ch, f".{AOV_NIR}.X")
+    cam = spec.camera
+    mask = (inst > 0) & np.isfinite(z) & (z > 0) & (z < min(NO_HIT_Z, cam.clip_end_m * 1.0001))
+    R = np.array(cam.world_from_camera, dtype=np.float64)[:3, :3]
+    n_cam = n_world @ R  # rows: R^T n
+    length = np.linalg.norm(n_cam, axis=-1, keepdims=True)
+    n_cam = np.where(length > 1e-12, n_cam / np.maximum(length, 1e-12), 0.0)
+    K = np.array(cam.K(), dtype=np.float64)
+    z_depth = np.where(mask, z, 0.0)
+    m3 = mask[..., None]
+    return {
+        "z_depth": z_depth.astype(np.float32),
+        "ray_distance": (z_depth * pixel_ray_norms(K, cam.width, cam.height)).astype(np.float32),
+        "normal": np.where(m3, n_cam, 0.0).astype(np.float32),
+        "albedo": np.where(m3, np.clip(albedo, 0, None), 0.0).astype(np.float32),
+        "nir_reflectance": np.where(mask, np.clip(nir, 0, 1), 0.0).astype(np.float32),
+        "instance": np.where(mask, np.clip(inst, 0, 65535), 0).astype(np.uint16),
+        "material_id": np.where(mask, np.clip(mat, 0, 65535), 0).astype(np.uint16),
+        "mask": np.where(mask, 255, 0).astype(np.uint8),
+    }
+
+
+def write_maps(folder: Path, maps: dict[str, np.ndarray]) -> None:
+    for name in ("z_depth", "ray_distance", "normal", "albedo", "nir_reflectance"):
+        write_exr(folder / f"{name}.exr", maps[name])
+    for name in ("instance", "material_id", "mask"):
+        write_png(folder / f"{name}.png", maps[name])
+
+
+def remove_quietly(path: Path) -> None:
+    try:
+        os.unlink(path)
+    except FileNotFoundError:
+        pass

@@ -1,0 +1,14 @@
+"""Default quality of the RGB render, shared by the CLI and :class:`studio.passes.RenderSettings`
+without importing bpy (chosen with ``bench/bench_studio.py``; see docs/studio.md)."""
+
+DEFAULTS = {
+    "samples": 16,
+    "adaptive_threshold": 0.05,
+    # Fewer diffuse bounces darken closed rooms visibly (27 dB vs 43 dB PSNR at 16 spp against a
+    # 512-spp 12-bounce reference, docs/studio.md) and save no measurable time (Russian roulette).
+    "max_bounces": 12,
+    "diffuse_bounces": 6,
+    "glossy_bounces": 8,
+    "transmission_bounces": 12,
+    "view_transform": "AgX",
+}

@@ -1,0 +1,82 @@
+"""Tiny rendered datasets for tests (any layer): renders in a SUBPROCESS, never imports bpy here.
+
+pip ``bpy`` does not share a process well with torch or mitsuba, so tests that need frames call
+:func:`ensure_dataset`, which runs ``python studio/render.py ...`` and returns the folder. A
+dataset that is already complete (every frame folder present) is reused, so several test
+modules can share one rendering through a common root (e.g. pytest's ``getbasetemp()``).
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+RENDER_SCRIPT = ROOT / "studio" / "render.py"
+
+
+def render_command(args: list[str], blender_style: bool = False) -> list[str]:
+    """``python studio/render.py ARGS``, or with ``--`` before ARGS as ``blender -b -P`` passes them."""
+    return [sys.executable, str(RENDER_SCRIPT), *(["--"] if blender_style else []), *args]
+
+
+def run_render(
+    args: list[str], blender_style: bool = False, timeout_s: float = 600.0
+) -> subprocess.CompletedProcess:
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    return subprocess.run(
+        render_command(args, blender_style),
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=timeout_s,
+    )
+
+
+def dataset_args(
+    out: Path, recipe: str, count: int, seed: int, width: int, height: int, samples: int
+) -> list[str]:
+    return [
+        "--recipe",
+        str(ROOT / "scenes" / f"{recipe}.toml"),
+        "--count",
+        str(count),
+        "--seed",
+        str(seed),
+        "--out",
+        str(out),
+        "--width",
+        str(width),
+        "--height",
+        str(height),
+        "--samples",
+        str(samples),
+        "--no-denoise",
+        "--threads",
+        "2",
+    ]
+
+
+def ensure_dataset(
+    out: Path,
+    recipe: str = "tabletop",
+    count: int = 2,
+    seed: int = 0,
+    width: int = 64,
+    height: int = 48,
+    samples: int = 2,
+    blender_style: bool = False,
+) -> Path:
+    """Render ``count`` frames of ``recipe`` into ``out`` unless they are all there; returns ``out``."""
+    out = Path(out)
+    if all((out / f"{i:06d}" / "camera.json").is_file() for i in range(count)):
+        return out
+    proc = run_render(dataset_args(out, recipe, count, seed, width, height, samples), blender_style)
+    if proc.returncode != 0:
+        raise RuntimeError(
+            f"rendering {recipe} into {out} failed ({proc.returncode}):\n{proc.stdout}\n{proc.stderr}"
+        )
+    return out
