@@ -5,7 +5,10 @@
 Figures (seconds, wall clock on this machine, best of ``repeats``):
   vl53l5cx_8x8 frame: 64 zones x 256 bins, transient of 256 OPL bins -> signal, counting (auto
   Poisson / pile-up), estimation of up to 4 targets per zone; also with pile-up forced and with a
-  two-surface scene; vlp16 full scan at 0.2 deg (28 800 beams x 400 bins) from ray returns.
+  two-surface scene; subvga_flash frame (38 400 zones x 128 bins, a third of them with two
+  surfaces, auto pile-up); vlp16 full scan at 0.2 deg (28 800 beams x 400 bins) from ray returns.
+Physics figures: rated-range performance, near-range accuracy (targets whose peak window is cut
+by the histogram start), and the ambient rate per SPAD of a sunlit white target.
 """
 
 from __future__ import annotations
@@ -88,6 +91,58 @@ def rated_range_performance(trials: int = 200, seed: int = 0) -> list[dict]:
     return rows
 
 
+NEAR_POINTS = (("vlp16", (0.6, 0.8, 1.0, 1.3)), ("vl53l5cx_8x8", (0.05, 0.1, 0.2, 0.3, 0.5)))
+
+
+def near_range_performance(trials: int = 200, seed: int = 0) -> list[dict]:
+    """Valid fraction and range error of an on-axis 50% Lambertian plane closer than 3 IRF sigma
+    of range to the histogram start (1 MHz ambient, the preset's budget, co-located emitter)."""
+    rows = []
+    for name, distances in NEAR_POINTS:
+        p = get_preset(name).replace_fields({"extrinsics.emitter_offset_m": [0.0, 0.0, 0.0]})
+        kappa = float(np.asarray(spad.photons_per_unit_transient(p)).ravel()[0])
+        for d in distances:
+            opl = np.full((trials, 1), 2 * d)
+            amp = spad.lambertian_amplitude(0.5, 1.0, np.full((trials, 1), d))
+            sig = spad.signal_from_returns(opl, amp, p, kappa=kappa)
+            hist, _ = spad.simulate(
+                p, np.random.default_rng(seed), signal=sig, ambient_rate_hz=np.full(trials, 1e6)
+            )
+            tg = estimate.estimate_targets(hist, p)
+            ok = tg.valid[:, 0]
+            err = (tg.distance_m[:, 0] - d)[ok]
+            rows.append(
+                {
+                    "preset": name,
+                    "range_m": d,
+                    "valid_rate": float(ok.mean()),
+                    "pileup_rate": float(np.mean(hist.pileup)),
+                    "mean_error_m": float(err.mean()) if ok.any() else float("nan"),
+                    "max_abs_error_m": float(np.abs(err).max()) if ok.any() else float("nan"),
+                }
+            )
+    return rows
+
+
+def sunlit_ambient_per_spad_kcps(name: str = "vl53l5cx_8x8", sun_w_m2_nm: float = 0.5, rho: float = 0.9):
+    """Ambient rate per SPAD (kcps) of the central zone looking at a white Lambertian target square
+    to the sun (studio default sun: 0.5 W m^-2 nm^-1 at 940 nm, times the filter bandwidth)."""
+    p = get_preset(name)
+    band_nm = p.budget.filter_bandwidth_m * 1e9
+    rate = np.asarray(spad.ambient_rate_hz(p, sun_w_m2_nm * band_nm, rho))
+    return float(rate.max() / p.budget.spads_per_zone / 1e3)
+
+
+def _cluttered_returns(preset, n_zones, rng, d_lo, d_hi, sub_rays=4):
+    """Sub-ray returns of a cluttered scene: each footprint on one surface, a third of them split
+    over two surfaces (half the sub-rays each), reflectances 5-90%."""
+    opl = np.repeat(2 * rng.uniform(d_lo, d_hi, (n_zones, 1)), sub_rays, axis=1)
+    split = rng.random(n_zones) < 1 / 3
+    opl[split, : sub_rays // 2] = 2 * rng.uniform(d_lo, d_hi, (int(split.sum()), 1))
+    amp = spad.lambertian_amplitude(rng.uniform(0.05, 0.9, (n_zones, sub_rays)), 1.0, opl / 2)
+    return opl, amp
+
+
 def run(quick: bool = False) -> dict:
     repeats = 3 if quick else 10
     rng = np.random.default_rng(0)
@@ -111,6 +166,24 @@ def run(quick: bool = False) -> dict:
     )
     out["vl53l5cx_8x8_frames_per_s"] = 1.0 / out["vl53l5cx_8x8_frame_total_s"]
 
+    s = get_preset("subvga_flash")
+    n_zones = s.geometry.n_zones // (8 if quick else 1)
+    sopl, samp = _cluttered_returns(s, n_zones, rng, 0.3, 4.5)
+    ssig = spad.signal_from_returns(sopl, samp, s)
+    shist, _ = spad.simulate(s, rng, signal=ssig, ambient_rate_hz=5e6)
+    out["subvga_flash_zones"] = n_zones
+    out["subvga_flash_pileup_fraction"] = float(np.mean(shist.pileup))
+    out["subvga_flash_signal_s"] = _best(
+        lambda: spad.signal_from_returns(sopl, samp, s), max(1, repeats // 3)
+    )
+    out["subvga_flash_count_s"] = _best(
+        lambda: spad.simulate(s, rng, signal=ssig, ambient_rate_hz=5e6), max(1, repeats // 3)
+    )
+    out["subvga_flash_estimate_s"] = _best(lambda: estimate.estimate_targets(shist, s), max(1, repeats // 3))
+    out["subvga_flash_frame_total_s"] = (
+        out["subvga_flash_signal_s"] + out["subvga_flash_count_s"] + out["subvga_flash_estimate_s"]
+    )
+
     v = get_preset("vlp16")
     n_beams = int(round(360.0 / v.geometry.azimuth_step_deg)) * v.geometry.zones_y
     if quick:
@@ -127,6 +200,8 @@ def run(quick: bool = False) -> dict:
     out["vlp16_estimate_s"] = _best(lambda: estimate.estimate_targets(vhist, v), max(1, repeats // 3))
     out["vlp16_scan_total_s"] = out["vlp16_signal_s"] + out["vlp16_count_s"] + out["vlp16_estimate_s"]
     out["rated_range"] = rated_range_performance(trials=50 if quick else 200)
+    out["near_range"] = near_range_performance(trials=50 if quick else 200)
+    out["vl53l5cx_8x8_sunlit_white_ambient_per_spad_kcps"] = sunlit_ambient_per_spad_kcps()
     return out
 
 

@@ -5,7 +5,8 @@ Algorithm (vectorised over any leading shape of zones; docs/sensors.md "Estimati
 
     y   = counts (Poisson zones) or L * Coates(counts) (pile-up zones: the log-matched filter,
           with the per-bin variance inflation n L / A_i of Coates' estimate carried along)
-    b   = median of y, then the mean of the bins outside the windows of strong candidates
+    b   = median of y (pile-up zones: of the well-armed bins away from the strongest peak), then
+          the mean of the bins outside the windows of strong candidates
     for k in 1..K (strongest first):
         m = (y - b - sum_{j<k} model_j) correlated with the IRF; argmax over local maxima of the
             first matched-filter output, at least min_separation (default IRF FWHM) from targets
@@ -13,12 +14,16 @@ Algorithm (vectorised over any leading shape of zones; docs/sensors.md "Estimati
               (w = bins within +-3 sigma of the peak)
         model_k = N_k IRF(t - mu_k) (centroid start) is subtracted before the next search
     refine: Poisson maximum likelihood of (mu_k, N_k) for the detected targets with the Gaussian
-            IRF integrated over bins (Fisher scoring; jointly for targets closer than 10 sigma)
+            IRF integrated over the bins that exist (a window cut by the histogram's start or end
+            is fitted with the truncated IRF; N_k is the whole return), by Fisher scoring batched
+            over all (zone, target) pairs (closed-form 2x2 for isolated targets; jointly for
+            targets closer than 10 sigma)
     sigma:  Cramer-Rao bound of that fit, [I^-1]_mu_mu, I = J^T diag(1 / m) J; for one target it
             is about (c/2) sigma_eff / sqrt(N) sqrt(1 + b_win / N) (see range_sigma_s)
     status: 9 where the measured second moment of the target exceeds merge_width_ratio^2 x the
             IRF's by more than 3 standard errors (merged surfaces / large pulse), 4 where the
-            peak's +-3 sigma window is cut by the histogram edge, 3 where sigma > max_sigma_m
+            fitted peak lies in the first or last bin (or outside the window, clipped there), so
+            its position is unconstrained, 3 where sigma > max_sigma_m
 """
 
 from __future__ import annotations
@@ -31,14 +36,16 @@ from scipy.ndimage import correlate1d, maximum_filter1d
 from scipy.special import erf, ndtr
 
 from sensors.presets import C_M_S, SensorPreset
-from sensors.spad import Histogram, armed_trials, coates_correction
+from sensors.spad import Histogram, armed_trials, coates_from_armed
+
+_SQRT_2PI = math.sqrt(2.0 * math.pi)
 
 STATUS_NOT_UPDATED = 0
 """Zone not measured (for completeness; the estimator never emits it)."""
 STATUS_SIGMA_TOO_HIGH = 3
 """Target found but its range sigma exceeds estimation.max_sigma_m."""
 STATUS_TARGET_CONSISTENCY = 4
-"""Target found but its peak window is cut by the histogram's edge (range unreliable)."""
+"""Target found but its peak lies in the histogram's first or last bin, or beyond (range unreliable)."""
 STATUS_VALID = 5
 """Range valid."""
 STATUS_MERGED = 9
@@ -49,7 +56,7 @@ STATUS_NO_TARGET = 255
 STATUS_DESCRIPTIONS = {
     STATUS_NOT_UPDATED: "ranging data not updated",
     STATUS_SIGMA_TOO_HIGH: "sigma estimator too high",
-    STATUS_TARGET_CONSISTENCY: "target consistency failed (peak cut by the histogram edge)",
+    STATUS_TARGET_CONSISTENCY: "target consistency failed (peak at or beyond the histogram edge)",
     STATUS_VALID: "range valid",
     STATUS_MERGED: "range valid with large pulse (may be merged targets)",
     STATUS_NO_TARGET: "no target detected",
@@ -69,7 +76,8 @@ class Targets:
     range_sigma_m: np.ndarray
     """(..., K) float32 one-sigma range uncertainty, metres."""
     signal_counts: np.ndarray
-    """(..., K) float32 background-subtracted signal detections of the target over the frame."""
+    """(..., K) float32 signal detections of the target over the frame (background subtracted; the
+    fitted amplitude of the whole return, including any part cut off by the histogram's edge)."""
     signal_rate_hz: np.ndarray
     """(..., K) float32 signal detection rate of the zone during integration, counts/s."""
     signal_per_spad_kcps: np.ndarray
@@ -77,8 +85,8 @@ class Targets:
     peak_width_s: np.ndarray
     """(..., K) float32 measured standard deviation of the peak, seconds (IRF sigma if single)."""
     status: np.ndarray
-    """(..., K) uint8 status code (5 valid, 9 merged / large pulse, 3 sigma too high, 4 peak cut
-    by the histogram edge, 255 no target)."""
+    """(..., K) uint8 status code (5 valid, 9 merged / large pulse, 3 sigma too high, 4 peak at or
+    beyond the histogram edge, 255 no target)."""
     nb_target_detected: np.ndarray
     """(...) uint8 number of targets reported in the zone, 0..K."""
     background_per_bin: np.ndarray
@@ -166,6 +174,16 @@ def range_sigma_s(n_signal, background_per_bin, sigma_irf_s: float, bin_width_s:
     return s_eff / np.sqrt(N) * np.sqrt(1.0 + b_win / N)
 
 
+def _masked_median(y: np.ndarray, keep: np.ndarray) -> np.ndarray:
+    """Row medians of y (Z, n) over the entries where keep is True (np.nanmedian of the masked
+    array, without its masked-array overhead); rows with nothing kept give nan."""
+    ys = np.sort(np.where(keep, y, np.inf), axis=1)
+    c = keep.sum(axis=1)
+    lo = np.take_along_axis(ys, np.maximum((c - 1) // 2, 0)[:, None], axis=1)[:, 0]
+    hi = np.take_along_axis(ys, np.maximum(c // 2, 0)[:, None], axis=1)[:, 0]
+    return np.where(c > 0, 0.5 * (lo + hi), np.nan)
+
+
 def _truncated_var(sigma: float, half: float) -> float:
     """Variance of a N(0, sigma^2) truncated to [-half, half]."""
     a = half / sigma
@@ -173,11 +191,11 @@ def _truncated_var(sigma: float, half: float) -> float:
     return sigma**2 * (1.0 - 2.0 * a * math.exp(-0.5 * a * a) / math.sqrt(2.0 * math.pi) / z)
 
 
-def _bin_model(mu_s, n_sig, edges_lo, edges_hi, sigma):
-    """Expected counts of a target (mu, N) in bins [lo, hi): N (Phi((hi-mu)/s) - Phi((lo-mu)/s))."""
-    return n_sig[..., None] * (
-        ndtr((edges_hi - mu_s[..., None]) / sigma) - ndtr((edges_lo - mu_s[..., None]) / sigma)
-    )
+def _bin_model(mu_s, n_sig, edges, sigma):
+    """Expected counts of a target (mu, N) in the bins between consecutive ``edges`` (..., B + 1):
+    N (Phi((hi - mu)/s) - Phi((lo - mu)/s)), one CDF evaluation per edge."""
+    cdf = ndtr((edges - mu_s[..., None]) / sigma)
+    return n_sig[..., None] * (cdf[..., 1:] - cdf[..., :-1])
 
 
 def estimate_targets(
@@ -224,13 +242,21 @@ def estimate_targets(
         var_scale = np.ones_like(y)
         c = corrected[sl]
         if np.any(c):
-            y[c] = histogram.cycles * coates_correction(
-                flat[sl][c], histogram.cycles, histogram.spads, histogram.dead_time_bins
-            )
-            armed = armed_trials(flat[sl][c], histogram.cycles, histogram.spads, histogram.dead_time_bins)
+            raw = flat[sl][c]
+            armed = armed_trials(raw, histogram.cycles, histogram.spads, histogram.dead_time_bins)
+            y[c] = histogram.cycles * coates_from_armed(raw, armed, histogram.spads)
             var_scale[c] = histogram.trials / np.maximum(armed, 1.0)
         res = _estimate_chunk(
-            y, var_scale, histogram.start_s, t.bin_width_s, t.irf_sigma_s, t.irf_fwhm_s, e, K, fit_iterations
+            y,
+            var_scale,
+            histogram.start_s,
+            t.bin_width_s,
+            t.irf_sigma_s,
+            t.irf_fwhm_s,
+            e,
+            K,
+            fit_iterations,
+            quiet_var_cap=max(2.0, min(50.0, histogram.trials / 200.0)),
         )
         for key in out:
             out[key].append(res[key])
@@ -251,7 +277,7 @@ def estimate_targets(
     else:
         dist = opl / 2.0
     # the blind zone below range_min_m is dropped; beyond range_max_m (a rated figure, not a
-    # hard limit) targets are kept as long as the histogram holds them (edge cut: status 4)
+    # hard limit) targets are kept as long as the histogram holds them (peak at the edge: status 4)
     det = det & (dist >= preset.range_min_m)
     sigma_m = C_M_S / 2.0 * r["sigma"]
     status = np.full((Z, K), STATUS_NO_TARGET, dtype=np.uint8)
@@ -295,8 +321,9 @@ def estimate_targets(
     return targets
 
 
-def _estimate_chunk(y, var_scale, start_s, dt, sigma_s, fwhm_s, e, K, fit_iterations):
-    """Core of :func:`estimate_targets` on a (Z, n) block of Poisson-scale counts.
+def _estimate_chunk(y, var_scale, start_s, dt, sigma_s, fwhm_s, e, K, fit_iterations, quiet_var_cap=2.0):
+    """Core of :func:`estimate_targets` on a (Z, n) block of Poisson-scale counts. quiet_var_cap:
+    largest variance inflation of a Coates-corrected bin that enters the background's first guess.
 
     Work near a target is done on gathered windows of a zero-padded copy of the histogram so the
     cost is O(Z K window), not O(Z K n), which matters for rotating LiDARs (tens of thousands of
@@ -315,21 +342,39 @@ def _estimate_chunk(y, var_scale, start_s, dt, sigma_s, fwhm_s, e, K, fit_iterat
 
     # --- background: median, then the mean of the bins farther than the exclusion distance from
     # any bin where the matched filter is significant (one pass of C-speed filters)
-    piled = bool(np.any(var_scale > 1.0))
-    if piled:  # Coates-corrected zones: late bins (few armed trials) are noisy, use the early ones
-        early = var_scale <= 2.0
-        b0 = np.nanmedian(np.where(early, y, np.nan), axis=1)
-        b0 = np.where(early.sum(axis=1) >= 8, b0, np.median(y, axis=1))
-    else:  # a first guess only (refined below): the median of every 4th bin is as good, 4x cheaper
-        b0 = np.median(y[:, :: 4 if n >= 64 else 1], axis=1)
+    # per zone, so that a zone's estimate does not depend on the other zones of its batch
+    piled_z = var_scale.max(axis=1) > 1.0
+    piled = bool(piled_z.any())
+    # a first guess only (refined below): the median of every 4th bin is as good, 4x cheaper
+    b0 = np.empty(Z)
+    plain = ~piled_z
+    if plain.any():
+        b0[plain] = np.median(y[plain, :: 4 if n >= 64 else 1], axis=1)
+    excl = max(hw, int(math.ceil(sep_s / dt))) + 1
+    if piled:
+        # Coates-corrected zones: late bins (few armed trials) are noisy, so the first guess is the
+        # median of the bins still at least half armed (var_scale <= 2), away from the strongest
+        # peak: a strong near peak can fill every half-armed bin, and its median would be taken for
+        # the background. Where too few such bins remain, the bins with at least 2% (and 200) of
+        # the trials armed (var_scale <= quiet_var_cap) are used instead, then all bins.
+        yp, vp = y[piled_z], var_scale[piled_z]
+        ipk = np.argmax(matched_filter(yp, kernel), axis=1)
+        off_peak = np.abs(np.arange(n)[None, :] - ipk[:, None]) > excl
+        keep = (vp <= 2.0) & off_peak
+        few = keep.sum(axis=1) < 8
+        if few.any():
+            keep[few] = (vp[few] <= quiet_var_cap) & off_peak[few]
+            few &= keep.sum(axis=1) < 8
+            keep[few] = True
+        b0[piled_z] = _masked_median(yp, keep)
     m = matched_filter(y - b0[:, None], kernel)
     noise = np.sqrt(np.maximum(b0, 1.0)[:, None] * (kernel**2).sum() * (var_scale if piled else 1.0))
-    excl = max(hw, int(math.ceil(sep_s / dt))) + 1
     strong = maximum_filter1d((m > e.detection_k * noise).view(np.uint8), size=2 * excl + 1, axis=1) > 0
-    if piled:  # inverse-variance weighted mean of the quiet bins
+    if piled:  # inverse-variance weighted mean of the quiet bins (weights 1 in Poisson zones)
         wq = np.where(strong, 0.0, 1.0 / var_scale)
         use = wq.sum(axis=1)
-        b = np.where(use > 0.05 * n, (wq * y).sum(axis=1) / np.maximum(use, 1e-12), b0)
+        enough = use > np.where(piled_z, 0.05 * n, n // 8)
+        b = np.where(enough, (wq * y).sum(axis=1) / np.maximum(use, 1e-12), b0)
     else:
         use = n - strong.sum(axis=1)
         b = np.where(use > n // 8, np.where(strong, 0.0, y).sum(axis=1) / np.maximum(use, 1), b0)
@@ -347,8 +392,9 @@ def _estimate_chunk(y, var_scale, start_s, dt, sigma_s, fwhm_s, e, K, fit_iterat
     m0[:, :hw] += (b0 - b)[:, None] * edge_gain[None, :hw]
     m0[:, n - hw :] += (b0 - b)[:, None] * edge_gain[None, n - hw :]
     local_max = None
-    var_p = np.ones((Z, n + 2 * P))
-    var_p[:, P : P + n] = var_scale
+    if piled:
+        var_p = np.ones((Z, n + 2 * P))
+        var_p[:, P : P + n] = var_scale
     for k in range(K):
         if k == 0:
             idx = np.argmax(m0, axis=1)
@@ -367,7 +413,7 @@ def _estimate_chunk(y, var_scale, start_s, dt, sigma_s, fwhm_s, e, K, fit_iterat
         excess = resid_p[rows[:, None], widx].sum(axis=1)
         # background variance in the window; Coates-corrected bins are noisier (var_scale > 1, one
         # raw count there weighs var_scale): test in raw-count units, at least one count of noise
-        vs = var_p[rows[:, None], widx] * win.valid_p[widx]
+        vs = var_p[rows[:, None], widx] * win.valid_p[widx] if piled else win.valid_p[widx]
         vs_mean = np.maximum(vs.sum(axis=1) / np.maximum(win.valid_p[widx].sum(axis=1), 1.0), 1.0)
         bw = np.maximum(b * vs.sum(axis=1), vs_mean)
         found = ok & (excess > e.detection_k * np.sqrt(np.maximum(bw, 1.0)))
@@ -379,8 +425,10 @@ def _estimate_chunk(y, var_scale, start_s, dt, sigma_s, fwhm_s, e, K, fit_iterat
         if k + 1 < K:
             win.subtract_model(resid_p, mu[:, k], np.where(det[:, k], nsig[:, k], 0.0), sigma_s)
 
-    # --- maximum-likelihood refinement (Fisher scoring): targets closer than 10 sigma to another
-    # target of their zone are fitted jointly on the whole histogram, the others in a window
+    # --- maximum-likelihood refinement (Fisher scoring), batched over every (zone, target) at once:
+    # zones where a target lies closer than 10 sigma to another are fitted jointly on the whole
+    # histogram; isolated targets (those zones' included) in a +-5 sigma window each, with the
+    # 2x2 Fisher system in closed form
     close = np.zeros((Z, K), dtype=bool)
     for k in range(K):
         for j in range(K):
@@ -394,8 +442,7 @@ def _estimate_chunk(y, var_scale, start_s, dt, sigma_s, fwhm_s, e, K, fit_iterat
         mj, aj, vj = _joint_fit(
             y[joint],
             var_scale[joint],
-            edges_full[None, :-1],
-            edges_full[None, 1:],
+            edges_full[None, :],
             np.ones((1, n)),
             b[joint],
             mu[joint],
@@ -412,12 +459,11 @@ def _estimate_chunk(y, var_scale, start_s, dt, sigma_s, fwhm_s, e, K, fit_iterat
         zi, ki = np.nonzero(single)
         R = int(math.ceil(5.0 * sb)) + 1
         i0 = win.start_index(mu[zi, ki], R)
-        yw, vw, lo_w, hi_w, valid = win.gather(y, var_scale, i0, 2 * R + 1, rows=zi)
+        yw, vw, edges_w, valid = win.gather(y, var_scale, i0, 2 * R + 1, rows=zi)
         ms, as_, vs = _joint_fit(
             yw,
             vw,
-            lo_w,
-            hi_w,
+            edges_w,
             valid,
             b[zi],
             mu[zi, ki, None],
@@ -439,11 +485,12 @@ def _estimate_chunk(y, var_scale, start_s, dt, sigma_s, fwhm_s, e, K, fit_iterat
     thresh = max((e.merge_width_ratio**2 - 1.0) * expect, 0.0)
     for k in range(K):
         i0 = win.start_index(mu[:, k], R)
-        yw, vw, lo_w, hi_w, valid = win.gather(y, var_scale, i0, 2 * R + 1)
+        yw, vw, edges_w, valid = win.gather(y, var_scale, i0, 2 * R + 1)
+        lo_w, hi_w = edges_w[:, :-1], edges_w[:, 1:]
         others = np.zeros_like(yw)
         for j in range(K):
             if j != k:
-                others += _bin_model(mu[:, j], np.where(det[:, j], nsig[:, j], 0.0), lo_w, hi_w, sigma_s)
+                others += _bin_model(mu[:, j], np.where(det[:, j], nsig[:, j], 0.0), edges_w, sigma_s)
         r_k = (yw - b[:, None] - others) * valid
         c_w = 0.5 * (lo_w + hi_w)
         wts = (
@@ -466,7 +513,10 @@ def _estimate_chunk(y, var_scale, start_s, dt, sigma_s, fwhm_s, e, K, fit_iterat
         width[:, k] = np.sqrt(np.maximum(m2, 0.0))
         merged[:, k] = det[:, k] & (m2 - expect > thresh) & (m2 - expect > 3.0 * se)
 
-    edge = det & ((mu - 3.0 * sigma_s < t_lo) | (mu + 3.0 * sigma_s > t_hi))
+    # the fit integrates the IRF over the bins that exist, so a peak whose +-3 sigma window is cut
+    # by the histogram's start or end is still measured; only a peak that sits in the first or
+    # last bin (or was clipped there because it lies outside) leaves (mu, N) unconstrained
+    edge = det & ((mu - t_lo < dt) | (t_hi - mu < dt))
     width = np.where(det, width, 0.0)
     sig = np.sqrt(np.where(det, np.maximum(crb_var, 0.0), 0.0))
     return {
@@ -496,7 +546,7 @@ class _Windows:
 
     def gather(self, y, var_scale, i0, W, rows=None):
         """Windows (M, W) of rows ``rows`` (default all) of y and var_scale (unpadded (Z, n)),
-        with their bin edges and validity (0 in the padding)."""
+        with their bin edges (M, W + 1) and validity (M, W; 0 in the padding)."""
         P, n = self.P, self.n
         idx = i0[:, None] + np.arange(W)[None, :]
         inner = np.clip(idx - P, 0, n - 1)
@@ -505,8 +555,7 @@ class _Windows:
         return (
             y[rows, inner] * valid,
             np.where(valid > 0, var_scale[rows, inner], 1.0),
-            self.edges_p[idx],
-            self.edges_p[idx + 1],
+            self.edges_p[i0[:, None] + np.arange(W + 1)[None, :]],
             valid,
         )
 
@@ -539,29 +588,35 @@ class _Windows:
         i0 = self.start_index(mu, R)
         idx = i0[:, None] + np.arange(2 * R + 1)[None, :]
         rows = np.arange(resid_p.shape[0])[:, None]
-        model = _bin_model(mu, amp, self.edges_p[idx], self.edges_p[idx + 1], sigma_s) * self.valid_p[idx]
+        edges = self.edges_p[i0[:, None] + np.arange(2 * R + 2)[None, :]]
+        model = _bin_model(mu, amp, edges, sigma_s) * self.valid_p[idx]
         resid_p[rows, idx] -= model  # indices within a row are distinct
 
 
-def _joint_fit(y, var_scale, lo, hi, valid, b, mu, amp, det, sigma, iterations, t_lo, t_hi):
+def _joint_fit(y, var_scale, edges, valid, b, mu, amp, det, sigma, iterations, t_lo, t_hi):
     """Poisson maximum-likelihood fit of K Gaussian-IRF targets over a fixed background b:
     m_i = b + sum_k A_k (Phi((hi_i - mu_k)/s) - Phi((lo_i - mu_k)/s)), by Fisher scoring
     (Gauss-Newton weighted by 1 / (m_i * var_scale_i); var_scale > 1 where Coates' correction
-    inflates the variance). y, var_scale (M, B); lo, hi, valid (M or 1, B); mu, amp, det (M, K).
-    Returns (mu, A, var_mu) with var_mu the Cramer-Rao bound [I^-1]_{mu mu},
+    inflates the variance), batched over all M fits at once. y, var_scale (M, B); edges
+    (M or 1, B + 1) bin edges (bins outside the histogram have valid 0, so a window cut by the
+    histogram's start or end is fitted with the truncated IRF); valid (M or 1, B); mu, amp, det
+    (M, K). Returns (mu, A, var_mu) with var_mu the Cramer-Rao bound [I^-1]_{mu mu},
     I = J^T diag(1 / var) J, at the solution."""
     M, K = mu.shape
-    lo3, hi3 = lo[:, None, :], hi[:, None, :]
+    if K == 1 and np.all(det):
+        return _single_fit(y, var_scale, edges, valid, b, mu, amp, sigma, iterations, t_lo, t_hi)
+    e3 = edges[:, None, :]
     mu = mu.copy()
     amp = np.where(det, np.maximum(amp, 1.0), 0.0)
     eye = np.eye(2 * K)[None]
     det2 = np.concatenate([det, det], axis=1)
     var_mu = np.zeros((M, K))
     for it in range(iterations + 1):
-        zl = (lo3 - mu[..., None]) / sigma
-        zh = (hi3 - mu[..., None]) / sigma
-        h = ndtr(zh) - ndtr(zl)  # (M, K, B)
-        dh = (np.exp(-0.5 * zl * zl) - np.exp(-0.5 * zh * zh)) / (math.sqrt(2.0 * math.pi) * sigma)
+        z = (e3 - mu[..., None]) / sigma  # (M, K, B + 1): one CDF / PDF evaluation per edge
+        cdf = ndtr(z)
+        pdf = np.exp(-0.5 * z * z) * (1.0 / (_SQRT_2PI * sigma))
+        h = cdf[..., 1:] - cdf[..., :-1]  # (M, K, B)
+        dh = pdf[..., :-1] - pdf[..., 1:]  # d h / d mu
         a = np.where(det, amp, 0.0)
         model = b[:, None] + np.einsum("mk,mkb->mb", a, h)
         w = valid / (np.maximum(model, 1e-3) * var_scale)
@@ -582,3 +637,54 @@ def _joint_fit(y, var_scale, lo, hi, valid, b, mu, amp, det, sigma, iterations, 
         mu = np.clip(mu + np.clip(step[:, K:], -sigma, sigma), t_lo, t_hi)
         amp = np.maximum(amp + step[:, :K], 1e-3)
     return mu, np.where(det, amp, 0.0), var_mu
+
+
+def _single_fit(y, var_scale, edges, valid, b, mu, amp, sigma, iterations, t_lo, t_hi):
+    """:func:`_joint_fit` for one target per row (the common case: every isolated target of a
+    frame in one batch), with the 2x2 Fisher system solved in closed form. Same iteration and
+    damping; a row stops iterating once its steps fall below 1e-7 sigma and 1e-7 of its amplitude
+    (the remaining steps would move it by less), so only unconverged rows cost time."""
+    mu = mu[:, 0].copy()
+    amp = np.maximum(amp[:, 0], 1.0)
+    inv_var = valid / var_scale
+    if inv_var.shape[0] != mu.shape[0]:
+        inv_var = np.broadcast_to(inv_var, y.shape)
+    edges = np.broadcast_to(edges, (y.shape[0], edges.shape[-1]))
+    norm = 1.0 / (_SQRT_2PI * sigma)
+    b = np.asarray(b, dtype=float)
+
+    def fisher(rows, m, a):
+        z = (edges[rows] - m[:, None]) / sigma  # (M, B + 1): one CDF / PDF evaluation per edge
+        cdf = ndtr(z)
+        pdf = np.exp(-0.5 * z * z) * norm
+        h = cdf[:, 1:] - cdf[:, :-1]
+        j1 = a[:, None] * (pdf[:, :-1] - pdf[:, 1:])
+        model = b[rows, None] + a[:, None] * h
+        w = inv_var[rows] / np.maximum(model, 1e-3)
+        wh, wj = w * h, w * j1
+        return wh, wj, model, (wh * h).sum(axis=1), (wh * j1).sum(axis=1), (wj * j1).sum(axis=1)
+
+    active = np.arange(mu.size)
+    for _ in range(iterations):
+        if active.size == 0:
+            break
+        m, a = mu[active], amp[active]
+        wh, wj, model, h00, h01, h11 = fisher(active, m, a)
+        r = y[active] - model
+        g0 = (wh * r).sum(axis=1)
+        g1 = (wj * r).sum(axis=1)
+        a00 = h00 * (1.0 + 1e-3) + 1e-12
+        a11 = h11 * (1.0 + 1e-3) + 1e-12
+        with np.errstate(divide="ignore", invalid="ignore"):
+            dnm = a00 * a11 - h01 * h01
+            s_amp = np.where(dnm != 0, (a11 * g0 - h01 * g1) / dnm, 0.0)
+            s_mu = np.where(dnm != 0, (a00 * g1 - h01 * g0) / dnm, 0.0)
+        mu[active] = np.clip(m + np.clip(s_mu, -sigma, sigma), t_lo, t_hi)
+        amp[active] = np.maximum(a + s_amp, 1e-3)
+        moving = (np.abs(s_mu) > 1e-7 * sigma) | (np.abs(s_amp) > 1e-7 * a)
+        active = active[moving]
+    _, _, _, h00, h01, h11 = fisher(np.arange(mu.size), mu, amp)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        dnm = h00 * h11 - h01 * h01
+        var_mu = np.where(dnm > 0, h00 / dnm, 0.0)
+    return mu[:, None], amp[:, None], var_mu[:, None]

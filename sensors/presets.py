@@ -853,14 +853,21 @@ def _vl53l5cx(res: int) -> SensorPreset:
             dead_time_s=math.inf,  # synchronous: one detection per SPAD per cycle
             frame_rate_hz=15.0 if res == 8 else 60.0,
         ),
+        # Receiver (assumed, made self-consistent by etendue): a 1.5 mm f/1.25 lens (f = 1.9 mm)
+        # images the 45 deg field onto 2 f tan(22.5 deg) = 1.55 mm, a 128 x 128 array of 12 um
+        # SPADs split into zones. Each SPAD then collects A_lens Omega_zone / n = 7.3e-11 m^2 sr,
+        # close to (12 um)^2 pi / (4 N^2) = 7.2e-11 m^2 sr, which puts full sun at 940 nm on a
+        # white target at 1e4-3e4 kcps/SPAD (outdoor worst cases of real sensors), not 1e5-4e5 as
+        # 16 SPADs per zone (each a 40 um square at f/1) would. Zone totals (what ranging
+        # statistics depend on) do not depend on the SPAD count; pile-up and per-SPAD rates do.
         budget=PhotonBudget(
             wavelength_m=940e-9,
             pulse_energy_j=2.0e-9,  # assumed: ~1 W peak x 2 ns, eye safe class 1 at 5 ms / 15 Hz
             aperture_diameter_m=1.5e-3,  # assumed receiver lens
             optics_efficiency=0.5,
-            pde=0.05,  # CMOS SPAD PDE at 940 nm is a few percent
+            pde=0.05,  # CMOS SPAD PDE at 940 nm is a few percent (fill factor included)
             dark_count_rate_hz=100.0,
-            spads_per_zone=16 if res == 8 else 64,  # assumed: the array split into zones
+            spads_per_zone=256 if res == 8 else 1024,  # assumed: 128 x 128 SPADs split into zones
             filter_bandwidth_m=20e-9,
         ),
         estimation=Estimation(

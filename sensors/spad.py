@@ -195,21 +195,25 @@ def signal_from_returns(
 
 def _returns_to_bins(t_s: np.ndarray, amp: np.ndarray, timing: Timing) -> np.ndarray:
     """sum_s amp_s * impulse_response(t_s) over the last axis, (..., n_bins), evaluated only within
-    +-6 sigma of each return (the rest is < 1e-9 of it) and accumulated with bincount."""
+    +-6 sigma of each return (the rest is < 1e-9 of it): one CDF evaluation per window edge, and
+    one bincount into a histogram padded by the window so no index needs masking."""
     n, dt, sigma = timing.n_bins, timing.bin_width_s, timing.irf_sigma_s
     lead = t_s.shape[:-1]
     Z = int(np.prod(lead)) if lead else 1
     R = int(math.ceil(6.0 * sigma / dt)) + 1
     a = amp.reshape(Z, -1)
-    t = np.where(a > 0, t_s.reshape(Z, -1), 0.0)  # misses may carry inf / nan path lengths
-    c = np.floor((t - timing.start_s) / dt).astype(np.int64)
-    idx = c[..., None] + np.arange(-R, R + 1)  # (Z, S, W)
-    lo = timing.start_s + idx * dt
-    vals = a[..., None] * (ndtr((lo + dt - t[..., None]) / sigma) - ndtr((lo - t[..., None]) / sigma))
-    keep = (idx >= 0) & (idx < n) & (a[..., None] > 0)
-    flat = (np.arange(Z)[:, None, None] * n + idx)[keep]
-    out = np.bincount(flat, weights=vals[keep], minlength=Z * n)
-    return out.reshape(lead + (n,))
+    hit = a > 0
+    t = np.where(hit, t_s.reshape(Z, -1), timing.start_s)  # misses may carry inf / nan path lengths
+    # returns far outside the window only need their (zero) tails: clamp their window start so the
+    # padded index stays in range; their bins beyond the histogram are dropped with the padding
+    c = np.clip(np.floor((t - timing.start_s) / dt).astype(np.int64), -R - 1, n + R)
+    lo = timing.start_s + (c[..., None] + np.arange(-R, R + 2)) * dt  # (Z, S, 2R + 2) edges
+    cdf = ndtr((lo - t[..., None]) / sigma)
+    vals = np.where(hit[..., None], a[..., None] * (cdf[..., 1:] - cdf[..., :-1]), 0.0)
+    stride = n + 2 * (2 * R + 2)
+    idx = (np.arange(Z)[:, None, None] * stride + (2 * R + 2)) + c[..., None] + np.arange(-R, R + 1)
+    out = np.bincount(idx.ravel(), weights=vals.ravel(), minlength=Z * stride).reshape(Z, stride)
+    return out[:, 2 * R + 2 : 2 * R + 2 + n].reshape(lead + (n,))
 
 
 def lambertian_amplitude(reflectance, cos_incidence, range_m) -> np.ndarray:
@@ -469,7 +473,13 @@ def coates_correction(
     "log" in the log-matched filter. Bins with no armed trials give 0; a bin where every armed
     trial fired is clipped at N = A - 1/2."""
     N = np.asarray(counts).astype(float)
-    armed = armed_trials(N, cycles, spads, dead_time_bins)
+    return coates_from_armed(N, armed_trials(N, cycles, spads, dead_time_bins), spads)
+
+
+def coates_from_armed(counts: np.ndarray, armed: np.ndarray, spads: int = 1) -> np.ndarray:
+    """:func:`coates_correction` given the armed trials A_i (from :func:`armed_trials`), so that a
+    caller who also needs A_i (the estimator's variance weights) computes it once."""
+    N = np.asarray(counts, dtype=float)
     with np.errstate(divide="ignore", invalid="ignore"):
         frac = np.where(armed > 0, np.minimum(N, armed - 0.5) / np.maximum(armed, 1e-300), 0.0)
         r = -spads * np.log1p(-np.clip(frac, 0.0, None))

@@ -271,7 +271,7 @@ def test_high_flux_raw_peak_is_early_and_coates_restores_it():
     p = _preset()
     rng = np.random.default_rng(6)
     sig, r, _ = _plane_signal(p, 1.0, 0.9)
-    sig = sig * 8.0  # a retro-reflective / very close target: ~30% detections per cycle per SPAD
+    sig = sig * 128.0  # a retro-reflective / very close target: ~30% detections per cycle per SPAD
     hist, flux = spad.simulate(p, rng, signal=sig, ambient_rate_hz=spad.ambient_rate_hz(p, 0.1, 0.9))
     assert hist.pileup.all()
     assert spad.detections_per_cycle_per_spad(flux, p.budget.spads_per_zone).min() > 0.2
