@@ -36,6 +36,8 @@ from scenes.spec import SPEC_VERSION, spec_from_json, spec_to_json
 from studio import compat
 from studio.build import blender_matrix_world, build_scene, reset_scene
 from studio.export_mitsuba import export_scene
+from studio.mitsuba_renderer import MITSUBA_VIEW_TRANSFORMS, MitsubaSettings
+from studio.mitsuba_renderer import render_folder as mitsuba_render_folder
 from studio.passes import (
     RenderSettings,
     configure,
@@ -72,6 +74,11 @@ class BatchConfig:
     """Write ``scene/`` (Mitsuba XML + PLY)."""
     quiet: bool = True
     """Silence Cycles' per-tile console output (progress lines are still printed)."""
+    renderer: str = "cycles"
+    """``cycles`` (Blender renders rgb.png and the ground truth) or ``mitsuba`` (Blender builds and
+    exports the scene; Mitsuba renders ``scene/scene_rgb.xml`` and ray-casts the ground truth)."""
+    mitsuba: MitsubaSettings | None = None
+    """Settings of the Mitsuba renderer (required when ``renderer == "mitsuba"``)."""
 
 
 def shard_indices(count: int, start: int, shard: tuple[int, int]) -> list[int]:
@@ -182,6 +189,8 @@ def render_frame(scene, spec, base_dir: Path, folder: Path, cfg: BatchConfig, ve
     reset_scene(scene)
     objects = build_scene(scene, spec, base_dir)
     t["build"] = time.perf_counter() - t0
+    if cfg.renderer == "mitsuba":
+        return _render_frame_mitsuba(spec, objects, folder, cfg, versions, t)
     t0 = time.perf_counter()
     with _quiet_stdout(cfg.quiet):
         render_beauty(scene, cfg.render, folder / "rgb.png", seed=spec.frame_entropy[0] ^ spec.index)
@@ -204,6 +213,31 @@ def render_frame(scene, spec, base_dir: Path, folder: Path, cfg: BatchConfig, ve
     if cfg.export_mitsuba:
         export_scene(spec, objects, folder / "scene")
     t["export"] = time.perf_counter() - t0
+    return t
+
+
+def _render_frame_mitsuba(spec, objects, folder: Path, cfg: BatchConfig, versions: dict, t: dict) -> dict:
+    """The Mitsuba path of :func:`render_frame`: export, then the Mitsuba renderer in a subprocess
+    writes rgb.png and the ground-truth maps into the (temporary) frame folder."""
+    t0 = time.perf_counter()
+    (folder / "camera.json").write_text(json.dumps(camera_json(spec, versions), indent=2) + "\n")
+    (folder / "spec.json").write_text(spec_to_json(spec))
+    t["write"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    export_scene(spec, objects, folder / "scene")
+    t["export"] = time.perf_counter() - t0
+    _check_stop()
+    result = mitsuba_render_folder(
+        folder, cfg.mitsuba, cfg.render.view_transform, seed=spec.frame_entropy[0] ^ spec.index
+    )
+    _check_stop()
+    mt = result["timings_s"]
+    t["render"] = mt["process"]  # the whole Mitsuba process: start-up, RGB render, ray cast, writes
+    t["mitsuba_render"] = mt["render"]
+    t["mitsuba_ground_truth"] = mt.get("ground_truth", 0.0)
+    t["mitsuba_startup"] = mt["load_variant"]
+    t["mitsuba_write"] = mt["write"]
+    t["_mitsuba"] = {k: result[k] for k in ("variant", "spp", "max_depth", "view_transform", "versions")}
     return t
 
 
@@ -234,6 +268,19 @@ def run_batch(
     out = Path(cfg.out_dir)
     out.mkdir(parents=True, exist_ok=True)
     manifest = out / "manifest.jsonl"
+    if cfg.renderer not in ("cycles", "mitsuba"):
+        raise ValueError(f"--renderer {cfg.renderer!r}: expected cycles or mitsuba")
+    if cfg.renderer == "mitsuba" and cfg.mitsuba is None:
+        raise ValueError("--renderer mitsuba needs Mitsuba settings (BatchConfig.mitsuba)")
+    if cfg.renderer == "mitsuba" and not cfg.export_mitsuba:
+        raise ValueError(
+            "--renderer mitsuba renders the exported scene/: it cannot be combined with --no-mitsuba"
+        )
+    if cfg.renderer == "mitsuba" and cfg.render.view_transform not in MITSUBA_VIEW_TRANSFORMS:
+        raise ValueError(
+            f"--view-transform {cfg.render.view_transform}: "
+            f"the Mitsuba renderer supports {MITSUBA_VIEW_TRANSFORMS}"
+        )
     scene = bpy.context.scene
     backend = configure(scene, cfg.render)
     versions = {
@@ -248,7 +295,12 @@ def run_batch(
     log(
         f"dtof-studio: {recipe.name if recipe else 'replay'} -> {out}: {len(todo)} frame(s) to render, "
         f"{counts['skipped']} finished "
-        f"(shard {cfg.shard[0]}/{cfg.shard[1]}, Cycles {backend}, {cfg.render.samples} spp)"
+        + (
+            f"(shard {cfg.shard[0]}/{cfg.shard[1]}, Cycles {backend}, {cfg.render.samples} spp)"
+            if cfg.renderer == "cycles"
+            else f"(shard {cfg.shard[0]}/{cfg.shard[1]}, Mitsuba {cfg.mitsuba.variant or 'auto'}, "
+            f"{cfg.mitsuba.spp} spp, python {cfg.mitsuba.python})"
+        )
     )
     t_batch = time.perf_counter()
     _stop.clear()
@@ -290,6 +342,7 @@ def _render_all(
             "shard": f"{cfg.shard[0]}/{cfg.shard[1]}",
             "versions": versions,
             "render": dataclasses.asdict(cfg.render),
+            "renderer": cfg.renderer,
         }
         t0 = time.perf_counter()
         try:
@@ -300,6 +353,8 @@ def _render_all(
             base_dir = base_dirs[index] if spec_paths else Path(recipe.path).parent
             timings = render_frame(scene, spec, base_dir, tmp, cfg, versions)
             timings["sample"] = t_sample
+            if "_mitsuba" in timings:
+                record["mitsuba"] = timings.pop("_mitsuba")
             _check_stop()
             os.rename(tmp, out / name)
             timings["total"] = time.perf_counter() - t0

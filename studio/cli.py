@@ -89,6 +89,30 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="colour view transform of rgb.png (default %(default)s)",
     )
     parser.add_argument("--no-mitsuba", action="store_true", help="do not write scene/ (Mitsuba export)")
+    parser.add_argument(
+        "--renderer",
+        choices=("cycles", "mitsuba"),
+        default="cycles",
+        help="who renders rgb.png and the ground truth: Blender/Cycles (default) or Mitsuba 3 from the "
+        "exported scene/ (Blender still builds and exports it)",
+    )
+    parser.add_argument(
+        "--mitsuba-python",
+        metavar="PATH",
+        help="Python with mitsuba installed, for --renderer mitsuba (default: this interpreter if it "
+        "has mitsuba, else <repo>/.venv/bin/python)",
+    )
+    parser.add_argument(
+        "--mitsuba-variant",
+        help="Mitsuba variant for --renderer mitsuba "
+        "(default: cuda_ad_rgb where a GPU is usable, else llvm_ad_rgb)",
+    )
+    parser.add_argument(
+        "--mitsuba-spp",
+        type=_positive,
+        default=64,
+        help="samples per pixel of the Mitsuba RGB render (no denoiser; default %(default)s)",
+    )
     parser.add_argument("--verbose", action="store_true", help="show Cycles' own console output")
 
 
@@ -112,6 +136,16 @@ def config_from_args(args):
     )
     if not args.spec and (args.count is None or args.recipe is None):
         raise SystemExit("error: --recipe and --count are required (unless --spec is given)")
+    mitsuba = None
+    if args.renderer == "mitsuba":
+        from studio.mitsuba_renderer import MitsubaSettings, resolve_mitsuba_python
+
+        mitsuba = MitsubaSettings(
+            python=resolve_mitsuba_python(args.mitsuba_python),
+            variant=args.mitsuba_variant,
+            spp=args.mitsuba_spp,
+            max_depth=args.max_bounces + 1,
+        )
     return BatchConfig(
         recipe_path=args.recipe,
         out_dir=args.out,
@@ -124,6 +158,8 @@ def config_from_args(args):
         render=settings,
         export_mitsuba=not args.no_mitsuba,
         quiet=not args.verbose,
+        renderer=args.renderer,
+        mitsuba=mitsuba,
     )
 
 
@@ -132,7 +168,8 @@ def run(args) -> int:
     from studio.batch import run_batch
 
     try:
-        counts = run_batch(config_from_args(args), spec_paths=args.spec)
+        cfg = config_from_args(args)
+        counts = run_batch(cfg, spec_paths=args.spec)
     except (RecipeError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

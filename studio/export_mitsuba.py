@@ -20,6 +20,8 @@
   and +x left).
 - ``scene/materials.json``: material id -> full material (RGB and NIR) and object -> ids, for tools
   that need more than the XML says.
+- ``scene/scene_rgb.xml``: the same meshes and camera with the RGB materials and visible lights
+  (``studio/export_mitsuba_rgb.py``), which ``--renderer mitsuba`` renders.
 """
 
 from __future__ import annotations
@@ -32,6 +34,7 @@ import bpy
 import numpy as np
 
 from scenes.spec import MaterialSpec, SceneSpec, rotation_matrix_deg
+from studio.export_mitsuba_rgb import bsdf_family, rgb_scene_xml
 
 _FLAT_SHAPES = ("box", "plane")
 
@@ -115,14 +118,7 @@ def export_scene(spec: SceneSpec, objects: dict, out_dir: Path, depsgraph=None) 
     mesh_dir = out_dir / "meshes"
     mesh_dir.mkdir(parents=True, exist_ok=True)
     cam = spec.camera
-    parts = [
-        '<?xml version="1.0" encoding="utf-8"?>\n',
-        f"<!-- dtof-studio: recipe {spec.recipe}, seed {spec.dataset_seed}, frame {spec.index}. "
-        "World = Blender world (z up), metres. BSDF values are NIR reflectances; "
-        "emitters are spectral NIR figures "
-        "(W m^-2 nm^-1, W m^-2 sr^-1 nm^-1, W sr^-1 nm^-1). -->\n",
-        '<scene version="3.0.0">\n',
-        '  <default name="spp" value="16"/>\n',
+    sensor = [
         '  <sensor type="perspective" id="camera">\n',
         '    <string name="fov_axis" value="x"/>\n',
         f'    <float name="fov" value="{_f(cam.hfov_deg)}"/>\n',
@@ -134,19 +130,30 @@ def export_scene(spec: SceneSpec, objects: dict, out_dir: Path, depsgraph=None) 
         f'    <film type="hdrfilm"><integer name="width" value="{cam.width}"/>'
         f'<integer name="height" value="{cam.height}"/><rfilter type="box"/></film>\n',
         "  </sensor>\n",
+    ]
+    parts = [
+        '<?xml version="1.0" encoding="utf-8"?>\n',
+        f"<!-- dtof-studio: recipe {spec.recipe}, seed {spec.dataset_seed}, frame {spec.index}. "
+        "World = Blender world (z up), metres. BSDF values are NIR reflectances; "
+        "emitters are spectral NIR figures "
+        "(W m^-2 nm^-1, W m^-2 sr^-1 nm^-1, W sr^-1 nm^-1). -->\n",
+        '<scene version="3.0.0">\n',
+        '  <default name="spp" value="16"/>\n',
+        *sensor,
         '  <integrator type="path"><integer name="max_depth" value="4"/></integrator>\n',
     ]
     parts += [_bsdf_xml(m) for m in spec.materials]
     n_tris = 0
+    rgb_shapes: list[tuple[str, int, bool, bool]] = []
     for o in spec.objects:
         verts, tris = mesh_arrays(objects[o.name], depsgraph)
         if len(tris) == 0:
             continue
         n_tris += len(tris)
         write_ply(mesh_dir / f"{o.name}.ply", verts, tris)
-        face_normals = (
-            "true" if o.shape in _FLAT_SHAPES and o.bevel_m == 0 and o.subdivision == 0 else "false"
-        )
+        flat = o.shape in _FLAT_SHAPES and o.bevel_m == 0 and o.subdivision == 0
+        face_normals = "true" if flat else "false"
+        rgb_shapes.append((o.name, o.material_id, flat, o.shape == "plane"))
         parts.append(
             f'  <shape type="ply" id={quoteattr(o.name)}>\n'
             f'    <string name="filename" value="meshes/{o.name}.ply"/>\n'
@@ -183,6 +190,7 @@ def export_scene(spec: SceneSpec, objects: dict, out_dir: Path, depsgraph=None) 
         )
     parts.append("</scene>\n")
     (out_dir / "scene.xml").write_text("".join(parts), encoding="utf-8")
+    (out_dir / "scene_rgb.xml").write_text(rgb_scene_xml(spec, rgb_shapes, "".join(sensor)), encoding="utf-8")
     info = {
         "materials": {
             str(m.material_id): {
@@ -200,6 +208,7 @@ def export_scene(spec: SceneSpec, objects: dict, out_dir: Path, depsgraph=None) 
                     )
                 },
                 "mitsuba_bsdf": _bsdf_xml(m).split('"')[1],
+                "mitsuba_rgb_bsdf": bsdf_family(m),
             }
             for m in spec.materials
         },

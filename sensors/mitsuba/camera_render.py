@@ -1,0 +1,369 @@
+"""Mitsuba as the frame's RGB renderer and ground-truth source (``python -m sensors.mitsuba.camera_render``).
+
+Given a frame folder written by the studio (``camera.json``, ``scene/scene.xml``,
+``scene/scene_rgb.xml``, ``scene/materials.json``), this module writes the frame's
+
+- ``rgb.png``: ``scene/scene_rgb.xml`` path-traced with an ``*_ad_rgb`` variant to linear Rec.709
+  RGB, then the view transform of the Cycles output: ``Standard`` is the exact piecewise sRGB
+  OETF (what Blender's Standard view on an sRGB display does); ``AgX`` is Blender's AgX sampled
+  through Blender into a 41^3 LUT (``studio/bake_view_lut.py``, shipped in ``data/view_agx.npz``)
+  and applied with a log2 shaper and trilinear interpolation (the published analytic AgX fit,
+  :func:`agx_approx`, only if the LUT file is missing);
+  ``Raw`` writes the clipped linear values. No denoiser runs on CPU: noise is set by ``spp``.
+- ground truth from Mitsuba ray intersections at exact pixel centres, one ray per pixel (no sampling,
+  no pixel filter): ``z_depth.exr``, ``ray_distance.exr``, ``normal.exr`` (shading normal, camera
+  frame OpenCV, facing the camera), ``albedo.exr`` (the material's linear base colour),
+  ``nir_reflectance.exr``, ``instance.png``, ``material_id.png`` (16-bit, from the hit shape's id via
+  ``scene/materials.json``) and ``mask.png``. The rays are cast into ``scene/scene.xml`` (the same
+  meshes without the RGB scene's emitter rectangles, which Blender's camera does not see either).
+
+The variant is chosen at the entry point (``llvm_ad_rgb`` by default, ``cuda_ad_rgb`` when a CUDA
+device is usable) through :func:`sensors.mitsuba.backend.use_variant`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from sensors.io import FrameError, read_json, write_exr, write_json, write_mask, write_png16, write_rgb
+
+VIEW_TRANSFORMS = ("Standard", "AgX", "Raw")
+DEFAULT_MAX_DEPTH = 13
+"""Mitsuba path length (camera segment included) = Cycles' default 12 bounces + 1."""
+
+# ----------------------------------------------------------------------------- tone mapping (numpy)
+
+
+def srgb_oetf(linear: np.ndarray) -> np.ndarray:
+    """Piecewise sRGB encoding (IEC 61966-2-1) of linear values, clipped to 0..1."""
+    x = np.clip(np.asarray(linear, dtype=np.float64), 0.0, 1.0)
+    return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1.0 / 2.4) - 0.055)
+
+
+_AGX_INSET = np.array(
+    [
+        [0.842479062253094, 0.0423282422610123, 0.0423756549057051],
+        [0.0784335999999992, 0.878468636469772, 0.0784336],
+        [0.0792237451477643, 0.0791661274605434, 0.879142973793104],
+    ]
+)
+_AGX_OUTSET = np.array(
+    [
+        [1.19687900512017, -0.0528968517574562, -0.0529716355144438],
+        [-0.0980208811401368, 1.15190312990417, -0.0980434501171241],
+        [-0.0990297440797205, -0.0989611768448433, 1.15107367264116],
+    ]
+)
+_AGX_MIN_EV, _AGX_MAX_EV = -12.47393, 4.026069
+
+
+def agx_approx(linear: np.ndarray) -> np.ndarray:
+    """Display-referred sRGB (0..1) through the analytic AgX fit (an approximation of Blender's AgX)."""
+    x = np.maximum(np.asarray(linear, dtype=np.float64), 0.0) @ _AGX_INSET
+    x = np.log2(np.maximum(x, 1e-10))
+    x = np.clip((x - _AGX_MIN_EV) / (_AGX_MAX_EV - _AGX_MIN_EV), 0.0, 1.0)
+    x2 = x * x
+    x4 = x2 * x2
+    y = 15.5 * x4 * x2 - 40.14 * x4 * x + 31.96 * x4 - 6.868 * x2 * x + 0.4298 * x2 + 0.1191 * x - 0.00232
+    # The fitted sigmoid is already display-encoded (~sRGB): only the outset matrix remains.
+    return np.clip(y @ _AGX_OUTSET, 0.0, 1.0)
+
+
+LUT_DIR = Path(__file__).resolve().parent / "data"
+
+
+def load_view_lut(view_transform: str) -> dict | None:
+    """The baked LUT of a Blender view transform (``studio/bake_view_lut.py``), or None if absent."""
+    path = LUT_DIR / f"view_{view_transform.lower().replace(' ', '_')}.npz"
+    if not path.is_file():
+        return None
+    with np.load(path) as z:
+        return {
+            "lut": z["lut_u16"].astype(np.float64) / 65535.0,
+            "min_ev": float(z["min_ev"]),
+            "max_ev": float(z["max_ev"]),
+            "path": str(path),
+        }
+
+
+def apply_view_lut(linear: np.ndarray, lut: dict) -> np.ndarray:
+    """Display values (0..1) of ``linear`` (..., 3) through a baked LUT: per-channel log2 shaper over
+    [min_ev, max_ev] (clamped, as AgX clamps its log encoding), then trilinear interpolation."""
+    table = lut["lut"]
+    n = table.shape[0]
+    x = np.maximum(np.asarray(linear, dtype=np.float64), 2.0 ** lut["min_ev"])
+    s = np.clip((np.log2(x) - lut["min_ev"]) / (lut["max_ev"] - lut["min_ev"]), 0.0, 1.0) * (n - 1)
+    i0 = np.minimum(np.floor(s).astype(np.int64), n - 2)
+    f = s - i0
+    out = np.zeros(x.shape, dtype=np.float64)
+    for corner in range(8):
+        bits = [(corner >> c) & 1 for c in range(3)]
+        w = np.ones(x.shape[:-1])
+        for c, bit in enumerate(bits):
+            w = w * (f[..., c] if bit else 1.0 - f[..., c])
+        out += w[..., None] * table[i0[..., 0] + bits[0], i0[..., 1] + bits[1], i0[..., 2] + bits[2]]
+    return out
+
+
+def tone_map(linear: np.ndarray, view_transform: str) -> np.ndarray:
+    """HxWx3 linear Rec.709 -> HxWx3 uint8 sRGB through the named view transform.
+
+    ``Standard``: the sRGB OETF. ``AgX``: Blender's own AgX through the LUT baked from Blender
+    (``sensors/mitsuba/data/view_agx.npz``), or the analytic fit :func:`agx_approx` if that file is
+    missing. ``Raw``: clipped linear."""
+    if view_transform == "Standard":
+        encoded = srgb_oetf(linear)
+    elif view_transform == "AgX":
+        lut = load_view_lut("AgX")
+        if lut is None:
+            warnings.warn(
+                f"{LUT_DIR / 'view_agx.npz'} missing: AgX through the analytic fit, not Blender's LUT "
+                "(python -m studio.bake_view_lut --view-transform AgX)",
+                stacklevel=2,
+            )
+        encoded = apply_view_lut(linear, lut) if lut is not None else agx_approx(linear)
+    elif view_transform == "Raw":
+        encoded = np.clip(linear, 0.0, 1.0)
+    else:
+        raise ValueError(
+            f"view transform {view_transform!r}: the Mitsuba renderer supports {VIEW_TRANSFORMS}"
+        )
+    return np.clip(np.rint(encoded * 255.0), 0, 255).astype(np.uint8)
+
+
+# ----------------------------------------------------------------------------- variant
+
+
+def resolve_rgb_variant(requested: str | None = None) -> str:
+    """``None``/``auto``: ``cuda_ad_rgb`` when a CUDA device is usable, else ``llvm_ad_rgb``;
+    ``cuda``/``llvm``: that backend's ``*_ad_rgb``; anything else is used as named (must be ``*_rgb``)."""
+    from sensors.mitsuba.backend import available_variants, cuda_available
+
+    if requested in (None, "", "auto"):
+        name = (
+            "cuda_ad_rgb" if ("cuda_ad_rgb" in available_variants() and cuda_available()) else "llvm_ad_rgb"
+        )
+    elif requested in ("cuda", "llvm"):
+        name = f"{requested}_ad_rgb"
+    else:
+        name = requested
+    if not name.endswith("_rgb"):
+        raise ValueError(
+            f"Mitsuba variant {name!r}: the camera renderer needs an RGB variant (e.g. llvm_ad_rgb)"
+        )
+    return name
+
+
+# ----------------------------------------------------------------------------- rendering
+
+
+def _camera(folder: Path) -> dict:
+    cam = read_json(folder / "camera.json")
+    for key in ("K", "width", "height", "world_from_camera", "clip_end_m"):
+        if key not in cam:
+            raise FrameError(f"{folder / 'camera.json'}: missing key '{key}'")
+    return cam
+
+
+def render_linear_rgb(mi, scene_xml: Path, spp: int, max_depth: int, seed: int) -> np.ndarray:
+    """Path-traced HxWx3 float32 linear RGB of ``scene_rgb.xml`` (its own sensor and film)."""
+    scene = mi.load_file(str(scene_xml), spp=int(spp), max_depth=int(max_depth))
+    img = np.array(mi.render(scene, spp=int(spp), seed=int(seed)), dtype=np.float32)
+    return img[..., :3]
+
+
+def ground_truth_maps(mi, folder: Path, cam: dict) -> dict[str, np.ndarray]:
+    """Frame maps from one ray per pixel centre cast into ``scene/scene.xml`` (see module docstring)."""
+    import drjit as dr
+
+    scene_xml = folder / "scene" / "scene.xml"
+    if not scene_xml.is_file():
+        raise FrameError(f"{scene_xml}: file not found (the frame was exported without a Mitsuba scene)")
+    info = read_json(folder / "scene" / "materials.json")
+    # optimize=False: Mitsuba would otherwise merge meshes that share a BSDF and lose their ids.
+    scene = mi.load_file(str(scene_xml), optimize=False)
+    W, H = int(cam["width"]), int(cam["height"])
+    K = np.array(cam["K"], dtype=np.float64)
+    M = np.array(cam["world_from_camera"], dtype=np.float64)
+    u, v = np.meshgrid(np.arange(W, dtype=np.float64), np.arange(H, dtype=np.float64))
+    d_cam = np.stack([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], np.ones_like(u)], -1).reshape(-1, 3)
+    scale = np.linalg.norm(d_cam, axis=1)  # |K^-1 (u, v, 1)|: ray_distance / z_depth
+    d_world = (d_cam @ M[:3, :3].T) / scale[:, None]
+    o = np.broadcast_to(M[:3, 3], d_world.shape)
+    ray = mi.Ray3f(
+        mi.Point3f(*(mi.Float(np.ascontiguousarray(o[:, i], dtype=np.float32)) for i in range(3))),
+        mi.Vector3f(*(mi.Float(np.ascontiguousarray(d_world[:, i], dtype=np.float32)) for i in range(3))),
+    )
+    si = scene.ray_intersect(ray)
+    t = np.array(si.t, dtype=np.float64)
+    hit = np.array(si.is_valid(), dtype=bool) & np.isfinite(t)
+    z = np.where(hit, t / np.where(hit, scale, 1.0), 0.0)
+    hit &= (z > 0) & (z < float(cam["clip_end_m"]))
+    n = np.stack([np.array(si.sh_frame.n[i], dtype=np.float64) for i in range(3)], -1)
+    facing = np.sum(n * d_world, axis=1) > 0
+    n = np.where(facing[:, None], -n, n)
+    n_cam = n @ M[:3, :3]  # rows: R^T n
+    length = np.linalg.norm(n_cam, axis=1, keepdims=True)
+    n_cam = np.where(length > 1e-12, n_cam / np.maximum(length, 1e-12), 0.0)
+
+    # Per-lane shape identity: the shape pointer's registry index, matched against each shape's own.
+    lane_ids = np.array(dr.reinterpret_array(mi.UInt32, si.shape), dtype=np.int64)
+    instance = np.zeros(H * W, dtype=np.int64)
+    material = np.zeros(H * W, dtype=np.int64)
+    albedo = np.zeros((H * W, 3), dtype=np.float64)
+    nir = np.zeros(H * W, dtype=np.float64)
+    objects, materials = info.get("objects", {}), info.get("materials", {})
+    for shape in scene.shapes():
+        name = shape.id()
+        if name not in objects:
+            continue
+        sid = int(np.array(dr.reinterpret_array(mi.UInt32, mi.ShapePtr(shape)))[0])
+        sel = hit & (lane_ids == sid)
+        obj = objects[name]
+        mat = materials.get(str(obj["material_id"]))
+        if mat is None:
+            raise FrameError(
+                f"{folder / 'scene' / 'materials.json'}: no material {obj['material_id']} for {name}"
+            )
+        instance[sel] = obj["instance_id"]
+        material[sel] = obj["material_id"]
+        albedo[sel] = mat["base_color"]
+        nir[sel] = mat["nir_reflectance"]
+    hit &= instance > 0
+    z = np.where(hit, z, 0.0)
+    shape2 = (H, W)
+    m3 = hit[:, None]
+    return {
+        "z_depth": z.reshape(shape2).astype(np.float32),
+        "ray_distance": (z * scale).reshape(shape2).astype(np.float32),
+        "normal": np.where(m3, n_cam, 0.0).reshape(H, W, 3).astype(np.float32),
+        "albedo": np.where(m3, np.clip(albedo, 0, None), 0.0).reshape(H, W, 3).astype(np.float32),
+        "nir_reflectance": np.where(hit, np.clip(nir, 0, 1), 0.0).reshape(shape2).astype(np.float32),
+        "instance": np.where(hit, np.clip(instance, 0, 65535), 0).reshape(shape2).astype(np.uint16),
+        "material_id": np.where(hit, np.clip(material, 0, 65535), 0).reshape(shape2).astype(np.uint16),
+        "mask": hit.reshape(shape2),
+    }
+
+
+def write_ground_truth(folder: Path, maps: dict[str, np.ndarray]) -> None:
+    for name in ("z_depth", "ray_distance", "normal", "albedo", "nir_reflectance"):
+        write_exr(folder / f"{name}.exr", maps[name])
+    write_png16(folder / "instance.png", maps["instance"])
+    write_png16(folder / "material_id.png", maps["material_id"])
+    write_mask(folder / "mask.png", maps["mask"])
+
+
+def render_frame_folder(
+    folder: str | Path,
+    variant: str | None = None,
+    spp: int = 64,
+    max_depth: int = DEFAULT_MAX_DEPTH,
+    view_transform: str = "Standard",
+    seed: int = 0,
+    ground_truth: bool = True,
+    linear_exr: bool = False,
+) -> dict:
+    """Render ``rgb.png`` (and the ground-truth maps) of one frame folder in place.
+
+    ``spp`` 1..65536 samples per pixel; ``max_depth`` Mitsuba path length (1 = emitters only);
+    ``seed`` the sampler seed (>= 0); ``linear_exr`` also writes ``rgb_linear.exr`` (HxWx3 linear).
+    Returns ``{"variant", "timings_s": {"load_variant", "render", "ground_truth", "write"}, ...}``.
+    """
+    from sensors.mitsuba.backend import use_variant, versions
+
+    folder = Path(folder)
+    if view_transform not in VIEW_TRANSFORMS:
+        raise ValueError(
+            f"view transform {view_transform!r}: the Mitsuba renderer supports {VIEW_TRANSFORMS}"
+        )
+    if spp < 1:
+        raise ValueError(f"spp {spp}: must be >= 1")
+    cam = _camera(folder)
+    scene_rgb = folder / "scene" / "scene_rgb.xml"
+    if not scene_rgb.is_file():
+        raise FrameError(f"{scene_rgb}: file not found (re-export the frame with this version of the studio)")
+    t = {}
+    t0 = time.perf_counter()
+    name = use_variant(resolve_rgb_variant(variant))
+    import mitsuba as mi
+
+    t["load_variant"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    linear = render_linear_rgb(mi, scene_rgb, spp, max_depth, seed)
+    if linear.shape[:2] != (int(cam["height"]), int(cam["width"])):
+        raise FrameError(f"{scene_rgb}: film {linear.shape[1]}x{linear.shape[0]} differs from camera.json")
+    t["render"] = time.perf_counter() - t0
+    maps = None
+    if ground_truth:
+        t0 = time.perf_counter()
+        maps = ground_truth_maps(mi, folder, cam)
+        t["ground_truth"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    write_rgb(folder / "rgb.png", tone_map(np.nan_to_num(linear, nan=0.0, posinf=0.0), view_transform))
+    if linear_exr:
+        write_exr(folder / "rgb_linear.exr", linear)
+    if maps is not None:
+        write_ground_truth(folder, maps)
+    t["write"] = time.perf_counter() - t0
+    return {
+        "variant": name,
+        "spp": int(spp),
+        "max_depth": int(max_depth),
+        "view_transform": view_transform,
+        "view_lut": (load_view_lut(view_transform) or {}).get("path", "") if view_transform == "AgX" else "",
+        "seed": int(seed),
+        "versions": versions(),
+        "timings_s": {k: round(v, 4) for k, v in t.items()},
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        prog="python -m sensors.mitsuba.camera_render",
+        description="Render a studio frame folder's rgb.png and ground truth with Mitsuba 3.",
+    )
+    parser.add_argument("frame_dir", help="frame folder with camera.json and scene/scene_rgb.xml")
+    parser.add_argument(
+        "--variant", default=None, help="Mitsuba variant (default: cuda_ad_rgb if usable, else llvm_ad_rgb)"
+    )
+    parser.add_argument(
+        "--spp", type=int, default=64, help="samples per pixel of the RGB render (default 64)"
+    )
+    parser.add_argument(
+        "--max-depth", type=int, default=DEFAULT_MAX_DEPTH, help="path length (default %(default)s)"
+    )
+    parser.add_argument("--view-transform", default="Standard", choices=VIEW_TRANSFORMS)
+    parser.add_argument("--seed", type=int, default=0, help="sampler seed (default 0)")
+    parser.add_argument("--no-ground-truth", action="store_true", help="only write rgb.png")
+    parser.add_argument("--linear-exr", action="store_true", help="also write rgb_linear.exr (linear RGB)")
+    parser.add_argument("--timings-json", help="write the result record (timings, variant) to this file")
+    args = parser.parse_args(argv)
+    try:
+        result = render_frame_folder(
+            args.frame_dir,
+            variant=args.variant,
+            spp=args.spp,
+            max_depth=args.max_depth,
+            view_transform=args.view_transform,
+            seed=args.seed,
+            ground_truth=not args.no_ground_truth,
+            linear_exr=args.linear_exr,
+        )
+    except (FrameError, ValueError, OSError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    if args.timings_json:
+        write_json(args.timings_json, result)
+    print(json.dumps(result, sort_keys=True))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,231 @@
+"""The RGB-faithful Mitsuba 3 scene of a frame: ``scene/scene_rgb.xml`` (same meshes as ``scene.xml``).
+
+``scene.xml`` carries NIR figures for the dToF sensors; this file carries what the RGB camera
+sees, so that Mitsuba can render ``rgb.png`` of the very scene Blender built (docs/studio.md,
+"Mitsuba renderer"). Plain data in, XML text out: no bpy here, so it is testable anywhere.
+
+Principled BSDF (Blender 5.0) -> Mitsuba BSDF, with ``alpha = roughness^2`` (GGX) throughout:
+
+- dielectric opaque (metallic 0, transmission 0): ``twosided(principled)`` with ``base_color``,
+  ``roughness`` and ``eta = ior`` (Mitsuba's Disney-style principled: diffuse + GGX specular
+  layer); ``twosided(plastic)`` (``nonlinear = false``, ``int_ior = ior``) when roughness <= 0.02;
+  ``twosided(diffuse)`` where the specular layer vanishes (ior == 1). ``roughplastic`` is not used:
+  at high roughness its diffuse albedo collapses (see ``_opaque_dielectric``).
+- metal (metallic 1): ``roughconductor`` (``conductor`` when roughness <= 0.02), ``material =
+  none`` and ``specular_reflectance = base_color`` (Blender's F82-tint Schlick with F0 = base
+  colour is approximated by a constant reflectance: Schlick only rises towards 1 at grazing angles).
+- glass (transmission 1): ``roughdielectric`` / ``dielectric`` with ``int_ior = ior`` and
+  ``specular_transmittance = base_color``; ``thindielectric`` for zero-thickness planes.
+- in between (0 < metallic < 1 or 0 < transmission < 1): ``blendbsdf`` of the above with the
+  Principled weights (metal over the dielectric base by ``metallic``; glass over the opaque
+  dielectric by ``transmission``), as the Principled BSDF mixes them.
+
+Lights (Blender watts -> Mitsuba radiometry, linear Rec.709 = Mitsuba's RGB):
+sun -> ``directional`` (irradiance = strength * colour, W m^-2); world background -> ``constant``
+(radiance = sky_color * sky_strength); point -> ``point`` (intensity = P * colour / (4 pi), W sr^-1);
+area (square, one-sided, 180 deg spread) -> a ``rectangle`` with an ``area`` emitter (radiance =
+P * colour / (pi * side^2)) and a black, two-sided BSDF on its back.
+
+Camera: the same ``perspective`` sensor as ``scene.xml`` with a Gaussian pixel filter of standard
+deviation 0.4155 px, the standard deviation of Cycles' Blackman-Harris filter of width 1.5 px
+(which Cycles evaluates over twice its width, +-1.5 px).
+"""
+
+from __future__ import annotations
+
+import math
+from xml.sax.saxutils import quoteattr
+
+import numpy as np
+
+from scenes.spec import LightSpec, MaterialSpec, SceneSpec, rotation_matrix_deg
+
+SMOOTH_ROUGHNESS = 0.02
+"""At or below this principled roughness the smooth Mitsuba BSDF (no microfacets) is used."""
+BLACKMAN_HARRIS_STDDEV_PX = 0.4155
+"""Standard deviation of Cycles' Blackman-Harris pixel filter of width 1.5 px (evaluated on +-1.5 px)."""
+EXT_IOR = 1.000277
+"""Air."""
+
+
+def _f(x: float) -> str:
+    return repr(float(x))
+
+
+def _rgb(name: str, c) -> str:
+    return f'<rgb name="{name}" value="{_f(c[0])}, {_f(c[1])}, {_f(c[2])}"/>'
+
+
+def _clip01(c) -> tuple[float, float, float]:
+    return tuple(min(max(float(x), 0.0), 1.0) for x in c)
+
+
+def _rough(m: MaterialSpec) -> str:
+    return (
+        f'<string name="distribution" value="ggx"/><float name="alpha" value="{_f(m.roughness**2)}"/>'
+        if m.roughness > SMOOTH_ROUGHNESS
+        else ""
+    )
+
+
+def _opaque_dielectric(m: MaterialSpec) -> str:
+    color = _clip01(m.base_color)
+    if m.ior <= 1.0 + 1e-6:
+        return f'<bsdf type="twosided"><bsdf type="diffuse">{_rgb("reflectance", color)}</bsdf></bsdf>'
+    if m.roughness <= SMOOTH_ROUGHNESS:
+        return (
+            f'<bsdf type="twosided"><bsdf type="plastic">{_rgb("diffuse_reflectance", color)}'
+            f'<float name="int_ior" value="{_f(m.ior)}"/><float name="ext_ior" value="{_f(EXT_IOR)}"/>'
+            '<boolean name="nonlinear" value="false"/></bsdf></bsdf>'
+        )
+    # Not roughplastic: its diffuse term goes through a rough dielectric interface whose GGX
+    # transmittance collapses at high alpha (white furnace, rho 0.5: 0.47 at alpha 0.1, 0.17 at
+    # alpha 1), where Blender's Principled stays near rho. Mitsuba's principled keeps it (0.53).
+    return (
+        f'<bsdf type="twosided"><bsdf type="principled">{_rgb("base_color", color)}'
+        f'<float name="roughness" value="{_f(m.roughness)}"/><float name="metallic" value="0"/>'
+        f'<float name="spec_trans" value="0"/><float name="eta" value="{_f(m.ior)}"/></bsdf></bsdf>'
+    )
+
+
+def _metal(m: MaterialSpec) -> str:
+    kind = "roughconductor" if m.roughness > SMOOTH_ROUGHNESS else "conductor"
+    return (
+        f'<bsdf type="twosided"><bsdf type="{kind}"><string name="material" value="none"/>'
+        f"{_rgb('specular_reflectance', _clip01(m.base_color))}{_rough(m)}</bsdf></bsdf>"
+    )
+
+
+def _glass(m: MaterialSpec, thin: bool) -> str:
+    color = _clip01(m.base_color)
+    ior = max(m.ior, 1.0 + 1e-4)
+    if thin:
+        return (
+            f'<bsdf type="thindielectric"><float name="int_ior" value="{_f(ior)}"/>'
+            f'<float name="ext_ior" value="{_f(EXT_IOR)}"/>{_rgb("specular_transmittance", color)}</bsdf>'
+        )
+    kind = "roughdielectric" if m.roughness > SMOOTH_ROUGHNESS else "dielectric"
+    return (
+        f'<bsdf type="{kind}"><float name="int_ior" value="{_f(ior)}"/>'
+        f'<float name="ext_ior" value="{_f(EXT_IOR)}"/>{_rgb("specular_transmittance", color)}'
+        f"{_rough(m)}</bsdf>"
+    )
+
+
+def _blend(weight: float, a: str, b: str) -> str:
+    """``(1 - weight) * a + weight * b``; one of them alone at weight 0 or 1."""
+    if weight <= 0.0:
+        return a
+    if weight >= 1.0:
+        return b
+    return f'<bsdf type="blendbsdf"><float name="weight" value="{_f(weight)}"/>{a}{b}</bsdf>'
+
+
+def bsdf_family(m: MaterialSpec) -> str:
+    """The material's Mitsuba family, for statistics and tests: ``principled`` (``plastic`` when
+    smooth), ``diffuse``, ``conductor``, ``dielectric`` or ``blend``."""
+    if 0.0 < m.metallic < 1.0 or (m.metallic < 1.0 and 0.0 < m.transmission < 1.0):
+        return "blend"
+    if m.metallic >= 1.0:
+        return "conductor"
+    if m.transmission >= 1.0:
+        return "dielectric"
+    if m.ior <= 1.0 + 1e-6:
+        return "diffuse"
+    return "plastic" if m.roughness <= SMOOTH_ROUGHNESS else "principled"
+
+
+def rgb_bsdf_xml(m: MaterialSpec, thin: bool = False) -> str:
+    """Mitsuba BSDF XML (one element, no id) for a Principled material as the RGB camera sees it.
+
+    ``thin``: the material sits on zero-thickness geometry (planes): glass becomes ``thindielectric``.
+    """
+    base = _blend(m.transmission, _opaque_dielectric(m), _glass(m, thin))
+    return _blend(m.metallic, base, _metal(m))
+
+
+def _with_id(xml: str, bsdf_id: str) -> str:
+    head, rest = xml.split(">", 1)
+    return f"{head} id={quoteattr(bsdf_id)}>{rest}"
+
+
+def _light_xml(light: LightSpec) -> str:
+    color = np.asarray(light.color, dtype=np.float64)
+    R = np.array(rotation_matrix_deg(light.rotation_deg), dtype=np.float64)
+    lid = quoteattr(light.name)
+    if light.kind == "sun":
+        d = -R[:, 2]
+        return (
+            f'  <emitter type="directional" id={lid}>\n'
+            f'    <vector name="direction" x="{_f(d[0])}" y="{_f(d[1])}" z="{_f(d[2])}"/>\n'
+            f"    {_rgb('irradiance', color * light.strength)}\n  </emitter>\n"
+        )
+    p = np.asarray(light.location_m, dtype=np.float64)
+    if light.kind == "point":
+        return (
+            f'  <emitter type="point" id={lid}>\n'
+            f'    <point name="position" x="{_f(p[0])}" y="{_f(p[1])}" z="{_f(p[2])}"/>\n'
+            f"    {_rgb('intensity', color * light.strength / (4.0 * math.pi))}\n  </emitter>\n"
+        )
+    if light.kind == "area":
+        side = max(light.size_m, 1e-6)
+        radiance = color * light.strength / (math.pi * side * side)
+        # Mitsuba's rectangle spans [-1, 1]^2 facing +z; Blender's area light faces its local -z.
+        M = np.eye(4)
+        M[:3, :3] = R @ np.diag([side / 2.0, -side / 2.0, -1.0])
+        M[:3, 3] = p
+        matrix = " ".join(_f(x) for x in M.ravel())
+        return (
+            f'  <shape type="rectangle" id={quoteattr("light_" + light.name)}>\n'
+            f'    <transform name="to_world"><matrix value="{matrix}"/></transform>\n'
+            '    <bsdf type="twosided"><bsdf type="diffuse"><rgb name="reflectance" value="0, 0, 0"/>'
+            "</bsdf></bsdf>\n"
+            f'    <emitter type="area">{_rgb("radiance", radiance)}</emitter>\n  </shape>\n'
+        )
+    raise ValueError(f"light {light.name}: kind {light.kind!r} has no Mitsuba mapping")
+
+
+def rgb_scene_xml(spec: SceneSpec, shapes: list[tuple[str, int, bool, bool]], sensor_xml: str) -> str:
+    """Text of ``scene_rgb.xml``.
+
+    ``shapes``: (object name, material id, face_normals, thin) for each exported mesh
+    ``meshes/<name>.ply``; ``sensor_xml``: the ``<sensor>`` element (shared with scene.xml, with
+    the Gaussian filter substituted for the box filter).
+    """
+    used = {(mid, thin) for _, mid, _, thin in shapes}
+    parts = [
+        '<?xml version="1.0" encoding="utf-8"?>\n',
+        f"<!-- dtof-studio RGB scene: recipe {spec.recipe}, seed {spec.dataset_seed}, frame {spec.index}. "
+        "World = Blender world (z up), metres; linear Rec.709 RGB; Blender's Principled BSDFs and "
+        "lights mapped as in studio/export_mitsuba_rgb.py. -->\n",
+        '<scene version="3.0.0">\n',
+        '  <default name="spp" value="64"/>\n  <default name="max_depth" value="8"/>\n',
+        sensor_xml.replace(
+            '<rfilter type="box"/>',
+            '<rfilter type="gaussian">'
+            f'<float name="stddev" value="{_f(BLACKMAN_HARRIS_STDDEV_PX)}"/></rfilter>',
+        ),
+        '  <integrator type="path"><integer name="max_depth" value="$max_depth"/></integrator>\n',
+    ]
+    for mid, thin in sorted(used):
+        m = spec.material(mid)
+        parts.append("  " + _with_id(rgb_bsdf_xml(m, thin), _bsdf_id(m, thin)) + "\n")
+    for name, mid, face_normals, thin in shapes:
+        parts.append(
+            f'  <shape type="ply" id={quoteattr(name)}>\n'
+            f'    <string name="filename" value="meshes/{name}.ply"/>\n'
+            f'    <boolean name="face_normals" value="{"true" if face_normals else "false"}"/>\n'
+            f"    <ref id={quoteattr(_bsdf_id(spec.material(mid), thin))}/>\n  </shape>\n"
+        )
+    for light in spec.lights:
+        if light.strength > 0:
+            parts.append(_light_xml(light))
+    sky = np.asarray(spec.world.sky_color, dtype=np.float64) * spec.world.sky_strength
+    if sky.max() > 0:
+        parts.append(f'  <emitter type="constant" id="world">{_rgb("radiance", sky)}</emitter>\n')
+    parts.append("</scene>\n")
+    return "".join(parts)
+
+
+def _bsdf_id(m: MaterialSpec, thin: bool) -> str:
+    return f"rgb_{m.name}" + ("_thin" if thin else "")
