@@ -14,6 +14,16 @@ import sys
 # name -> (module implementing add_arguments/run, one-line help). A subcommand is listed here
 # only once the library code it runs exists.
 COMMANDS: dict[str, tuple[str, str]] = {
+    "sensors": ("dtof.sensors", "list dToF sensor presets, show one, or print it as a TOML template"),
+    "simulate": ("dtof.simulate", "physically based dToF sensor measurements per frame (Mitsuba transient / ray)"),
+    "experiment": ("dtof.experiment", "sensor-model studies on analytic scenes: ranging curves, pile-up, multipath"),
+    "render": ("studio.cli", "render a synthetic dataset with Blender/Cycles (RGB, ground truth, Mitsuba scenes)"),
+    "preview": ("dtof.preview", "contact sheet PNG and HTML index of a rendered dataset"),
+    "train": ("dtof.train", "train or resume a depth-completion model (DDP with torchrun)"),
+    "eval": ("dtof.evaluate", "evaluate a checkpoint against the baselines: paper-style tables and plots"),
+    "infer": ("dtof.infer", "dense metric depth from an RGB image and a sensor depth file"),
+    "sparsify": ("sensors.sparsify", "reproducible sparse inputs (protocols, simulator presets) from depth"),
+    "bench": ("trainer.bench_model", "benchmarks: `dtof bench model` (model latency and peak memory)"),
 }
 
 

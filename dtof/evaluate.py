@@ -1,0 +1,91 @@
+"""`dtof eval`: the model and the baselines on held-out frames, paper-style tables (``trainer.evaluate``)."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def _ablation(text: str) -> tuple[str, str]:
+    if "=" not in text:
+        raise argparse.ArgumentTypeError(f"expected NAME=CKPT, got {text!r}")
+    name, path = text.split("=", 1)
+    return name, path
+
+
+def _frames(text: str) -> tuple[int | None, int | None]:
+    if ":" not in text:
+        raise argparse.ArgumentTypeError(f"expected START:STOP frame indices, got {text!r}")
+    a, b = text.split(":", 1)
+    return (int(a) if a else None, int(b) if b else None)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--ckpt", help="model checkpoint (omit to evaluate the baselines only)")
+    parser.add_argument("--data", nargs="+", required=True, metavar="DIR", help="dataset folders")
+    parser.add_argument(
+        "--protocol",
+        nargs="+",
+        default=["random500"],
+        metavar="P",
+        help="random500 | spatial | degradation | holes | sweep | sweep:N | sensor:PRESET "
+        "(several allowed; spatial+degradation+holes also give the Table 2 layout)",
+    )
+    parser.add_argument(
+        "--ablation",
+        action="append",
+        type=_ablation,
+        default=[],
+        metavar="NAME=CKPT",
+        help="another checkpoint in the same tables (registry ablations), repeatable",
+    )
+    parser.add_argument(
+        "--out",
+        metavar="DIR",
+        help="where eval.md / eval.json / sweep.png go "
+        "(default: <ckpt folder>/eval, or eval/ without --ckpt)",
+    )
+    parser.add_argument("--frames", type=_frames, metavar="START:STOP", help="frame index range per dataset")
+    parser.add_argument("--max-frames", type=int, help="at most this many frames per dataset")
+    parser.add_argument("--seed", type=int, default=0, help="protocol seed (default 0)")
+    parser.add_argument("--device", default="auto", help="auto | cpu | cuda (default auto)")
+    parser.add_argument("--rgb-tokens", type=int, help="RGB tokens (default: top of the training range)")
+    parser.add_argument("--depth-tokens", type=int, help="depth tokens (default: top of the training range)")
+
+
+def run(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    import torch
+
+    from trainer.evaluate import default_methods, run_evaluation
+
+    device = ("cuda" if torch.cuda.is_available() else "cpu") if args.device == "auto" else args.device
+    methods = default_methods(
+        args.ckpt,
+        dict(args.ablation),
+        device=device,
+        rgb_tokens=args.rgb_tokens,
+        depth_tokens=args.depth_tokens,
+    )
+    out = Path(args.out) if args.out else (Path(args.ckpt).parent / "eval" if args.ckpt else Path("eval"))
+    frame_filter = None
+    if args.frames:
+        lo, hi = args.frames
+
+        def frame_filter(_dataset_index, folder):
+            i = int(folder.name)
+            return (lo is None or i >= lo) and (hi is None or i < hi)
+
+    result = run_evaluation(
+        methods,
+        args.data,
+        args.protocol,
+        out,
+        seed=args.seed,
+        max_frames=args.max_frames,
+        device=device,
+        frame_filter=frame_filter,
+    )
+    print(result["markdown"])
+    print("wrote " + ", ".join(result["files"]))
+    return 0

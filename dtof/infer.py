@@ -1,0 +1,62 @@
+"""`dtof infer`: dense metric depth for one RGB image + sensor depth file (``trainer.infer``)."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--rgb", required=True, metavar="IMG", help="RGB image (PNG/JPEG)")
+    parser.add_argument("--sparse", required=True, metavar="FILE", help="sensor depth file")
+    parser.add_argument(
+        "--format",
+        choices=("npy", "png16", "exr", "arkit", "kitti"),
+        help="sensor file format (default from the suffix: .npy, .exr, .png = png16)",
+    )
+    parser.add_argument(
+        "--depth-scale",
+        type=float,
+        metavar="S",
+        help="metres per stored unit (defaults: png16/arkit 0.001, kitti 1/256, npy/exr 1)",
+    )
+    parser.add_argument("--ckpt", required=True, help="model checkpoint (e.g. runs/demo/checkpoint.pt)")
+    parser.add_argument("--K", metavar="fx,fy,cx,cy", help="RGB intrinsics in pixels: also write points.ply")
+    parser.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    parser.add_argument("--device", default="auto", help="auto | cpu | cuda (default auto)")
+    parser.add_argument(
+        "--max-side", type=int, metavar="PX", help="downscale the image to this longer side first"
+    )
+    parser.add_argument("--rgb-tokens", type=int, help="RGB tokens (default: top of the training range)")
+    parser.add_argument("--depth-tokens", type=int, help="depth tokens (default: top of the training range)")
+
+
+def run(args: argparse.Namespace) -> int:
+    import torch
+
+    from sensors.io import FrameError
+    from trainer.infer import parse_intrinsics, run_inference
+
+    device = ("cuda" if torch.cuda.is_available() else "cpu") if args.device == "auto" else args.device
+    try:
+        K = parse_intrinsics(args.K) if args.K else None
+        out = run_inference(
+            args.rgb,
+            args.sparse,
+            args.ckpt,
+            args.out,
+            fmt=args.format,
+            depth_scale=args.depth_scale,
+            K=K,
+            device=device,
+            max_side=args.max_side,
+            rgb_tokens=args.rgb_tokens,
+            depth_tokens=args.depth_tokens,
+        )
+    except (FrameError, ValueError) as exc:
+        print(f"dtof infer: error: {exc}")
+        return 2
+    print(f"z-depth {out.z_range_m[0]:.3f}..{out.z_range_m[1]:.3f} m in {1000 * out.seconds:.0f} ms")
+    for p in (out.z_depth_exr, out.z_depth_png16, out.mask_png, out.preview_png, out.ply):
+        if p is not None:
+            print(f"wrote {p}")
+    return 0

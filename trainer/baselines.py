@@ -1,0 +1,182 @@
+"""Weight-free depth-completion baselines, run in the same harness as the model.
+
+Every completer is a callable ``completer(rgb, sparse_z_m, K) -> dense_z_m``: ``rgb`` HxWx3 uint8,
+``sparse_z_m`` HxW float32 metres (0, NaN, inf or negative = no measurement; may be a lower
+resolution than the image, it is then nearest-upsampled), ``K`` 3x3 pixels of the image. The
+result is an HxW float32 z-depth map in metres at the image resolution.
+
+- :func:`nearest_fill`: every pixel takes the depth of the nearest valid measurement (exact
+  Euclidean nearest neighbour, scipy's distance transform). This is also what the model's
+  preprocessing feeds the network, so it is the floor the model has to beat.
+- :func:`ip_basic`: Ku, Harakeh and Waslander, "In Defense of Classical Image Processing: Fast
+  Depth Completion on the CPU" (CRV 2018): inverted depth, custom diamond-kernel dilation,
+  morphological closing, small and large hole filling by dilation, median and bilateral
+  filtering, inversion back. Its kernels were tuned for KITTI's ~5% density; here they are
+  scaled with the mean spacing between measurements so the method stays defined for 64-point
+  inputs too, and pixels still empty at the end take their nearest measurement.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from scipy import ndimage
+
+Completer = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]
+
+
+def sparse_valid(sparse_z_m: np.ndarray) -> np.ndarray:
+    """Boolean mask of the measurements in a sparse map (finite and > 0)."""
+    s = np.asarray(sparse_z_m)
+    return np.isfinite(s) & (s > 0)
+
+
+def upsample_nearest(sparse_z_m: np.ndarray, out_hw: tuple[int, int]) -> np.ndarray:
+    """Nearest-neighbour resize of a (possibly lower resolution) sparse map to ``out_hw=(H, W)``.
+
+    Invalid values become 0. Same rule as the model's preprocessing (pixel-centre sampling).
+    """
+    s = np.asarray(sparse_z_m, dtype=np.float32)
+    s = np.where(sparse_valid(s), s, 0.0).astype(np.float32)
+    h, w = s.shape
+    H, W = out_hw
+    if (h, w) == (H, W):
+        return s
+    rows = np.minimum((np.arange(H) + 0.5) * h / H, h - 1).astype(np.int64)
+    cols = np.minimum((np.arange(W) + 0.5) * w / W, w - 1).astype(np.int64)
+    return s[rows[:, None], cols[None, :]]
+
+
+def _check_sparse(sparse_z_m: np.ndarray, where: str = "sparse depth") -> np.ndarray:
+    s = np.asarray(sparse_z_m, dtype=np.float32)
+    if s.ndim != 2:
+        raise ValueError(f"{where}: expected an HxW map, got shape {s.shape}")
+    if not sparse_valid(s).any():
+        raise ValueError(f"{where}: no valid measurement (every value is 0, negative, NaN or inf)")
+    return s
+
+
+def nearest_fill_map(sparse_z_m: np.ndarray) -> np.ndarray:
+    """Dense HxW float32: each pixel gets the value of the nearest valid pixel (Euclidean, exact)."""
+    s = _check_sparse(sparse_z_m)
+    valid = sparse_valid(s)
+    _, (iy, ix) = ndimage.distance_transform_edt(~valid, return_indices=True)
+    return s[iy, ix].astype(np.float32)
+
+
+def nearest_fill(rgb: np.ndarray, sparse_z_m: np.ndarray, K: np.ndarray | None = None) -> np.ndarray:
+    """Nearest-neighbour fill baseline at the image resolution (``rgb`` fixes the output size)."""
+    H, W = np.asarray(rgb).shape[:2]
+    return nearest_fill_map(upsample_nearest(_check_sparse(sparse_z_m), (H, W)))
+
+
+# IP-Basic's 5x5 diamond kernel (Ku et al. 2018, "DIAMOND_KERNEL_5").
+_DIAMOND_5 = np.array(
+    [[0, 0, 1, 0, 0], [0, 1, 1, 1, 0], [1, 1, 1, 1, 1], [0, 1, 1, 1, 0], [0, 0, 1, 0, 0]], dtype=np.uint8
+)
+
+
+def _diamond(size: int) -> np.ndarray:
+    if size <= 5:
+        return _DIAMOND_5
+    r = size // 2
+    yy, xx = np.mgrid[-r : r + 1, -r : r + 1]
+    return (np.abs(yy) + np.abs(xx) <= r).astype(np.uint8)
+
+
+def _odd(x: float) -> int:
+    n = max(3, int(round(x)))
+    return n if n % 2 == 1 else n + 1
+
+
+@dataclass(frozen=True)
+class IPBasicConfig:
+    """Kernel sizes of IP-Basic at the reference density, and filtering parameters."""
+
+    reference_spacing_px: float = 3.0
+    """Mean spacing between measurements (pixels) for which the kernels below are the paper's
+    sizes (KITTI's LiDAR projected to 1242x375 has about 3 px); denser or sparser inputs scale them."""
+    dilate_px: int = 5
+    """Diamond dilation kernel size (pixels, odd) at the reference spacing."""
+    close_px: int = 5
+    """Full closing kernel size (pixels, odd)."""
+    small_fill_px: int = 7
+    """Small hole fill dilation kernel (pixels, odd)."""
+    large_fill_px: int = 31
+    """Large hole fill dilation kernel (pixels, odd)."""
+    median_px: int = 5
+    """Median blur aperture (pixels, 3 or 5: cv2 float median supports only these)."""
+    bilateral_d_px: int = 5
+    """Bilateral filter diameter (pixels)."""
+    bilateral_sigma_depth_m: float = 1.5
+    """Bilateral filter range sigma, in (inverted) depth metres."""
+    bilateral_sigma_space_px: float = 2.0
+    """Bilateral filter spatial sigma (pixels)."""
+
+
+def ip_basic_map(sparse_z_m: np.ndarray, config: IPBasicConfig = IPBasicConfig()) -> np.ndarray:
+    """IP-Basic completion of an HxW sparse map (metres) at its own resolution; dense float32 metres."""
+    s = _check_sparse(sparse_z_m)
+    valid = sparse_valid(s)
+    H, W = s.shape
+    spacing = float(np.sqrt(H * W / valid.sum()))
+    scale = max(1.0, spacing / config.reference_spacing_px)
+
+    # Inversion makes near surfaces large, so that max-filters (dilation) let the foreground win
+    # at depth edges instead of the background bleeding into it.
+    max_depth = float(s[valid].max()) * 1.05 + 1e-3
+    inv = np.zeros_like(s)
+    inv[valid] = max_depth - s[valid]
+
+    inv = cv2.dilate(inv, _diamond(_odd(config.dilate_px * scale)))
+    close_k = _odd(config.close_px * scale)
+    inv = cv2.morphologyEx(inv, cv2.MORPH_CLOSE, np.ones((close_k, close_k), np.uint8))
+
+    empty = inv < 1e-6
+    small_k = _odd(config.small_fill_px * scale)
+    dilated = cv2.dilate(inv, np.ones((small_k, small_k), np.uint8))
+    inv[empty] = dilated[empty]
+
+    empty = inv < 1e-6
+    large_k = _odd(config.large_fill_px * scale)
+    dilated = cv2.dilate(inv, np.ones((large_k, large_k), np.uint8))
+    inv[empty] = dilated[empty]
+
+    # Median removes outliers left by the dilations; only where there is depth, as in the original.
+    blurred = cv2.medianBlur(inv.astype(np.float32), config.median_px)
+    has = inv > 1e-6
+    inv[has] = blurred[has]
+    blurred = cv2.bilateralFilter(
+        inv.astype(np.float32),
+        config.bilateral_d_px,
+        config.bilateral_sigma_depth_m,
+        config.bilateral_sigma_space_px,
+    )
+    has = inv > 1e-6
+    inv[has] = blurred[has]
+
+    out = np.zeros_like(inv)
+    has = inv > 1e-6
+    out[has] = max_depth - inv[has]
+    if not has.all():  # far from every measurement: nearest measurement, so the map is dense
+        _, (iy, ix) = ndimage.distance_transform_edt(~has, return_indices=True)
+        out = out[iy, ix]
+    return out.astype(np.float32)
+
+
+def ip_basic(
+    rgb: np.ndarray,
+    sparse_z_m: np.ndarray,
+    K: np.ndarray | None = None,
+    config: IPBasicConfig = IPBasicConfig(),
+) -> np.ndarray:
+    """IP-Basic baseline at the image resolution (``rgb`` fixes the output size)."""
+    H, W = np.asarray(rgb).shape[:2]
+    return ip_basic_map(upsample_nearest(_check_sparse(sparse_z_m), (H, W)), config)
+
+
+BASELINES: dict[str, Completer] = {"nearest": nearest_fill, "ip_basic": ip_basic}
+"""Weight-free baselines by the name used in tables."""

@@ -1,0 +1,160 @@
+"""Self-describing checkpoints: weights + model config + train config + everything for an exact resume.
+
+A checkpoint is one ``torch.save`` file holding only tensors, numbers, strings, lists, tuples and
+dicts, so it loads with ``torch.load(weights_only=True)`` (no pickled code runs). Layout::
+
+    format          "dtof-studio-checkpoint"
+    format_version  1
+    model_config    model.config (JSON-able; ``build_model(**model_config)`` rebuilds it)
+    train_config    TrainConfig as a dict (or {} for weights exported without training)
+    model           state dict (strictly matched on load)
+    step            number of optimisation steps done
+    optimizer, scheduler, scaler, sampler     state dicts (absent in weights-only exports)
+    rng             {"python": ..., "numpy": ..., "torch": tensor, "cuda": [tensors]}
+    losses          per-step total loss history (list of floats)
+
+Writes are atomic (temporary name + rename), so a killed run leaves the previous checkpoint.
+"""
+
+from __future__ import annotations
+
+import os
+import random
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from sensors.io import FrameError
+
+FORMAT = "dtof-studio-checkpoint"
+FORMAT_VERSION = 1
+
+
+class CheckpointError(FrameError):
+    """A checkpoint file that is missing, unreadable, or for another model."""
+
+
+def rng_state() -> dict:
+    """Global RNG states of python, numpy and torch (CPU + CUDA) as weights_only-safe values."""
+    py = random.getstate()
+    np_state = np.random.get_state()  # noqa: NPY002 (the global state is what is saved)
+    state = {
+        "python": [py[0], list(py[1]), py[2]],
+        "numpy": {
+            "name": np_state[0],
+            "keys": torch.from_numpy(np_state[1].astype(np.int64)),
+            "pos": int(np_state[2]),
+            "has_gauss": int(np_state[3]),
+            "cached_gaussian": float(np_state[4]),
+        },
+        "torch": torch.get_rng_state(),
+    }
+    if torch.cuda.is_available():
+        state["cuda"] = torch.cuda.get_rng_state_all()
+    return state
+
+
+def set_rng_state(state: dict) -> None:
+    """Restore what :func:`rng_state` saved."""
+    py = state["python"]
+    random.setstate((int(py[0]), tuple(int(x) for x in py[1]), py[2]))
+    n = state["numpy"]
+    np.random.set_state(  # noqa: NPY002 (restores the saved global state)
+        (n["name"], n["keys"].numpy().astype(np.uint32), n["pos"], n["has_gauss"], n["cached_gaussian"])
+    )
+    torch.set_rng_state(state["torch"])
+    if "cuda" in state and torch.cuda.is_available():
+        torch.cuda.set_rng_state_all(state["cuda"])
+
+
+def save_checkpoint(path: str | Path, payload: dict) -> Path:
+    """Write ``payload`` (see module docstring) atomically; adds the format tag."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    payload = {"format": FORMAT, "format_version": FORMAT_VERSION, **payload}
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.tmp-", suffix=".pt", dir=path.parent)
+    os.close(fd)
+    try:
+        torch.save(payload, tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path
+
+
+def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") -> dict:
+    """Load a checkpoint with ``weights_only=True``; errors name the file and what is wrong."""
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"{path}: checkpoint file not found")
+    try:
+        payload = torch.load(path, map_location=map_location, weights_only=True)
+    except Exception as exc:
+        raise CheckpointError(
+            f"{path}: not a readable dtof-studio checkpoint ({type(exc).__name__}: {exc})"
+        ) from None
+    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
+        raise CheckpointError(f"{path}: not a dtof-studio checkpoint (no format tag '{FORMAT}')")
+    if int(payload.get("format_version", -1)) > FORMAT_VERSION:
+        raise CheckpointError(
+            f"{path}: checkpoint format {payload['format_version']} is newer than this code "
+            f"({FORMAT_VERSION})"
+        )
+    for key in ("model_config", "model"):
+        if key not in payload:
+            raise CheckpointError(f"{path}: checkpoint has no '{key}'")
+    return payload
+
+
+def load_state_strict(model: torch.nn.Module, state: dict, where: str) -> None:
+    """``load_state_dict(strict=True)`` with an error naming ``where`` and the mismatching keys/shapes."""
+    own = model.state_dict()
+    missing = sorted(set(own) - set(state))
+    unexpected = sorted(set(state) - set(own))
+    shapes = [
+        f"{k}: checkpoint {tuple(state[k].shape)} vs model {tuple(own[k].shape)}"
+        for k in own
+        if k in state and tuple(state[k].shape) != tuple(own[k].shape)
+    ]
+    if missing or unexpected or shapes:
+
+        def head(items):
+            return ", ".join(items[:5]) + (f" (+{len(items) - 5} more)" if len(items) > 5 else "")
+
+        parts = []
+        if missing:
+            parts.append(f"missing keys {head(missing)}")
+        if unexpected:
+            parts.append(f"unexpected keys {head(unexpected)}")
+        if shapes:
+            parts.append(f"shape mismatches {head(shapes)}")
+        raise CheckpointError(f"{where}: weights do not match the model: " + "; ".join(parts))
+    model.load_state_dict(state, strict=True)
+
+
+def model_from_checkpoint(
+    path: str | Path, expected_model: str | None = None, map_location: str | torch.device = "cpu"
+) -> tuple[torch.nn.Module, dict]:
+    """Rebuild the model a checkpoint describes and load its weights strictly.
+
+    ``expected_model``: when given, a checkpoint of another registry model is refused with an error
+    naming the file and both names. Returns ``(model in eval mode, payload)``.
+    """
+    from trainer.models.registry import build_model
+
+    payload = load_checkpoint(path, map_location)
+    config = dict(payload["model_config"])
+    name = config.get("name")
+    if expected_model is not None and name != expected_model:
+        raise CheckpointError(f"{path}: checkpoint is for model '{name}', expected '{expected_model}'")
+    try:
+        model = build_model(**config)
+    except Exception as exc:
+        raise CheckpointError(f"{path}: cannot build model from its config {config} ({exc})") from None
+    load_state_strict(model, payload["model"], str(path))
+    model.eval()
+    return model, payload

@@ -1,0 +1,465 @@
+"""Training data: rendered frames + sparse dToF input, randomly rescaled and cropped.
+
+A training sample is drawn from a frame folder (``sensors.frame.load_frame``): RGB, ground-truth
+``z_depth``, ``mask`` and intrinsics ``K``. Its sparse input is either the physically simulated
+sensor map ``dtof/<preset>.npz`` of that frame (key ``depth``) or the paper's image-space simulator
+(``sensors.imagespace.get_pipeline``) run online on the cropped ground truth; ``physical_ratio``
+mixes the two. Each sample is randomly rescaled (zoom), cropped to the batch's size and aspect,
+and maybe mirrored, with ``K`` updated to match.
+
+Randomness is a pure function of ``(seed, step, rank, slot)``: :class:`StepBatchSampler` derives
+every batch from its step number, and :class:`FrameDataset` seeds a fresh
+``numpy.random.Generator`` from the key it is given. Data-loader workers therefore need no seeding
+of their own, and a run resumed at step ``s`` sees exactly the batches an uninterrupted run sees.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections import OrderedDict
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+import torch
+
+from sensors.frame import list_frames, load_frame
+from sensors.io import FrameError
+
+
+@dataclass(frozen=True)
+class DataConfig:
+    """Where training samples come from and how they are augmented."""
+
+    data_dirs: tuple[str, ...]
+    """Dataset folders (``renders/<dataset>``); every finished frame of each is used."""
+    frames: tuple[int | None, int | None] | None = None
+    """Frame index range ``[start, stop)`` used from every dataset (None = all), e.g. to hold out
+    the last frames for evaluation."""
+    pipeline: str = "paper_train"
+    """Image-space simulator preset (``sensors.imagespace.PIPELINE_PRESETS``) applied online."""
+    sensor_presets: tuple[str, ...] = ()
+    """Physical sensor maps ``dtof/<preset>.npz`` to draw from (any present for the frame)."""
+    physical_ratio: float = 0.0
+    """Probability, 0..1, that a sample uses a physical sensor map instead of the simulator
+    (only for frames that have one of ``sensor_presets``)."""
+    physical_pipeline: str | None = None
+    """Simulator preset applied on top of a physical sensor map (e.g. ``noise``: the paper's
+    augmentations only); None = the physical map as simulated."""
+    crop_pixels: tuple[int, int] = (300_000, 450_000)
+    """Range of crop areas in pixels (log-uniform) after the low-res warm-up."""
+    aspect_range: tuple[float, float] = (0.5, 2.0)
+    """Range of crop aspect ratios width/height (log-uniform), for aspect variety."""
+    max_zoom: float = 1.5
+    """Random rescale: 1..max_zoom times the smallest scale at which the crop fits the frame."""
+    warmup_scale: float = 0.5
+    """Crop side factor during the low-resolution warm-up (area factor is its square)."""
+    flip_probability: float = 0.5
+    """Probability of a horizontal mirror (``cx`` is mirrored too)."""
+    max_cached_frames: int = 256
+    """Frames kept decoded in memory per process (0 = no cache)."""
+
+
+@dataclass(frozen=True)
+class SampleKey:
+    """What the sampler hands the dataset: which frame, at which size, with which random seed."""
+
+    frame_index: int
+    """Index into :attr:`FrameDataset.frames`."""
+    height: int
+    """Crop height in pixels."""
+    width: int
+    """Crop width in pixels."""
+    seed: tuple[int, ...]
+    """Entropy for ``numpy.random.SeedSequence`` of this sample."""
+
+
+def collect_frames(
+    data_dirs: Sequence[str | Path], frames: tuple[int | None, int | None] | None = None
+) -> list[tuple[int, Path]]:
+    """``(dataset_index, frame_folder)`` for every finished frame of every dataset folder whose
+    index is in ``frames = (start, stop)`` (None = no bound)."""
+    lo, hi = frames if frames is not None else (None, None)
+    out: list[tuple[int, Path]] = []
+    for i, d in enumerate(data_dirs):
+        chosen = [
+            p
+            for p in list_frames(d)
+            if (lo is None or int(p.name) >= lo) and (hi is None or int(p.name) < hi)
+        ]
+        if not chosen:
+            raise FrameError(f"{d}: no finished frame with index in [{lo}, {hi})")
+        out.extend((i, p) for p in chosen)
+    return out
+
+
+def crop_size_for_step(config: DataConfig, step: int, warmup_steps: int, seed: int) -> tuple[int, int]:
+    """Crop ``(height, width)`` of a step: log-uniform area and aspect, smaller during warm-up."""
+    rng = np.random.default_rng([seed, 2, step])
+    lo, hi = config.crop_pixels
+    area = math.exp(rng.uniform(math.log(lo), math.log(hi)))
+    a_lo, a_hi = config.aspect_range
+    aspect = math.exp(rng.uniform(math.log(a_lo), math.log(a_hi)))
+    if step < warmup_steps:
+        area *= config.warmup_scale**2
+    height = max(8, int(round(math.sqrt(area / aspect))))
+    width = max(8, int(round(math.sqrt(area * aspect))))
+    return height, width
+
+
+class StepBatchSampler:
+    """Batch sampler whose batch ``step`` depends only on ``(seed, step, rank)``.
+
+    Frames are visited in a fresh permutation per epoch (an epoch is one pass over the frames by
+    all ranks together, ``world_size * batch_size`` samples per step); each rank takes its own
+    slice, so ranks never see the same sample of a step. Iteration starts at ``start_step``.
+    """
+
+    def __init__(
+        self,
+        n_frames: int,
+        batch_size: int,
+        total_steps: int,
+        config: DataConfig,
+        seed: int,
+        warmup_steps: int = 0,
+        rank: int = 0,
+        world_size: int = 1,
+        start_step: int = 0,
+    ):
+        if n_frames <= 0:
+            raise ValueError("StepBatchSampler needs at least one frame")
+        self.n_frames, self.batch_size, self.total_steps = n_frames, batch_size, total_steps
+        self.config, self.seed, self.warmup_steps = config, seed, warmup_steps
+        self.rank, self.world_size, self.start_step = rank, world_size, start_step
+        self._perm_cache: tuple[int, np.ndarray] | None = None
+
+    def _perm(self, epoch: int) -> np.ndarray:
+        if self._perm_cache is None or self._perm_cache[0] != epoch:
+            self._perm_cache = (
+                epoch,
+                np.random.default_rng([self.seed, 1, epoch]).permutation(self.n_frames),
+            )
+        return self._perm_cache[1]
+
+    def batch_for_step(self, step: int) -> list[SampleKey]:
+        height, width = crop_size_for_step(self.config, step, self.warmup_steps, self.seed)
+        keys = []
+        for slot in range(self.batch_size):
+            g = (step * self.world_size + self.rank) * self.batch_size + slot
+            epoch, pos = divmod(g, self.n_frames)
+            frame = int(self._perm(epoch)[pos])
+            keys.append(SampleKey(frame, height, width, (self.seed, 3, step, self.rank, slot)))
+        return keys
+
+    def __iter__(self) -> Iterator[list[SampleKey]]:
+        for step in range(self.start_step, self.total_steps):
+            yield self.batch_for_step(step)
+
+    def __len__(self) -> int:
+        return max(0, self.total_steps - self.start_step)
+
+    def state_dict(self) -> dict:
+        return {
+            "start_step": self.start_step,
+            "seed": self.seed,
+            "rank": self.rank,
+            "world_size": self.world_size,
+            "n_frames": self.n_frames,
+        }
+
+    def load_state_dict(self, state: dict) -> None:
+        if int(state["n_frames"]) != self.n_frames:
+            raise ValueError(
+                f"sampler state is for {state['n_frames']} frames, the data now has {self.n_frames}: "
+                "an exact resume needs the same datasets"
+            )
+        self.start_step, self.seed = int(state["start_step"]), int(state["seed"])
+
+
+# --------------------------------------------------------------------------- geometry helpers
+
+
+def resize_indices(n_src: int, n_dst: int, offset: int, count: int) -> np.ndarray:
+    """Source indices of destination pixels ``offset .. offset+count-1`` under nearest resizing
+    ``n_src -> n_dst`` with pixel-centre alignment (the same convention as ``K`` updates)."""
+    dst = np.arange(offset, offset + count)
+    return np.clip(np.floor((dst + 0.5) * n_src / n_dst), 0, n_src - 1).astype(np.int64)
+
+
+def scale_crop_intrinsics(K: np.ndarray, sx: float, sy: float, x0: int, y0: int) -> np.ndarray:
+    """``K`` after resizing by (sx, sy) (pixel centres aligned) and cropping at (x0, y0)."""
+    K2 = np.array(K, dtype=np.float64, copy=True)
+    K2[0, 0] *= sx
+    K2[0, 1] *= sx
+    K2[1, 1] *= sy
+    K2[0, 2] = (K[0, 2] + 0.5) * sx - 0.5 - x0
+    K2[1, 2] = (K[1, 2] + 0.5) * sy - 0.5 - y0
+    return K2
+
+
+def _transform_sparse(
+    sparse: np.ndarray, new_hw: tuple[int, int], x0: int, y0: int, crop_hw: tuple[int, int]
+) -> np.ndarray:
+    """Resize+crop a sparse map without losing points: when shrinking, every measurement is moved
+    to its pixel (nearest wins by keeping the smaller depth); when enlarging, nearest resizing."""
+    h, w = sparse.shape
+    nh, nw = new_hw
+    ch, cw = crop_hw
+    if nh >= h and nw >= w:
+        rows = resize_indices(h, nh, y0, ch)
+        cols = resize_indices(w, nw, x0, cw)
+        return sparse[rows[:, None], cols[None, :]]
+    out = np.zeros((ch, cw), np.float32)
+    vy, vx = np.nonzero(sparse > 0)
+    if len(vy) == 0:
+        return out
+    u = np.floor((vx + 0.5) * nw / w).astype(np.int64) - x0
+    v = np.floor((vy + 0.5) * nh / h).astype(np.int64) - y0
+    z = sparse[vy, vx]
+    keep = (u >= 0) & (u < cw) & (v >= 0) & (v < ch)
+    u, v, z = u[keep], v[keep], z[keep]
+    order = np.argsort(-z)  # write far first so the nearest return of a pixel is written last
+    out[v[order], u[order]] = z[order]
+    return out
+
+
+class FrameDataset(torch.utils.data.Dataset):
+    """Samples for depth-completion training; indexed by :class:`SampleKey`.
+
+    ``__getitem__`` returns a dict of tensors: ``image`` (3,H,W) uint8 RGB, ``z_depth`` (1,H,W)
+    float32 metres, ``valid`` (1,H,W) bool (ground truth usable), ``sparse`` (1,H,W) float32
+    metres (0 = no measurement; at least one valid point), ``K`` (3,3) float32 pixels at this
+    crop, ``dataset`` int index of the data folder, ``source`` str (``sim:<preset>`` or the
+    physical preset name).
+    """
+
+    def __init__(self, config: DataConfig):
+        self.config = config
+        self.frames = collect_frames(config.data_dirs, config.frames)
+        self._cache: OrderedDict[int, tuple] = OrderedDict()
+        self._pipelines: dict = {}
+        self._physical: dict[int, list[Path]] = {}
+        for i, (_, folder) in enumerate(self.frames):
+            found = [folder / "dtof" / f"{p}.npz" for p in config.sensor_presets]
+            found = [p for p in found if p.is_file()]
+            if found:
+                self._physical[i] = found
+        if config.physical_ratio > 0 and config.sensor_presets and not self._physical:
+            raise FrameError(
+                f"no frame of {', '.join(config.data_dirs)} has dtof/<preset>.npz for presets "
+                f"{', '.join(config.sensor_presets)} (run `dtof simulate` first, or set physical_ratio 0)"
+            )
+
+    def __len__(self) -> int:
+        return len(self.frames)
+
+    @property
+    def physical_frames(self) -> int:
+        """How many frames have at least one physical sensor map."""
+        return len(self._physical)
+
+    def _get_pipeline(self, name: str):
+        if name not in self._pipelines:
+            from sensors.imagespace import get_pipeline
+
+            self._pipelines[name] = get_pipeline(name)
+        return self._pipelines[name]
+
+    def pipeline(self):
+        """The online simulator (``config.pipeline``)."""
+        return self._get_pipeline(self.config.pipeline)
+
+    def _load(self, index: int):
+        if index in self._cache:
+            self._cache.move_to_end(index)
+            return self._cache[index]
+        frame = load_frame(self.frames[index][1], ("rgb", "z_depth", "mask"))
+        item = (frame.rgb, frame.z_depth, frame.mask, frame.K)
+        if self.config.max_cached_frames > 0:
+            self._cache[index] = item
+            while len(self._cache) > self.config.max_cached_frames:
+                self._cache.popitem(last=False)
+        return item
+
+    def __getitem__(self, key: SampleKey) -> dict:
+        if not isinstance(key, SampleKey):
+            raise TypeError("FrameDataset is indexed by SampleKey (use StepBatchSampler)")
+        rng = np.random.default_rng(np.random.SeedSequence(list(key.seed)))
+        rgb, z, mask, K = self._load(key.frame_index)
+        folder = self.frames[key.frame_index][1]
+        gt_valid_full = mask & (z > 0)
+        if not gt_valid_full.any():
+            raise FrameError(f"{folder}: z_depth.exr/mask.png have no valid pixel to train on")
+        h, w = z.shape
+        ch, cw = key.height, key.width
+        cover = max(ch / h, cw / w)
+        for _attempt in range(8):
+            s = cover * math.exp(rng.uniform(0.0, math.log(max(self.config.max_zoom, 1.0))))
+            nh, nw = max(ch, int(math.ceil(h * s))), max(cw, int(math.ceil(w * s)))
+            y0 = int(rng.integers(0, nh - ch + 1))
+            x0 = int(rng.integers(0, nw - cw + 1))
+            rows = resize_indices(h, nh, y0, ch)
+            cols = resize_indices(w, nw, x0, cw)
+            valid = gt_valid_full[rows[:, None], cols[None, :]]
+            if valid.mean() > 0.05:
+                break
+        sx, sy = nw / w, nh / h
+        z_c = np.where(valid, z[rows[:, None], cols[None, :]], 0.0).astype(np.float32)
+        interp = cv2.INTER_AREA if s < 1 else cv2.INTER_LINEAR
+        rgb_c = cv2.resize(rgb, (nw, nh), interpolation=interp)[y0 : y0 + ch, x0 : x0 + cw]
+        K_c = scale_crop_intrinsics(K, sx, sy, x0, y0)
+
+        source = None
+        sparse = None
+        if key.frame_index in self._physical and rng.random() < self.config.physical_ratio:
+            options = self._physical[key.frame_index]
+            path = options[int(rng.integers(len(options)))]
+            sparse_full = load_sensor_depth(path, (h, w))
+            sparse = _transform_sparse(sparse_full, (nh, nw), x0, y0, (ch, cw))
+            source = path.stem
+            if self.config.physical_pipeline and (sparse > 0).any():
+                augmented = np.asarray(self._get_pipeline(self.config.physical_pipeline)(sparse, K_c, rng))
+                if (np.isfinite(augmented) & (augmented > 0)).any():
+                    sparse = augmented.astype(np.float32)
+        if sparse is None or not (sparse > 0).any():
+            for _attempt in range(3):
+                sparse = np.asarray(self.pipeline()(z_c, K_c, rng), dtype=np.float32)
+                if (np.isfinite(sparse) & (sparse > 0)).any():
+                    break
+            source = f"sim:{self.config.pipeline}"
+        sparse = np.where(np.isfinite(sparse) & (sparse > 0), sparse, 0.0).astype(np.float32)
+        if not (sparse > 0).any():
+            # The simulator dropped every point (tiny crop, heavy hole masks): keep the sample
+            # usable with a few ground-truth points rather than skipping it (skips break resume).
+            vy, vx = np.nonzero(valid)
+            pick = rng.choice(len(vy), size=min(16, len(vy)), replace=False)
+            sparse[vy[pick], vx[pick]] = z_c[vy[pick], vx[pick]]
+            source = "gt_points"
+
+        if rng.random() < self.config.flip_probability:
+            rgb_c, z_c, valid, sparse = (a[:, ::-1] for a in (rgb_c, z_c, valid, sparse))
+            K_c = K_c.copy()
+            K_c[0, 2] = cw - 1 - K_c[0, 2]
+            # A mirrored image is seen by a camera with x flipped; keep fx > 0 (points mirror too).
+        return {
+            "image": torch.from_numpy(np.ascontiguousarray(rgb_c.transpose(2, 0, 1))),
+            "z_depth": torch.from_numpy(np.ascontiguousarray(z_c))[None],
+            "valid": torch.from_numpy(np.ascontiguousarray(valid))[None],
+            "sparse": torch.from_numpy(np.ascontiguousarray(sparse))[None],
+            "K": torch.from_numpy(K_c.astype(np.float32)),
+            "dataset": self.frames[key.frame_index][0],
+            "source": source,
+        }
+
+
+def load_sensor_depth(path: str | Path, hw: tuple[int, int] | None = None) -> np.ndarray:
+    """The ``depth`` map of a ``dtof/<preset>.npz`` (HxW float32 z-depth metres in the RGB camera,
+    0 = none); checks its shape against ``hw`` and names the file when it is wrong."""
+    path = Path(path)
+    if not path.is_file():
+        raise FrameError(f"{path}: sensor map not found")
+    try:
+        with np.load(path) as data:
+            if "depth" not in data.files:
+                raise FrameError(f"{path}: no key 'depth' (has {', '.join(data.files)})")
+            depth = np.asarray(data["depth"], dtype=np.float32)
+    except FrameError:
+        raise
+    except Exception as exc:
+        raise FrameError(f"{path}: not a readable npz file ({exc})") from None
+    if depth.ndim != 2:
+        raise FrameError(f"{path}: key 'depth' must be HxW, got shape {depth.shape}")
+    if hw is not None and depth.shape != tuple(hw):
+        raise FrameError(
+            f"{path}: key 'depth' is {depth.shape[1]}x{depth.shape[0]}, the frame is {hw[1]}x{hw[0]}"
+        )
+    return np.where(np.isfinite(depth) & (depth > 0), depth, 0.0).astype(np.float32)
+
+
+def collate(samples: list[dict]) -> dict:
+    """Stack samples of one batch (all share the crop size)."""
+    out = {k: torch.stack([s[k] for s in samples]) for k in ("image", "z_depth", "valid", "sparse", "K")}
+    out["dataset"] = torch.tensor([s["dataset"] for s in samples])
+    out["source"] = [s["source"] for s in samples]
+    return out
+
+
+# --------------------------------------------------------------------------- synthetic frames
+
+
+def write_synthetic_dataset(
+    out_dir: str | Path, n_frames: int, width: int = 64, height: int = 48, seed: int = 0
+) -> list[Path]:
+    """Write ``n_frames`` procedurally generated frame folders (analytic geometry) for smoke tests.
+
+    Each frame is a box room (floor, ceiling, walls) with a few fronto-parallel panels; ``z_depth``
+    is exact (ray-plane intersections), RGB colours each surface with a texture whose brightness
+    falls with distance, so depth is partly predictable from the image. Writes rgb.png,
+    z_depth.exr, mask.png and camera.json in the frame-folder format; returns the folders.
+    """
+    from sensors.io import atomic_write_text, write_exr, write_mask, write_rgb
+
+    out_dir = Path(out_dir)
+    folders = []
+    for index in range(n_frames):
+        rng = np.random.default_rng(np.random.SeedSequence([seed, index]))
+        f = width * rng.uniform(0.7, 1.1)
+        K = np.array([[f, 0, width / 2 - 0.5], [0, f, height / 2 - 0.5], [0, 0, 1.0]])
+        u, v = np.meshgrid(np.arange(width) + 0.0, np.arange(height) + 0.0)
+        dx, dy = (u - K[0, 2]) / f, (v - K[1, 2]) / f  # ray direction (dx, dy, 1)
+        room_w, room_h = rng.uniform(3, 6), rng.uniform(2.4, 3.2)
+        back = rng.uniform(3, 8)
+        cam_y = rng.uniform(-0.3, 0.3) * room_h
+        cam_x = rng.uniform(-0.3, 0.3) * room_w
+        z = np.full((height, width), back)
+        surf = np.zeros((height, width), np.int64)
+        planes = [  # (axis value along x or y, coefficient array, surface id)
+            ((room_h / 2 - cam_y), dy, 1),
+            ((-room_h / 2 - cam_y), dy, 2),
+            ((room_w / 2 - cam_x), dx, 3),
+            ((-room_w / 2 - cam_x), dx, 4),
+        ]
+        for offset, coef, sid in planes:
+            with np.errstate(divide="ignore", invalid="ignore"):
+                t = offset / coef
+            hit = np.isfinite(t) & (t > 0) & (t < z)
+            z[hit], surf[hit] = t[hit], sid
+        for p in range(int(rng.integers(1, 4))):
+            pz = rng.uniform(1.0, back * 0.8)
+            cx, cy = rng.uniform(-1, 1) * room_w / 3, rng.uniform(-1, 1) * room_h / 4
+            hw_, hh_ = rng.uniform(0.3, 1.0), rng.uniform(0.3, 1.0)
+            x, y = dx * pz + cam_x, dy * pz + cam_y
+            hit = (np.abs(x - cx) < hw_) & (np.abs(y - cy) < hh_) & (pz < z)
+            z[hit], surf[hit] = pz, 5 + p
+        colours = rng.uniform(0.2, 1.0, size=(8, 3))
+        shade = np.clip(1.6 / (0.4 + z), 0.1, 1.0)
+        texture = 0.85 + 0.15 * np.sin(u * rng.uniform(0.3, 0.8)) * np.cos(v * rng.uniform(0.3, 0.8))
+        rgb = np.clip(colours[surf] * (shade * texture)[..., None] * 255, 0, 255).astype(np.uint8)
+        mask = np.ones((height, width), bool)
+        if rng.random() < 0.5:  # an open doorway: no geometry there
+            x0 = int(rng.integers(0, width - width // 4))
+            hole = np.zeros_like(mask)
+            hole[: height // 3, x0 : x0 + width // 6] = True
+            hole &= surf == 0
+            mask &= ~hole
+        z = np.where(mask, z, 0.0).astype(np.float32)
+        rgb[~mask] = 0
+        folder = out_dir / f"{index:06d}"
+        folder.mkdir(parents=True, exist_ok=True)
+        write_rgb(folder / "rgb.png", rgb)
+        write_exr(folder / "z_depth.exr", z)
+        write_mask(folder / "mask.png", mask)
+        camera = {
+            "K": K.tolist(),
+            "width": width,
+            "height": height,
+            "world_from_camera": np.eye(4).tolist(),
+            "versions": {"generator": "trainer.data.synthetic"},
+        }
+        atomic_write_text(folder / "camera.json", json.dumps(camera, indent=2))
+        folders.append(folder)
+    return folders

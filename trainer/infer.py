@@ -1,0 +1,343 @@
+"""Inference: a trained checkpoint + RGB image + sparse/low-res sensor depth -> dense metric depth.
+
+Sensor depth formats (``load_sensor_file``):
+
+- ``npy``: a float array of z-depth, multiplied by ``depth_scale`` (default 1: metres), or an Nx3
+  array of sparse points ``(u, v, z)`` in image pixels (needs the image size).
+- ``png16``: 16-bit PNG, value * ``depth_scale`` (default 0.001: millimetres).
+- ``arkit``: ARKit's ``depthMap`` saved as 16-bit PNG in millimetres (256x192), same as png16.
+- ``kitti``: KITTI depth-completion PNG: uint16 / 256 = metres (``depth_scale`` default 1/256).
+- ``exr``: single-channel float EXR in metres (times ``depth_scale``).
+
+0 (and NaN / inf / negative) is "no measurement". A map smaller than the image is upsampled by
+the model's preprocessing (nearest, then nearest-neighbour fill); its aspect ratio must match the
+image's within 2 %.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from sensors.io import FrameError
+
+FORMATS = ("npy", "png16", "exr", "arkit", "kitti")
+DEFAULT_DEPTH_SCALE = {"npy": 1.0, "png16": 0.001, "arkit": 0.001, "kitti": 1.0 / 256.0, "exr": 1.0}
+
+
+def guess_format(path: str | Path) -> str:
+    """Format from the file suffix (``.npy`` / ``.exr`` / ``.png`` -> png16)."""
+    suffix = Path(path).suffix.lower()
+    return {".npy": "npy", ".exr": "exr", ".png": "png16"}.get(suffix, "")
+
+
+def load_sensor_file(
+    path: str | Path,
+    fmt: str | None = None,
+    depth_scale: float | None = None,
+    image_hw: tuple[int, int] | None = None,
+) -> np.ndarray:
+    """Read sensor depth as HxW float32 metres (0 = no measurement); errors name the file."""
+    from sensors.io import read_exr, read_png16
+
+    path = Path(path)
+    fmt = fmt or guess_format(path)
+    if fmt not in FORMATS:
+        raise FrameError(f"{path}: unknown sensor depth format {fmt!r}; use one of {', '.join(FORMATS)}")
+    if not path.is_file():
+        raise FrameError(f"{path}: sensor depth file not found")
+    scale = DEFAULT_DEPTH_SCALE[fmt] if depth_scale is None else float(depth_scale)
+    if not (np.isfinite(scale) and scale > 0):
+        raise FrameError(f"{path}: depth scale must be a positive number, got {depth_scale}")
+    if fmt == "npy":
+        try:
+            arr = np.load(path, allow_pickle=False)
+        except Exception as exc:
+            raise FrameError(f"{path}: not a readable .npy file ({exc})") from None
+        arr = np.asarray(arr)
+        if (
+            arr.ndim == 2
+            and arr.shape[1] == 3
+            and arr.shape[0] != arr.shape[1]
+            and image_hw is not None
+            and arr.shape != tuple(image_hw)
+        ):
+            H, W = image_hw
+            z = np.zeros((H, W), np.float32)
+            u = np.round(arr[:, 0]).astype(np.int64)
+            v = np.round(arr[:, 1]).astype(np.int64)
+            keep = (u >= 0) & (u < W) & (v >= 0) & (v < H)
+            if not keep.all():
+                raise FrameError(
+                    f"{path}: {int((~keep).sum())} of {len(arr)} points (u, v, z) fall outside "
+                    f"the {W}x{H} image"
+                )
+            z[v, u] = arr[:, 2] * scale
+            depth = z
+        elif arr.ndim == 2:
+            depth = arr.astype(np.float32) * scale
+        else:
+            raise FrameError(
+                f"{path}: expected an HxW depth map or Nx3 (u, v, z) points, got shape {arr.shape}"
+            )
+    elif fmt == "exr":
+        depth = read_exr(path)
+        if depth.ndim == 3:
+            raise FrameError(f"{path}: expected a single-channel depth EXR, got {depth.shape[2]} channels")
+        depth = depth * scale
+    else:
+        depth = read_png16(path).astype(np.float32) * scale
+    depth = np.where(np.isfinite(depth) & (depth > 0), depth, 0.0).astype(np.float32)
+    if not (depth > 0).any():
+        raise FrameError(f"{path}: sparse depth has no valid point (every value is 0, negative, NaN or inf)")
+    return depth
+
+
+def check_aspect(
+    image_hw: tuple[int, int],
+    depth_hw: tuple[int, int],
+    image_name: str,
+    depth_name: str,
+    tolerance: float = 0.02,
+) -> None:
+    """Raise when a (low-res) depth map cannot be the same view as the image (aspect ratio differs)."""
+    ih, iw = image_hw
+    dh, dw = depth_hw
+    a_img, a_dep = iw / ih, dw / dh
+    if abs(a_img / a_dep - 1) > tolerance:
+        raise FrameError(
+            f"{depth_name}: depth is {dw}x{dh} (aspect {a_dep:.3f}) but image {image_name} is {iw}x{ih} "
+            f"(aspect {a_img:.3f}): sizes do not match"
+        )
+
+
+def parse_intrinsics(text: str) -> np.ndarray:
+    """``"fx,fy,cx,cy"`` (pixels) -> 3x3 K."""
+    try:
+        fx, fy, cx, cy = (float(x) for x in text.split(","))
+    except ValueError:
+        raise ValueError(f"--K must be fx,fy,cx,cy (four numbers, pixels), got {text!r}") from None
+    if not (fx > 0 and fy > 0):
+        raise ValueError(f"--K focal lengths must be positive, got fx={fx}, fy={fy}")
+    return np.array([[fx, 0, cx], [0, fy, cy], [0, 0, 1]], dtype=np.float64)
+
+
+@dataclass
+class Prediction:
+    """Dense output of the model for one image."""
+
+    z_depth_m: np.ndarray
+    """HxW float32 metric z-depth, metres."""
+    mask_probability: np.ndarray
+    """HxW float32 0..1: predicted probability that the pixel has valid depth."""
+    seconds: float
+    """Wall time of the forward pass (preprocessing included)."""
+
+    @property
+    def valid(self) -> np.ndarray:
+        return self.mask_probability > 0.5
+
+
+class DepthCompleter:
+    """A trained model as a completer ``completer(rgb, sparse, K) -> z_depth`` (see baselines)."""
+
+    def __init__(
+        self,
+        model: torch.nn.Module,
+        device: str | torch.device = "cpu",
+        rgb_tokens: int | None = 2000,
+        depth_tokens: int | None = 1200,
+        amp: bool = False,
+        name: str | None = None,
+    ):
+        self.model = model.eval().to(device)
+        self.device = torch.device(device)
+        self.rgb_tokens, self.depth_tokens = rgb_tokens, depth_tokens
+        self.patch_size = int(getattr(model, "config", {}).get("patch_size", 14))
+        self.amp = amp and self.device.type == "cuda"
+        self.name = name or getattr(model, "config", {}).get("name", "model")
+
+    @classmethod
+    def from_checkpoint(
+        cls,
+        path: str | Path,
+        device: str | torch.device = "cpu",
+        expected_model: str | None = None,
+        rgb_tokens: int | None = None,
+        depth_tokens: int | None = None,
+        amp: bool = False,
+    ) -> DepthCompleter:
+        """Load a checkpoint; token counts default to the top of its training ranges."""
+        from trainer.checkpoint import model_from_checkpoint
+
+        model, payload = model_from_checkpoint(path, expected_model=expected_model)
+        tc = payload.get("train_config") or {}
+        rgb_tokens = rgb_tokens or int(tc.get("rgb_tokens", (800, 2000))[1])
+        depth_tokens = depth_tokens or int(tc.get("depth_tokens", (800, 1200))[1])
+        return cls(model, device, rgb_tokens, depth_tokens, amp=amp, name=model.config.get("name"))
+
+    def _tokens(self, h: int, w: int) -> tuple[int | None, int | None]:
+        native = max(4, int(h * w / self.patch_size**2))
+        r = None if self.rgb_tokens is None else min(self.rgb_tokens, native)
+        scale = 1.0 if self.rgb_tokens is None or r is None else r / self.rgb_tokens
+        d = None if self.depth_tokens is None else max(4, int(round(self.depth_tokens * scale)))
+        return r, d
+
+    @torch.no_grad()
+    def predict(self, rgb: np.ndarray, sparse_z_m: np.ndarray) -> Prediction:
+        """rgb HxWx3 uint8; sparse HxW metres at any resolution (0 = none) -> :class:`Prediction`."""
+        from trainer.preprocess import denormalize, normalize_image, prepare_depth
+
+        rgb = np.asarray(rgb)
+        if rgb.ndim != 3 or rgb.shape[2] != 3:
+            raise ValueError(f"rgb must be HxWx3, got shape {rgb.shape}")
+        H, W = rgb.shape[:2]
+        t0 = time.perf_counter()
+        image = normalize_image(
+            torch.from_numpy(np.ascontiguousarray(rgb.transpose(2, 0, 1)))[None].to(self.device)
+        )
+        sparse = torch.from_numpy(np.asarray(sparse_z_m, dtype=np.float32))[None, None]
+        depth_in = prepare_depth(sparse, (H, W)).to(self.device)
+        rgb_tok, depth_tok = self._tokens(H, W)
+        with torch.autocast(self.device.type, dtype=torch.float16, enabled=self.amp):
+            out = self.model(image, depth_in.input, rgb_tokens=rgb_tok, depth_tokens=depth_tok)
+        z = denormalize(out["depth"].float(), depth_in.alpha, depth_in.beta)[0, 0]
+        m = torch.sigmoid(out["mask_logits"].float())[0, 0]
+        if self.device.type == "cuda":
+            torch.cuda.synchronize(self.device)
+        seconds = time.perf_counter() - t0
+        return Prediction(z.cpu().numpy().astype(np.float32), m.cpu().numpy().astype(np.float32), seconds)
+
+    def __call__(self, rgb: np.ndarray, sparse_z_m: np.ndarray, K: np.ndarray | None = None) -> np.ndarray:
+        return self.predict(rgb, sparse_z_m).z_depth_m
+
+
+def write_ply(
+    path: str | Path,
+    z_depth_m: np.ndarray,
+    K: np.ndarray,
+    rgb: np.ndarray,
+    valid: np.ndarray | None = None,
+    max_points: int = 2_000_000,
+) -> Path:
+    """Binary little-endian PLY of the back-projected depth (camera frame, OpenCV axes, metres)
+    with vertex colours; pixels outside ``valid`` are skipped; strided to at most ``max_points``."""
+    from sensors.io import atomic_write_bytes
+
+    H, W = z_depth_m.shape
+    ok = np.isfinite(z_depth_m) & (z_depth_m > 0)
+    if valid is not None:
+        ok &= valid
+    stride = max(1, int(np.ceil(np.sqrt(ok.sum() / max_points))))
+    if stride > 1:
+        grid = np.zeros_like(ok)
+        grid[::stride, ::stride] = True
+        ok &= grid
+    v, u = np.nonzero(ok)
+    z = z_depth_m[v, u].astype(np.float64)
+    x = (u - K[0, 2]) / K[0, 0] * z
+    y = (v - K[1, 2]) / K[1, 1] * z
+    xyz = np.stack([x, y, z], axis=1).astype("<f4")
+    col = np.asarray(rgb)[v, u].astype(np.uint8)
+    vertex = np.empty(
+        len(z),
+        dtype=[("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("red", "u1"), ("green", "u1"), ("blue", "u1")],
+    )
+    vertex["x"], vertex["y"], vertex["z"] = xyz[:, 0], xyz[:, 1], xyz[:, 2]
+    vertex["red"], vertex["green"], vertex["blue"] = col[:, 0], col[:, 1], col[:, 2]
+    header = (
+        "ply\nformat binary_little_endian 1.0\n"
+        "comment dtof-studio dtof infer (camera frame, OpenCV axes, m)\n"
+        f"element vertex {len(z)}\nproperty float x\nproperty float y\nproperty float z\n"
+        "property uchar red\nproperty uchar green\nproperty uchar blue\nend_header\n"
+    )
+    return atomic_write_bytes(path, header.encode("ascii") + vertex.tobytes())
+
+
+@dataclass(frozen=True)
+class InferOutputs:
+    """Files written by :func:`run_inference`."""
+
+    z_depth_exr: Path
+    z_depth_png16: Path
+    mask_png: Path
+    preview_png: Path
+    ply: Path | None
+    seconds: float
+    z_range_m: tuple[float, float]
+
+
+def run_inference(
+    rgb_path: str | Path,
+    sparse_path: str | Path,
+    ckpt: str | Path,
+    out_dir: str | Path,
+    fmt: str | None = None,
+    depth_scale: float | None = None,
+    K: np.ndarray | None = None,
+    device: str = "cpu",
+    max_side: int | None = None,
+    rgb_tokens: int | None = None,
+    depth_tokens: int | None = None,
+) -> InferOutputs:
+    """Read inputs, predict, write ``z_depth.exr`` (metres), ``z_depth_mm.png`` (16-bit mm),
+    ``mask.png`` (255 = valid), ``preview.png`` (RGB | input | prediction) and, when ``K`` is given,
+    ``points.ply``. ``max_side``: downscale the image (and ``K``) so its longer side is at most
+    this many pixels before inference (outputs are at that size)."""
+    import cv2
+
+    from sensors.io import read_rgb, write_exr, write_mask, write_png16
+    from trainer.report import colorize_depth, overlay_points, save_png
+
+    rgb = read_rgb(rgb_path)
+    H, W = rgb.shape[:2]
+    sparse = load_sensor_file(sparse_path, fmt, depth_scale, image_hw=(H, W))
+    check_aspect((H, W), sparse.shape, str(rgb_path), str(sparse_path))
+    if K is not None:
+        K = np.asarray(K, np.float64)
+    if max_side and max(H, W) > max_side:
+        s = max_side / max(H, W)
+        nh, nw = int(round(H * s)), int(round(W * s))
+        rgb = cv2.resize(rgb, (nw, nh), interpolation=cv2.INTER_AREA)
+        if sparse.shape == (H, W):
+            from trainer.preprocess import resize_sparse
+
+            zt, vt = resize_sparse(
+                torch.from_numpy(sparse)[None, None], torch.from_numpy(sparse > 0)[None, None], (nh, nw)
+            )
+            sparse = zt[0, 0].numpy()
+        if K is not None:
+            from trainer.data import scale_crop_intrinsics
+
+            K = scale_crop_intrinsics(K, nw / W, nh / H, 0, 0)
+        H, W = nh, nw
+    completer = DepthCompleter.from_checkpoint(
+        ckpt, device=device, rgb_tokens=rgb_tokens, depth_tokens=depth_tokens
+    )
+    pred = completer.predict(rgb, sparse)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    z = pred.z_depth_m
+    valid = pred.valid
+    exr = write_exr(out / "z_depth.exr", np.where(np.isfinite(z), z, 0).astype(np.float32))
+    png = write_png16(
+        out / "z_depth_mm.png", np.clip(np.round(np.nan_to_num(z) * 1000), 0, 65535).astype(np.uint16)
+    )
+    mask = write_mask(out / "mask.png", valid)
+    lo, hi = (
+        (float(np.percentile(z[valid], 2)), float(np.percentile(z[valid], 98)))
+        if valid.any()
+        else (None, None)
+    )
+    from trainer.baselines import upsample_nearest
+
+    up = upsample_nearest(sparse, (H, W))
+    preview = np.concatenate([rgb, overlay_points(rgb, up, lo, hi), colorize_depth(z, lo, hi, valid)], axis=1)
+    prev = save_png(out / "preview.png", preview)
+    ply = write_ply(out / "points.ply", z, K, rgb, valid) if K is not None else None
+    zr = (float(z[valid].min()), float(z[valid].max())) if valid.any() else (float("nan"), float("nan"))
+    return InferOutputs(exr, png, mask, prev, ply, pred.seconds, zr)

@@ -1,0 +1,499 @@
+"""Training loop for the depth-completion models (paper section 4.1).
+
+Recipe (defaults = the paper's): AdamW with learning rates 1e-5 (encoder) and 1e-4 (decoder),
+halved every 25k iterations; a low-resolution warm-up for the first half of the run (smaller
+crops, hence fewer tokens); RGB and depth token counts sampled per step from [800, 2000] and
+[800, 1200], scaled down when the crop has fewer native patches than that (small images,
+``dtof_tiny``); gradient-norm clipping; mixed precision on CUDA; the loss of
+``trainer.losses.depth_completion_loss`` on the metric prediction ``denormalize(D_hat)``.
+
+Runs are exactly resumable: the checkpoint holds the optimiser, scheduler, grad-scaler, sampler
+and global RNG states, every batch is a pure function of ``(seed, step, rank)``
+(``trainer.data``), and token counts and the loss's patch sampling are seeded per step, so a
+resumed run produces the same losses as an uninterrupted one.
+
+Multi-process: launched by ``torchrun`` (``WORLD_SIZE`` > 1 in the environment) the loop joins a
+process group (NCCL on CUDA, gloo on CPU), wraps the model in DistributedDataParallel and gives
+each rank its own slice of every step's samples; rank 0 logs and checkpoints.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from trainer.checkpoint import (
+    CheckpointError,
+    load_checkpoint,
+    load_state_strict,
+    rng_state,
+    save_checkpoint,
+    set_rng_state,
+)
+from trainer.data import DataConfig, FrameDataset, StepBatchSampler, collate
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """A training run. Saved in every checkpoint (``train_config``) and in ``<out>/config.json``."""
+
+    data: DataConfig
+    """Where samples come from and how they are augmented."""
+    out_dir: str
+    """Run folder: checkpoint.pt, config.json, tb/ (TensorBoard), losses.jsonl."""
+    model: str = "dtof_vits"
+    """Registry name (``trainer.models.registry.MODEL_NAMES``)."""
+    model_overrides: dict = field(default_factory=dict)
+    """Keyword overrides for ``build_model`` (JSON-able)."""
+    init: str | None = None
+    """Official DINOv2 checkpoint to initialise both encoder branches from (local path)."""
+    same_init_branches: bool = True
+    """Without ``init``: start the depth branch as a copy of the randomly initialised RGB branch.
+    A DINOv2 start gives both branches the same weights (and position embeddings), which is what
+    lets image tokens find the depth tokens of their own position in the joint attention; two
+    independent random inits have to learn that correspondence first (much slower from scratch)."""
+    iterations: int = 100_000
+    """Total optimisation steps (>= 1)."""
+    batch_size: int = 4
+    """Samples per step and per process."""
+    lr_encoder: float = 1e-5
+    """AdamW learning rate of the ViT encoder branches."""
+    lr_decoder: float = 1e-4
+    """AdamW learning rate of the decoder (everything not in the encoder)."""
+    weight_decay: float = 0.01
+    """AdamW decoupled weight decay."""
+    lr_halving_steps: int = 25_000
+    """Both learning rates are halved every this many steps (>= 1)."""
+    warmup_fraction: float = 0.5
+    """Fraction 0..1 of ``iterations`` trained at low resolution (``data.warmup_scale``)."""
+    rgb_tokens: tuple[int, int] = (800, 2000)
+    """Range of RGB tokens sampled per step (uniform integers), before small-image scaling."""
+    depth_tokens: tuple[int, int] = (800, 1200)
+    """Range of depth tokens sampled per step, before small-image scaling."""
+    max_tokens_per_patch: float = 1.0
+    """Token counts are capped at this many tokens per native 14x14 (patch-size) image patch:
+    small crops are not upsampled into thousands of tokens."""
+    grad_clip_norm: float = 1.0
+    """Gradient-norm clipping threshold (<= 0: off)."""
+    amp: str = "auto"
+    """Mixed precision: 'auto' (bf16 on CUDA when supported, else fp16; off on CPU), 'bf16', 'fp16', 'off'."""
+    seed: int = 0
+    """Seed of every random choice of the run (data, tokens, loss patches, initialisation)."""
+    checkpoint_every: int = 1000
+    """Steps between checkpoints (the last step is always saved)."""
+    log_every: int = 10
+    """Steps between TensorBoard scalar writes."""
+    image_every: int = 500
+    """Steps between TensorBoard image panels (<= 0: never)."""
+    num_workers: int = 2
+    """Data-loader worker processes (0 = load in the training process)."""
+    device: str = "auto"
+    """'auto' (CUDA if available), 'cpu', 'cuda', 'cuda:N'."""
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> TrainConfig:
+        d = dict(d)
+        data = dict(d.pop("data"))
+        for k in ("data_dirs", "sensor_presets"):
+            data[k] = tuple(data[k])
+        for k in ("crop_pixels", "aspect_range", "frames"):
+            if data.get(k) is not None:
+                data[k] = tuple(data[k])
+        for k in ("rgb_tokens", "depth_tokens"):
+            if k in d:
+                d[k] = tuple(d[k])
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(d) - known)
+        if unknown:
+            raise ValueError(f"unknown train config keys: {', '.join(unknown)}")
+        return cls(data=DataConfig(**data), **d)
+
+    def validate(self) -> None:
+        if self.iterations < 1:
+            raise ValueError(f"iterations must be >= 1, got {self.iterations}")
+        if self.batch_size < 1:
+            raise ValueError(f"batch_size must be >= 1, got {self.batch_size}")
+        if self.lr_halving_steps < 1:
+            raise ValueError(f"lr_halving_steps must be >= 1, got {self.lr_halving_steps}")
+        if not 0 <= self.warmup_fraction <= 1:
+            raise ValueError(f"warmup_fraction must be in 0..1, got {self.warmup_fraction}")
+        if self.amp not in ("auto", "bf16", "fp16", "off"):
+            raise ValueError(f"amp must be auto, bf16, fp16 or off, got {self.amp!r}")
+        for name in ("rgb_tokens", "depth_tokens"):
+            lo, hi = getattr(self, name)
+            if not 1 <= lo <= hi:
+                raise ValueError(f"{name} must be a range 1 <= lo <= hi, got {(lo, hi)}")
+
+    @property
+    def warmup_steps(self) -> int:
+        return int(round(self.warmup_fraction * self.iterations))
+
+
+@dataclass
+class TrainResult:
+    """What :func:`train` returns."""
+
+    checkpoint: Path
+    """The latest checkpoint written."""
+    steps: int
+    """Steps done in total (including those before a resume)."""
+    losses: list[float]
+    """Total loss of every step (all steps of the run, resumed ones included; mean over ranks)."""
+    seconds: float
+    """Wall time of this call."""
+    model: torch.nn.Module | None = None
+    """The trained model (unwrapped from DDP), on its training device."""
+
+
+def token_counts(config: TrainConfig, step: int, height: int, width: int, patch_size: int) -> tuple[int, int]:
+    """RGB and depth token counts of a step: uniform in the configured ranges, then scaled so that
+    the RGB count does not exceed ``max_tokens_per_patch`` per native patch of the crop (the
+    depth range is scaled by the same factor, keeping the paper's depth/RGB proportion)."""
+    rng = np.random.default_rng([config.seed, 4, step])
+    native = config.max_tokens_per_patch * height * width / float(patch_size * patch_size)
+    factor = min(1.0, native / config.rgb_tokens[1])
+
+    def draw(lo_hi):
+        lo, hi = max(4, int(round(lo_hi[0] * factor))), max(4, int(round(lo_hi[1] * factor)))
+        return int(rng.integers(lo, max(lo, hi) + 1))
+
+    return draw(config.rgb_tokens), draw(config.depth_tokens)
+
+
+def lr_factor(step: int, halving_steps: int) -> float:
+    """Learning-rate multiplier at ``step``: 0.5 ** floor(step / halving_steps)."""
+    return 0.5 ** (step // halving_steps)
+
+
+def _pick_device(name: str, local_rank: int) -> torch.device:
+    if name == "auto":
+        return torch.device(f"cuda:{local_rank}") if torch.cuda.is_available() else torch.device("cpu")
+    if name == "cuda" and torch.cuda.is_available():
+        return torch.device(f"cuda:{local_rank}")
+    dev = torch.device(name)
+    if dev.type == "cuda" and not torch.cuda.is_available():
+        raise ValueError(f"device {name!r} asked for but CUDA is not available")
+    return dev
+
+
+def _amp_dtype(amp: str, device: torch.device) -> torch.dtype | None:
+    if device.type != "cuda" or amp == "off":
+        return None
+    if amp == "bf16" or (amp == "auto" and torch.cuda.is_bf16_supported()):
+        return torch.bfloat16
+    return torch.float16
+
+
+def _param_groups(model: torch.nn.Module, config: TrainConfig) -> list[dict]:
+    enc = list(model.encoder_parameters())
+    dec = list(model.decoder_parameters())
+    enc_ids = {id(p) for p in enc}
+    dec_ids = {id(p) for p in dec}
+    if enc_ids & dec_ids:
+        raise ValueError(f"model {config.model}: encoder and decoder parameter groups overlap")
+    rest = [p for p in model.parameters() if id(p) not in enc_ids and id(p) not in dec_ids]
+    dec = dec + rest  # parameters outside both groups train at the decoder rate
+    return [
+        {"params": [p for p in enc if p.requires_grad], "lr": config.lr_encoder, "name": "encoder"},
+        {"params": [p for p in dec if p.requires_grad], "lr": config.lr_decoder, "name": "decoder"},
+    ]
+
+
+def tie_branch_init(model: torch.nn.Module) -> bool:
+    """Copy the RGB encoder branch's weights into the depth branch (same architecture); returns
+    False when the model has no such pair (nothing done)."""
+    enc = getattr(model, "encoder", None)
+    rgb, dep = getattr(enc, "rgb", None), getattr(enc, "depth", None)
+    if not isinstance(rgb, torch.nn.Module) or not isinstance(dep, torch.nn.Module):
+        return False
+    dep.load_state_dict(rgb.state_dict(), strict=True)
+    return True
+
+
+class _Dist:
+    """Process-group facts (a single process is rank 0 of 1)."""
+
+    def __init__(self):
+        self.world_size = int(os.environ.get("WORLD_SIZE", "1"))
+        self.rank = int(os.environ.get("RANK", "0"))
+        self.local_rank = int(os.environ.get("LOCAL_RANK", "0"))
+        self.enabled = self.world_size > 1
+        self.owns_group = False
+
+    def init(self, device: torch.device) -> None:
+        import torch.distributed as dist
+
+        if self.enabled and not dist.is_initialized():
+            dist.init_process_group(backend="nccl" if device.type == "cuda" else "gloo")
+            self.owns_group = True
+
+    def mean(self, value: torch.Tensor) -> torch.Tensor:
+        if not self.enabled:
+            return value
+        import torch.distributed as dist
+
+        value = value.detach().clone()
+        dist.all_reduce(value)
+        return value / self.world_size
+
+    def close(self) -> None:
+        if self.owns_group:
+            import torch.distributed as dist
+
+            dist.destroy_process_group()
+
+
+def _panel(batch: dict, pred: torch.Tensor) -> np.ndarray:
+    """HxWx3 uint8 image panel of the first sample: RGB | sparse | prediction | GT | |rel error|."""
+    from trainer.report import colorize_depth, colorize_error
+
+    rgb = batch["image"][0].permute(1, 2, 0).cpu().numpy()
+    gt = batch["z_depth"][0, 0].cpu().numpy()
+    valid = batch["valid"][0, 0].cpu().numpy()
+    sparse = batch["sparse"][0, 0].cpu().numpy()
+    p = pred[0, 0].detach().float().cpu().numpy()
+    lo, hi = (
+        (float(np.percentile(gt[valid], 2)), float(np.percentile(gt[valid], 98)))
+        if valid.any()
+        else (0.1, 10)
+    )
+    rel = np.where(valid, np.abs(p - gt) / np.maximum(gt, 1e-6), 0)
+    tiles = [
+        rgb,
+        colorize_depth(sparse, lo, hi, sparse > 0),
+        colorize_depth(p, lo, hi),
+        colorize_depth(gt, lo, hi, valid),
+        colorize_error(rel, 0.2, valid),
+    ]
+    return np.concatenate(tiles, axis=1)
+
+
+def train(
+    config: TrainConfig, *, resume: bool = True, stop_at_step: int | None = None, progress: bool = True
+) -> TrainResult:
+    """Train (or resume) the run ``config.out_dir``; returns after ``config.iterations`` steps, or
+    after ``stop_at_step`` steps (checkpointed, as if the job had been stopped there)."""
+    from trainer.losses import depth_completion_loss
+    from trainer.models.registry import build_model
+    from trainer.preprocess import denormalize, normalize_image, prepare_depth
+
+    config.validate()
+    t_start = time.perf_counter()
+    dist_info = _Dist()
+    device = _pick_device(config.device, dist_info.local_rank)
+    dist_info.init(device)
+    is_main = dist_info.rank == 0
+    out = Path(config.out_dir)
+    ckpt_path = out / "checkpoint.pt"
+
+    torch.manual_seed(config.seed)
+    model = build_model(config.model, **config.model_overrides)
+    model_config = dict(model.config)
+    patch_size = int(model_config.get("patch_size", 14))
+
+    payload = None
+    if resume and ckpt_path.is_file():
+        payload = load_checkpoint(ckpt_path)
+        if json.loads(json.dumps(payload["model_config"])) != json.loads(json.dumps(model_config)):
+            raise CheckpointError(
+                f"{ckpt_path}: checkpoint is for model {payload['model_config']}, "
+                f"this run builds {model_config}; "
+                "use another --out or remove the checkpoint"
+            )
+        load_state_strict(model, payload["model"], str(ckpt_path))
+    elif config.init:
+        from trainer.models.dinov2 import load_dinov2
+
+        load_dinov2(model, config.init)
+    elif config.same_init_branches:
+        tie_branch_init(model)
+    model.to(device)
+
+    optimizer = torch.optim.AdamW(_param_groups(model, config), weight_decay=config.weight_decay)
+    scheduler = torch.optim.lr_scheduler.LambdaLR(optimizer, lambda s: lr_factor(s, config.lr_halving_steps))
+    amp_dtype = _amp_dtype(config.amp, device)
+    scaler = torch.amp.GradScaler("cuda", enabled=amp_dtype == torch.float16)
+
+    dataset = FrameDataset(config.data)
+    start_step = 0
+    losses: list[float] = []
+    if payload is not None:
+        if "optimizer" not in payload:
+            raise CheckpointError(f"{ckpt_path}: a weights-only checkpoint cannot be resumed")
+        optimizer.load_state_dict(payload["optimizer"])
+        scheduler.load_state_dict(payload["scheduler"])
+        scaler.load_state_dict(payload["scaler"])
+        start_step = int(payload["step"])
+        losses = [float(x) for x in payload.get("losses", [])]
+        set_rng_state(payload["rng"])
+    sampler = StepBatchSampler(
+        len(dataset),
+        config.batch_size,
+        config.iterations,
+        config.data,
+        config.seed,
+        warmup_steps=config.warmup_steps,
+        rank=dist_info.rank,
+        world_size=dist_info.world_size,
+        start_step=start_step,
+    )
+    if payload is not None:
+        sampler.load_state_dict(payload["sampler"] | {"start_step": start_step})
+
+    net = model
+    if dist_info.enabled:
+        net = torch.nn.parallel.DistributedDataParallel(
+            model,
+            device_ids=[device.index] if device.type == "cuda" else None,
+            # The depth branch's last tapped block and final norm feed nothing (see the model).
+            find_unused_parameters=True,
+        )
+
+    loader = torch.utils.data.DataLoader(
+        dataset,
+        batch_sampler=sampler,
+        num_workers=config.num_workers,
+        collate_fn=collate,
+        pin_memory=device.type == "cuda",
+        persistent_workers=False,
+        # Its own generator: creating the iterator must not consume the (restored) global RNG.
+        generator=torch.Generator().manual_seed(config.seed),
+    )
+
+    writer = None
+    if is_main:
+        out.mkdir(parents=True, exist_ok=True)
+        from sensors.io import write_json
+
+        write_json(out / "config.json", {"train_config": config.to_dict(), "model_config": model_config})
+        from torch.utils.tensorboard import SummaryWriter
+
+        writer = SummaryWriter(str(out / "tb"), purge_step=start_step)
+
+    end_step = config.iterations if stop_at_step is None else min(config.iterations, stop_at_step)
+    bar = None
+    if is_main and progress:
+        from tqdm import tqdm
+
+        bar = tqdm(
+            total=end_step, initial=start_step, desc=f"train {config.model}", unit="step", dynamic_ncols=True
+        )
+
+    def save(step_done: int) -> None:
+        save_checkpoint(
+            ckpt_path,
+            {
+                "model_config": model_config,
+                "train_config": config.to_dict(),
+                "model": model.state_dict(),
+                "step": step_done,
+                "optimizer": optimizer.state_dict(),
+                "scheduler": scheduler.state_dict(),
+                "scaler": scaler.state_dict(),
+                "sampler": sampler.state_dict() | {"start_step": step_done},
+                "rng": rng_state(),
+                "losses": losses,
+            },
+        )
+
+    model.train()
+    step = start_step
+    try:
+        for batch in loader:
+            if step >= end_step:
+                break
+            image = normalize_image(batch["image"].to(device, non_blocking=True))
+            gt = batch["z_depth"].to(device)
+            valid = batch["valid"].to(device)
+            K = batch["K"].to(device)
+            depth_in = prepare_depth(batch["sparse"], tuple(image.shape[-2:])).to(device)
+            rgb_tok, depth_tok = token_counts(config, step, image.shape[-2], image.shape[-1], patch_size)
+            loss_gen = torch.Generator(device="cpu").manual_seed(
+                int(np.random.SeedSequence([config.seed, 5, step, dist_info.rank]).generate_state(1)[0])
+            )
+            with torch.autocast(device.type, dtype=amp_dtype or torch.float32, enabled=amp_dtype is not None):
+                out_dict = net(image, depth_in.input, rgb_tokens=rgb_tok, depth_tokens=depth_tok)
+            d_hat = out_dict["depth"].float()
+            mask_logits = out_dict["mask_logits"].float()
+            pred = denormalize(d_hat, depth_in.alpha, depth_in.beta)
+            total, terms = depth_completion_loss(pred, mask_logits, gt, valid, K, generator=loss_gen)
+            if not torch.isfinite(total):
+                raise FloatingPointError(
+                    f"step {step}: loss is {float(total)} "
+                    f"(terms {dict((k, float(v)) for k, v in terms.items())})"
+                )
+            optimizer.zero_grad(set_to_none=True)
+            scaler.scale(total).backward()
+            grad_norm = None
+            if config.grad_clip_norm > 0:
+                scaler.unscale_(optimizer)
+                grad_norm = torch.nn.utils.clip_grad_norm_(model.parameters(), config.grad_clip_norm)
+            scaler.step(optimizer)
+            scaler.update()
+            scheduler.step()
+            step += 1
+
+            loss_mean = float(dist_info.mean(total.detach()))
+            losses.append(loss_mean)
+            if writer is not None and (step % config.log_every == 0 or step == end_step):
+                writer.add_scalar("loss/total", loss_mean, step)
+                for k, v in terms.items():
+                    writer.add_scalar(f"loss/{k}", float(v.detach()), step)
+                writer.add_scalar("lr/encoder", optimizer.param_groups[0]["lr"], step)
+                writer.add_scalar("lr/decoder", optimizer.param_groups[1]["lr"], step)
+                writer.add_scalar("tokens/rgb", rgb_tok, step)
+                writer.add_scalar("tokens/depth", depth_tok, step)
+                writer.add_scalar("input/crop_pixels", image.shape[-2] * image.shape[-1], step)
+                if grad_norm is not None:
+                    writer.add_scalar("grad_norm", float(grad_norm), step)
+                with torch.no_grad():
+                    v = valid & (gt > 0)
+                    rel = ((pred - gt).abs() / gt.clamp_min(1e-6))[v].mean() if v.any() else torch.tensor(0.0)
+                writer.add_scalar("metrics/batch_rel", float(rel), step)
+            if (
+                writer is not None
+                and config.image_every > 0
+                and (step % config.image_every == 0 or step == 1)
+            ):
+                writer.add_image(
+                    "panel/rgb_sparse_pred_gt_error", _panel(batch, pred), step, dataformats="HWC"
+                )
+            if bar is not None:
+                bar.update(1)
+                bar.set_postfix(
+                    loss=f"{loss_mean:.4f}",
+                    hw=f"{image.shape[-2]}x{image.shape[-1]}",
+                    tok=f"{rgb_tok}/{depth_tok}",
+                )
+            if is_main and (step % config.checkpoint_every == 0 or step == end_step):
+                save(step)
+    finally:
+        if bar is not None:
+            bar.close()
+        if writer is not None:
+            writer.close()
+        dist_info.close()
+    return TrainResult(
+        checkpoint=ckpt_path, steps=step, losses=losses, seconds=time.perf_counter() - t_start, model=model
+    )
+
+
+def config_from_checkpoint(path: str | Path) -> TrainConfig:
+    """The :class:`TrainConfig` stored in a checkpoint."""
+    payload = load_checkpoint(path)
+    if not payload.get("train_config"):
+        raise CheckpointError(f"{path}: checkpoint has no train_config")
+    return TrainConfig.from_dict(payload["train_config"])
+
+
+__all__ = ["TrainConfig", "TrainResult", "config_from_checkpoint", "lr_factor", "token_counts", "train"]
