@@ -15,9 +15,9 @@ import sys
 # only once the library code it runs exists.
 COMMANDS: dict[str, tuple[str, str]] = {
     "sensors": ("dtof.sensors", "list dToF sensor presets, show one, or print it as a TOML template"),
-    "simulate": ("dtof.simulate", "physically based dToF sensor measurements per frame (Mitsuba transient / ray)"),
-    "experiment": ("dtof.experiment", "sensor-model studies on analytic scenes: ranging curves, pile-up, multipath"),
-    "render": ("studio.cli", "render a synthetic dataset with Blender/Cycles (RGB, ground truth, Mitsuba scenes)"),
+    "simulate": ("dtof.simulate", "physically based dToF measurements per frame (Mitsuba transient or ray)"),
+    "experiment": ("dtof.experiment", "sensor-model studies on analytic scenes: ranging, pile-up, multipath"),
+    "render": ("studio.cli", "render a synthetic dataset with Blender (Cycles or Mitsuba renderer)"),
     "preview": ("dtof.preview", "contact sheet PNG and HTML index of a rendered dataset"),
     "train": ("dtof.train", "train or resume a depth-completion model (DDP with torchrun)"),
     "eval": ("dtof.evaluate", "evaluate a checkpoint against the baselines: paper-style tables and plots"),
