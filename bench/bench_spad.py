@@ -167,7 +167,8 @@ def run(quick: bool = False) -> dict:
     out["vl53l5cx_8x8_frames_per_s"] = 1.0 / out["vl53l5cx_8x8_frame_total_s"]
 
     s = get_preset("subvga_flash")
-    n_zones = s.geometry.n_zones // (8 if quick else 1)
+    # Always the whole array: the preset's photon budget is per zone, so a subset would not match it.
+    n_zones = s.geometry.n_zones
     sopl, samp = _cluttered_returns(s, n_zones, rng, 0.3, 4.5)
     ssig = spad.signal_from_returns(sopl, samp, s)
     shist, _ = spad.simulate(s, rng, signal=ssig, ambient_rate_hz=5e6)
