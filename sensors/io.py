@@ -178,16 +178,22 @@ def write_png16(path: str | os.PathLike, array: np.ndarray) -> Path:
     return _imwrite(Path(path), array)
 
 
-def read_png16(path: str | os.PathLike) -> np.ndarray:
-    """Read a single-channel 16-bit PNG as HxW uint16; errors name the file."""
+def _imread(path: str | os.PathLike, flags: int | None = None) -> np.ndarray:
+    """``cv2.imread`` with errors that name the file (OpenCV itself returns None silently)."""
     import cv2
 
     path = Path(path)
     if not path.is_file():
         raise FrameError(f"{path}: file not found")
-    image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED if flags is None else flags)
     if image is None:
-        raise FrameError(f"{path}: not a readable image")
+        raise FrameError(f"{path}: not a readable image (corrupt or unsupported format)")
+    return image
+
+
+def read_png16(path: str | os.PathLike) -> np.ndarray:
+    """Read a single-channel 16-bit PNG as HxW uint16; errors name the file."""
+    image = _imread(path)
     if image.ndim != 2 or image.dtype != np.uint16:
         raise FrameError(f"{path}: expected a single-channel 16-bit PNG, got {image.dtype} {image.shape}")
     return image
@@ -213,25 +219,12 @@ def read_rgb(path: str | os.PathLike) -> np.ndarray:
     """Read an 8-bit colour image (PNG/JPEG) as HxWx3 uint8 RGB; errors name the file."""
     import cv2
 
-    path = Path(path)
-    if not path.is_file():
-        raise FrameError(f"{path}: file not found")
-    image = cv2.imread(str(path), cv2.IMREAD_COLOR)
-    if image is None:
-        raise FrameError(f"{path}: not a readable image (corrupt or unsupported format)")
-    return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
+    return cv2.cvtColor(_imread(path, cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
 
 
 def read_mask(path: str | os.PathLike) -> np.ndarray:
     """Read an 8-bit mask PNG as HxW bool (non-zero = True)."""
-    import cv2
-
-    path = Path(path)
-    if not path.is_file():
-        raise FrameError(f"{path}: file not found")
-    image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-    if image is None:
-        raise FrameError(f"{path}: not a readable image")
+    image = _imread(path)
     if image.ndim == 3:
         image = image[:, :, 0]
     return image > 0
