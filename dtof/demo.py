@@ -68,6 +68,12 @@ class DemoConfig:
     """Token cap per native 14x14 patch (trainer.train.TrainConfig.max_tokens_per_patch)."""
     sweep_points: tuple[int, ...] = (50, 100, 250, 500, 1000)
     """Point counts of the sparsity sweep (the images have about 12k pixels)."""
+    pipeline: str = "flash:64-1500"
+    """Online simulator of the training crops (3-6k pixels): 64-1500 random points, i.e. the
+    density range of the random-point protocols (500 points on 12k pixels ~ 200 on a 5k crop)."""
+    residual_guided: bool = True
+    """Train dtof_tiny with ``residual_depth`` and ``guidance`` (docs/model.md): from scratch in a
+    few CPU minutes the plain model does not learn to use the sparse depth at all."""
 
 
 def _dtof(*args: str) -> None:
@@ -151,7 +157,7 @@ def train_config(cfg: DemoConfig, dirs: list[Path]):
     data = DataConfig(
         data_dirs=tuple(str(d) for d in dirs),
         frames=(0, n_train),
-        pipeline="paper_train",
+        pipeline=cfg.pipeline,
         sensor_presets=tuple(p for p, _ in cfg.sensors),
         physical_ratio=0.25,
         crop_pixels=cfg.crop_pixels,
@@ -161,6 +167,7 @@ def train_config(cfg: DemoConfig, dirs: list[Path]):
         data=data,
         out_dir=str(REPO / cfg.run_dir),
         model="dtof_tiny",
+        model_overrides={"residual_depth": True, "guidance": True} if cfg.residual_guided else {},
         iterations=cfg.iterations,
         batch_size=cfg.batch_size,
         lr_encoder=cfg.lr,
@@ -188,6 +195,10 @@ def stage_train(cfg: DemoConfig, dirs: list[Path]):
         if payload.get("step", 0) >= tc.iterations and payload.get("train_config") == tc.to_dict():
             print(f"train: {ckpt} is complete ({payload['step']} steps), skipping")
             return ckpt, [float(x) for x in payload.get("losses", [])]
+        if payload.get("train_config") != tc.to_dict():
+            stale = ckpt.with_name("checkpoint.stale.pt")
+            print(f"train: {ckpt} is from another training configuration; moved to {stale.name}")
+            os.replace(ckpt, stale)
     result = train(tc, resume=True)
     print(f"train: {result.steps} steps, {result.seconds:.0f} s this run")
     return result.checkpoint, result.losses
@@ -415,12 +426,15 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m dtof.demo", description=__doc__.splitlines()[0])
     parser.add_argument("--iterations", type=int, help="training steps (default 1500)")
     parser.add_argument("--frames", type=int, help="frames per recipe (default 16)")
+    parser.add_argument("--seed", type=int, help="dataset, training and protocol seed (default 0)")
     args = parser.parse_args(argv)
     cfg = DemoConfig()
     if args.iterations:
         cfg = dataclasses.replace(cfg, iterations=args.iterations)
     if args.frames:
         cfg = dataclasses.replace(cfg, frames_per_recipe=args.frames)
+    if args.seed is not None:
+        cfg = dataclasses.replace(cfg, seed=args.seed)
     os.environ.setdefault("MPLBACKEND", "Agg")
     timings: dict[str, float] = {}
     t0 = time.perf_counter()

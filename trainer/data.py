@@ -40,7 +40,9 @@ class DataConfig:
     """Frame index range ``[start, stop)`` used from every dataset (None = all), e.g. to hold out
     the last frames for evaluation."""
     pipeline: str = "paper_train"
-    """Image-space simulator preset (``sensors.imagespace.PIPELINE_PRESETS``) applied online."""
+    """Image-space simulator preset (``sensors.imagespace.PIPELINE_PRESETS``) applied online, or
+    ``flash:MIN-MAX``: MIN..MAX uniformly random points per crop (log-uniform count, no noise),
+    e.g. to match the random-point evaluation protocols at a small crop size."""
     sensor_presets: tuple[str, ...] = ()
     """Physical sensor maps ``dtof/<preset>.npz`` to draw from (any present for the frame)."""
     physical_ratio: float = 0.0
@@ -227,6 +229,24 @@ def _transform_sparse(
     return out
 
 
+def build_pipeline(name: str):
+    """A simulator preset by name (``sensors.imagespace.get_pipeline``) or ``flash:MIN-MAX``."""
+    if name.startswith("flash:"):
+        from sensors.imagespace.flash import RandomPoints
+        from sensors.imagespace.steps import Pipeline
+
+        try:
+            lo, hi = (int(x) for x in name.split(":", 1)[1].split("-"))
+        except ValueError:
+            raise ValueError(f"pipeline {name!r}: expected flash:MIN-MAX with integer point counts") from None
+        if not 0 < lo <= hi:
+            raise ValueError(f"pipeline {name!r}: flash:MIN-MAX needs 0 < MIN <= MAX")
+        return Pipeline((RandomPoints(lo, hi),), name)
+    from sensors.imagespace import get_pipeline
+
+    return get_pipeline(name)
+
+
 class FrameDataset(torch.utils.data.Dataset):
     """Samples for depth-completion training; indexed by :class:`SampleKey`.
 
@@ -264,9 +284,7 @@ class FrameDataset(torch.utils.data.Dataset):
 
     def _get_pipeline(self, name: str):
         if name not in self._pipelines:
-            from sensors.imagespace import get_pipeline
-
-            self._pipelines[name] = get_pipeline(name)
+            self._pipelines[name] = build_pipeline(name)
         return self._pipelines[name]
 
     def pipeline(self):

@@ -77,6 +77,34 @@ class Head(nn.Module):
         return self.conv2(F.relu(self.conv1(x)))
 
 
+class GuidanceStem(nn.Module):
+    """Full-resolution inputs -> (features added at the decoder's last scale, a direct D_hat term).
+
+    conv3x3 -> ReLU -> conv3x3 -> ReLU (16 hidden channels, a receptive field of 5 px at the input
+    resolution: the neighbouring samples of a ~500-point input at 128x96); a 1x1 conv gives the
+    features, and a zero-initialised 3x3 conv over the hidden channels and the raw inputs gives a
+    direct additive D_hat term. The direct path lets the small interpolation cues (differences of
+    order 0.01 in Z_hat units) reach the output without competing with the token features, whose
+    random-init activations are an order of magnitude larger."""
+
+    def __init__(self, in_channels: int, out_channels: int, hidden: int = 16) -> None:
+        super().__init__()
+        self.net = nn.Sequential(
+            nn.Conv2d(in_channels, hidden, 3, padding=1, padding_mode="replicate"),
+            nn.ReLU(),
+            nn.Conv2d(hidden, hidden, 3, padding=1, padding_mode="replicate"),
+            nn.ReLU(),
+        )
+        self.features = nn.Conv2d(hidden, out_channels, 1)
+        self.direct = nn.Conv2d(hidden + in_channels, 1, 3, padding=1, padding_mode="replicate")
+        nn.init.zeros_(self.direct.weight)
+        nn.init.zeros_(self.direct.bias)
+
+    def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        h = self.net(x)
+        return self.features(h), self.direct(torch.cat([h, x], dim=1))
+
+
 class DPTDecoder(nn.Module):
     """Multi-scale conv decoder from tapped ViT features to (normalised depth, mask logits)."""
 
@@ -87,7 +115,11 @@ class DPTDecoder(nn.Module):
         widths: tuple[int, ...] = (384, 256, 64, 32, 16),
         prompt_dim: int | None = None,
         num_res_blocks: int = 1,
+        guidance_channels: int = 0,
+        zero_init_depth: bool = False,
     ) -> None:
+        """guidance_channels > 0: a :class:`GuidanceStem` for that many full-resolution input
+        channels; zero_init_depth: the depth head starts at exactly 0 (residual prediction)."""
         super().__init__()
         if len(widths) < 1:
             raise ValueError("DPTDecoder: widths must not be empty")
@@ -109,6 +141,10 @@ class DPTDecoder(nn.Module):
             nn.Sequential(*(ResidualConvBlock(w) for _ in range(num_res_blocks))) for w in self.widths
         )
         self.depth_head = Head(self.widths[-1], bias=0.5)  # D_hat of the measured range is in [0, 1]
+        if zero_init_depth:
+            nn.init.zeros_(self.depth_head.conv2.weight)
+            nn.init.zeros_(self.depth_head.conv2.bias)
+        self.guidance = GuidanceStem(guidance_channels, self.widths[-1]) if guidance_channels else None
         self.mask_head = Head(self.widths[-1], bias=0.0)
 
     def forward(
@@ -116,9 +152,15 @@ class DPTDecoder(nn.Module):
         features: list[torch.Tensor],
         out_hw: tuple[int, int],
         prompt_features: list[torch.Tensor] | None = None,
+        guidance: torch.Tensor | None = None,
     ) -> dict[str, torch.Tensor]:
         """features: tapped maps (B, in_dim, gh, gw); out_hw: image (H, W) the outputs are resized to;
-        prompt_features: depth-branch maps (any grid), only for the prompting variant."""
+        prompt_features: depth-branch maps (any grid), only for the prompting variant;
+        guidance: (B, guidance_channels, H, W) full-resolution inputs, only with a guidance stem."""
+        if (guidance is None) != (self.guidance is None):
+            raise ValueError(
+                "DPTDecoder: guidance input given without a guidance stem, or missing for one"
+            )
         if len(features) != len(self.projections):
             raise ValueError(
                 f"DPTDecoder: expected {len(self.projections)} feature maps, got {len(features)}"
@@ -133,6 +175,9 @@ class DPTDecoder(nn.Module):
                 if p.shape[-2:] != (gh, gw):
                     p = F.interpolate(p, size=(gh, gw), mode="bilinear", align_corners=False)
                 x = x + p
+        direct = None
+        if self.guidance is not None:
+            g_feat, direct = self.guidance(guidance.to(x.dtype))
         aspect = out_hw[1] / out_hw[0]
         uv = view_plane_uv(gh, gw, aspect, device=x.device, dtype=x.dtype)
         x = self.input0(torch.cat([x, uv.expand(x.shape[0], -1, -1, -1)], dim=1))
@@ -141,13 +186,26 @@ class DPTDecoder(nn.Module):
             x = up(x)
             uv = view_plane_uv(int(x.shape[-2]), int(x.shape[-1]), aspect, device=x.device, dtype=x.dtype)
             x = x + uv_in(uv)
+            if self.guidance is not None and i == len(self.upsamplers):
+                g = g_feat
+                if g.shape[-2:] != x.shape[-2:]:
+                    shrink = g.shape[-2] > x.shape[-2] or g.shape[-1] > x.shape[-1]
+                    g = F.interpolate(
+                        g, size=tuple(x.shape[-2:]), mode="bilinear", align_corners=False, antialias=shrink
+                    )
+                x = x + g
             x = self.res_blocks[i](x)
         depth = self.depth_head(x)
         mask = self.mask_head(x)
         out = torch.cat([depth, mask], dim=1)
         if out.shape[-2:] != tuple(out_hw):
             out = F.interpolate(out, size=tuple(out_hw), mode="bilinear", align_corners=False)
-        return {"depth": out[:, :1], "mask_logits": out[:, 1:]}
+        depth = out[:, :1]
+        if direct is not None:
+            if direct.shape[-2:] != tuple(out_hw):
+                direct = F.interpolate(direct, size=tuple(out_hw), mode="bilinear", align_corners=False)
+            depth = depth + direct
+        return {"depth": depth, "mask_logits": out[:, 1:]}
 
 
-__all__ = ["DPTDecoder", "Head", "ResidualConvBlock", "Upsample2x", "view_plane_uv"]
+__all__ = ["DPTDecoder", "GuidanceStem", "Head", "ResidualConvBlock", "Upsample2x", "view_plane_uv"]

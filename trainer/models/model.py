@@ -49,6 +49,21 @@ class DtofModelConfig:
     """Token count of the image grid when the caller gives none (None = from the input size)."""
     default_depth_tokens: int | None = None
     """Token count of the depth grid when the caller gives none (None = from the input size)."""
+    residual_depth: bool = False
+    """Predict D_hat as a correction of the nearest-filled input: ``D_hat = head + Z_hat_filled``
+    (the depth input's first channel mapped back to [0, 1]), with the depth head zero-initialised so
+    that the untrained model equals nearest-neighbour fill. Not in the paper; for from-scratch
+    training of small models (``dtof_tiny`` in the demo), where a ViT without DINOv2 weights must
+    otherwise learn to route sparse depth through the attention before it can use it at all."""
+    guidance: bool = False
+    """Also feed the full-resolution inputs into the decoder's last scale through a small conv stack
+    (``decoder.GuidanceStem``): ImageNet-normalised RGB, the 3-channel depth input and, per scale of
+    ``GUIDANCE_SIGMAS_PX``, a weight-free normalised convolution of the sparse Z_hat (Gaussian
+    weighted mean of the measurements, as its difference to the nearest-filled Z_hat) and its
+    weight sum (see :func:`smooth_cues`). Not in the paper; the token grid is 14x coarser than the
+    image, and at the demo's 128x96 with ~500 points the samples are ~5 px apart, finer than
+    anything the tokens can express; the smooth cues let a small model learn where to interpolate
+    between samples rather than copy the nearest one."""
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "taps", tuple(int(t) for t in self.taps))
@@ -78,6 +93,41 @@ class DtofModelConfig:
         d["taps"] = list(self.taps)
         d["decoder_widths"] = list(self.decoder_widths)
         return d
+
+
+GUIDANCE_SIGMAS_PX: tuple[float, ...] = (1.5, 3.0)
+"""Gaussian sigmas (pixels of the depth input) of the normalised-convolution guidance cues."""
+CUE_GAIN = 10.0
+"""Gain on the ``nc - filled`` cues: their natural size is ~0.01 Z_hat units; x10 brings them to the
+order of the other inputs, so that Adam-sized steps on the weights reading them are not tiny."""
+
+
+def _gaussian_blur(x: torch.Tensor, sigma: float) -> torch.Tensor:
+    """Separable Gaussian blur of (B, C, H, W), zero padding (so weight sums fall at the border)."""
+    r = max(1, int(math.ceil(3 * sigma)))
+    t = torch.arange(-r, r + 1, device=x.device, dtype=x.dtype)
+    k = torch.exp(-0.5 * (t / sigma) ** 2)
+    k = k / k.sum()
+    C = x.shape[1]
+    x = F.conv2d(x, k.view(1, 1, 1, -1).expand(C, 1, 1, -1), padding=(0, r), groups=C)
+    return F.conv2d(x, k.view(1, 1, -1, 1).expand(C, 1, -1, 1), padding=(r, 0), groups=C)
+
+
+def smooth_cues(depth_input: torch.Tensor, sigmas: tuple[float, ...] = GUIDANCE_SIGMAS_PX) -> torch.Tensor:
+    """Weight-free interpolation cues from ``DepthInput.input`` (B, 3, H, W) -> (B, 2 * len(sigmas), H, W).
+
+    Per sigma: ``CUE_GAIN * (nc - filled)`` (normalised convolution of the measured Z_hat minus the
+    nearest-filled Z_hat, both in Z_hat units, 0 where no measurement is within reach) and
+    ``weight`` (the Gaussian weight sum of the measurements, 0..1, a local density)."""
+    filled = 0.5 * (depth_input[:, :1] + 1.0)
+    valid = (depth_input[:, 2:3] > 0).to(depth_input.dtype)
+    out = []
+    for s in sigmas:
+        num = _gaussian_blur(filled * valid, s)
+        den = _gaussian_blur(valid, s)
+        nc = torch.where(den > 1e-4, num / den.clamp_min(1e-4), filled)
+        out += [CUE_GAIN * (nc - filled), den]
+    return torch.cat(out, dim=1)
 
 
 def token_grid(hw: tuple[int, int], tokens: int | None, patch_size: int) -> tuple[int, int]:
@@ -173,6 +223,8 @@ class DtofDepthModel(nn.Module):
             len(cfg.taps),
             cfg.decoder_widths,
             prompt_dim=cfg.embed_dim if cfg.fusion == "prompt" else None,
+            guidance_channels=6 + 2 * len(GUIDANCE_SIGMAS_PX) if cfg.guidance else 0,
+            zero_init_depth=cfg.residual_depth,
         )
         for p in self.unused_parameters():
             p.requires_grad_(False)
@@ -233,8 +285,32 @@ class DtofDepthModel(nn.Module):
         dep = resize_to_grid(depth_input, token_grid((h, w), depth_tokens, p), p)
         prompt = self.cfg.fusion == "prompt"
         img_taps, dep_taps = self.encoder(img, dep, return_depth_taps=prompt)
-        out = self.decoder(img_taps, (H, W), prompt_features=dep_taps if prompt else None)
+        guidance = None
+        if self.cfg.guidance:
+            d_in = _to_size(depth_input, (H, W))
+            guidance = torch.cat([image, d_in, smooth_cues(d_in)], dim=1)
+        out = self.decoder(
+            img_taps, (H, W), prompt_features=dep_taps if prompt else None, guidance=guidance
+        )
+        if self.cfg.residual_depth:
+            # Channel 0 of the depth input is 2 * Z_hat - 1 of the nearest-filled sensor depth.
+            out["depth"] = out["depth"] + 0.5 * (_to_size(depth_input[:, :1], (H, W)) + 1.0)
         return {k: v.float() for k, v in out.items()}
 
 
-__all__ = ["DtofDepthModel", "DtofModelConfig", "DualViTEncoder", "resize_to_grid", "token_grid"]
+def _to_size(x: torch.Tensor, hw: tuple[int, int]) -> torch.Tensor:
+    """x (B, C, h, w) at (H, W): unchanged when it already is, else nearest (keeps filled values)."""
+    if tuple(x.shape[-2:]) == tuple(hw):
+        return x
+    return F.interpolate(x, size=tuple(hw), mode="nearest-exact")
+
+
+__all__ = [
+    "GUIDANCE_SIGMAS_PX",
+    "DtofDepthModel",
+    "DtofModelConfig",
+    "DualViTEncoder",
+    "resize_to_grid",
+    "smooth_cues",
+    "token_grid",
+]
