@@ -23,7 +23,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--variant",
         default=None,
-        help="Mitsuba variant (default llvm_ad_mono; 'auto' picks cuda_ad_mono on a GPU)",
+        help="Mitsuba variant (default: auto = cuda_ad_mono where CUDA is usable, else llvm_ad_mono)",
     )
     parser.add_argument(
         "--frames",

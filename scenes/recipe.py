@@ -343,7 +343,7 @@ def parse_recipe(data: dict, path: str | Path, sha256: str = "") -> Recipe:
         for key, field in fields.items():
             if field.kind == "path" and sections[section][key]:
                 p = Path(sections[section][key])
-                p = p if p.is_absolute() else base / p
+                p = (p if p.is_absolute() else base / p).resolve()
                 if not p.is_dir():
                     fail(f"{section}.{key}", f"mesh folder {p} not found")
                 sections[section][key] = str(p)

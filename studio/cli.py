@@ -144,7 +144,7 @@ def config_from_args(args):
             python=resolve_mitsuba_python(args.mitsuba_python),
             variant=args.mitsuba_variant,
             spp=args.mitsuba_spp,
-            max_depth=args.max_bounces + 1,
+            max_depth=args.max_bounces + 2,  # Cycles 0 bounces = Mitsuba max_depth 2 (direct light)
         )
     return BatchConfig(
         recipe_path=args.recipe,

@@ -32,8 +32,9 @@ class MitsubaSettings:
     """Mitsuba variant; None = ``cuda_ad_rgb`` where a CUDA device is usable, else ``llvm_ad_rgb``."""
     spp: int = 64
     """Samples per pixel of the RGB render, 1..65536 (no denoiser)."""
-    max_depth: int = 13
-    """Mitsuba path length including the camera segment (Cycles bounces + 1)."""
+    max_depth: int = 14
+    """Mitsuba path length including the camera segment: Cycles bounces + 2 (both give direct light
+    only at their minimum, 0 bounces and max_depth 2)."""
     timeout_s: float = 3600.0
     """Wall-clock limit of one frame's Mitsuba process, seconds."""
 

@@ -231,3 +231,20 @@ def test_impossible_camera_constraints_fail_clearly(tmp_path):
     text = text.replace("min_clearance_m = 0.05", "min_clearance_m = 5.0")
     with pytest.raises(SamplingError, match="no valid camera pose in 3 attempts"):
         sample(_write(tmp_path, text), seed=0, index=0)
+
+
+def test_mesh_folder_of_a_recipe_given_by_relative_path(tmp_path, monkeypatch):
+    # A relative recipe path must give mesh paths that do not depend on the working directory
+    # (spec.json is replayed from other folders, and the studio used to join the recipe folder twice).
+    (tmp_path / "r" / "meshes").mkdir(parents=True)
+    (tmp_path / "r" / "meshes" / "a.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")
+    text = _base_text().replace(
+        "thin_objects = {int = [1, 4]}", 'thin_objects = 1\nmesh_dir = "meshes"\nmesh_probability = 1.0'
+    )
+    (tmp_path / "r" / "rec.toml").write_text(text)
+    monkeypatch.chdir(tmp_path)
+    spec = sample("r/rec.toml", seed=0, index=0)
+    meshes = [o for o in spec.objects if o.shape == "mesh"]
+    assert meshes
+    for o in meshes:
+        assert Path(o.mesh_path).is_absolute() and Path(o.mesh_path).is_file(), o.mesh_path

@@ -35,8 +35,10 @@ import numpy as np
 from sensors.io import FrameError, read_json, write_exr, write_json, write_mask, write_png16, write_rgb
 
 VIEW_TRANSFORMS = ("Standard", "AgX", "Raw")
-DEFAULT_MAX_DEPTH = 13
-"""Mitsuba path length (camera segment included) = Cycles' default 12 bounces + 1."""
+DEFAULT_MAX_DEPTH = 14
+"""Mitsuba path length (camera segment included) for Cycles' default 12 bounces: Cycles counts
+bounces after the first hit (0 = direct light only) and Mitsuba counts segments (2 = direct light
+only), so max_depth = bounces + 2."""
 
 # ----------------------------------------------------------------------------- tone mapping (numpy)
 
