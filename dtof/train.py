@@ -139,10 +139,13 @@ def build_config(args: argparse.Namespace):
 
     ckpt = Path(args.out) / "checkpoint.pt"
     if args.data is None:
-        if not ckpt.is_file() or args.fresh:
+        if args.fresh:
+            raise SystemExit("dtof train: --fresh needs --data (it starts a new run)")
+        if not ckpt.is_file():
             raise SystemExit(f"dtof train: --data is required (no checkpoint to resume in {args.out})")
         base = config_from_checkpoint(ckpt)
-        data_kw, train_kw = {}, {}
+        # Resume where the checkpoint is now, even if the run folder was moved since.
+        data_kw, train_kw = {}, {"out_dir": args.out}
     else:
         base = None
         data_kw, train_kw = (

@@ -159,3 +159,16 @@ def test_evaluate_harness_tables_and_sweep(tmp_path, tiny_ckpt):
     assert sweep["nearest fill"]["200"] < sweep["nearest fill"]["20"]
     assert (tmp_path / "eval" / "sweep.png").stat().st_size > 1000
     assert r["methods"]["IP-Basic"]["average"]["time_ms"] > 0
+
+
+def test_inference_token_cap_follows_the_training_setting():
+    # Training caps tokens at max_tokens_per_patch x the native 14x14 patches; inference must use
+    # the same cap, or a model trained at 2 tokens per patch runs at half its tokens.
+    from trainer.infer import DepthCompleter
+    from trainer.models.registry import build_model
+
+    model = build_model("dtof_tiny")
+    one = DepthCompleter(model, rgb_tokens=125, depth_tokens=75, max_tokens_per_patch=1.0)
+    two = DepthCompleter(model, rgb_tokens=125, depth_tokens=75, max_tokens_per_patch=2.0)
+    assert one._tokens(96, 128) == (62, 37)
+    assert two._tokens(96, 128) == (125, 75)

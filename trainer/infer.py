@@ -153,8 +153,11 @@ class DepthCompleter:
         depth_tokens: int | None = 1200,
         amp: bool = False,
         name: str | None = None,
+        max_tokens_per_patch: float = 1.0,
     ):
         self.model = model.eval().to(device)
+        # The cap training used (TrainConfig.max_tokens_per_patch): tokens per native 14x14 patch.
+        self.max_tokens_per_patch = float(max_tokens_per_patch)
         self.device = torch.device(device)
         self.rgb_tokens, self.depth_tokens = rgb_tokens, depth_tokens
         self.patch_size = int(getattr(model, "config", {}).get("patch_size", 14))
@@ -178,10 +181,11 @@ class DepthCompleter:
         tc = payload.get("train_config") or {}
         rgb_tokens = rgb_tokens or int(tc.get("rgb_tokens", (800, 2000))[1])
         depth_tokens = depth_tokens or int(tc.get("depth_tokens", (800, 1200))[1])
-        return cls(model, device, rgb_tokens, depth_tokens, amp=amp, name=model.config.get("name"))
+        return cls(model, device, rgb_tokens, depth_tokens, amp=amp, name=model.config.get("name"),
+                   max_tokens_per_patch=float(tc.get("max_tokens_per_patch", 1.0)))
 
     def _tokens(self, h: int, w: int) -> tuple[int | None, int | None]:
-        native = max(4, int(h * w / self.patch_size**2))
+        native = max(4, int(self.max_tokens_per_patch * h * w / self.patch_size**2))
         r = None if self.rgb_tokens is None else min(self.rgb_tokens, native)
         scale = 1.0 if self.rgb_tokens is None or r is None else r / self.rgb_tokens
         d = None if self.depth_tokens is None else max(4, int(round(self.depth_tokens * scale)))

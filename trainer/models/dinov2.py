@@ -35,7 +35,11 @@ def read_state_dict(
         path = os.fspath(path_or_state_dict)
         if not os.path.isfile(path):
             raise FileNotFoundError(f"DINOv2 checkpoint not found: {path}")
-        sd = torch.load(path, map_location="cpu", weights_only=True)
+        try:
+            sd = torch.load(path, map_location="cpu", weights_only=True)
+        except Exception as exc:  # pickle errors, truncated zip archives, HTML saved as .pth
+            reason = f"{type(exc).__name__}: {exc}"
+            raise ValueError(f"{path}: not a readable DINOv2 checkpoint ({reason})") from None
         source = path
         if not isinstance(sd, Mapping):
             raise ValueError(f"{path}: expected a state dict, got {type(sd).__name__}")
