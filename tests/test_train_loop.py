@@ -98,6 +98,12 @@ def test_resume_continues_with_the_same_losses(data_dir, tmp_path):
     # a fresh (non-resumed) second job would not reproduce the losses: resume is doing the work
     other = train(_config(data_dir, tmp_path / "fresh", seed=8), progress=False)
     assert not np.allclose(other.losses, full.losses)
+    # resuming with other settings would half-apply them (the optimizer keeps the old lr): refused
+    with pytest.raises(CheckpointError, match=r"lr_encoder: checkpoint .*, now .*seed"):
+        train(_config(data_dir, tmp_path / "split", iterations=6, lr_encoder=3e-4, seed=9), progress=False)
+    # more iterations are a legitimate continuation
+    third = train(_config(data_dir, tmp_path / "split", iterations=5), progress=False)
+    assert third.steps == 5
 
 
 def _free_port() -> int:

@@ -278,6 +278,42 @@ def _panel(batch: dict, pred: torch.Tensor) -> np.ndarray:
     return np.concatenate(tiles, axis=1)
 
 
+
+RESUME_FREE_KEYS = frozenset(
+    {"iterations", "checkpoint_every", "log_every", "image_every", "num_workers", "device", "out_dir"}
+)
+"""Train settings that may change between a run and its resume without breaking exactness."""
+
+
+def _check_resume_settings(ckpt_path: Path, stored: dict | None, config: TrainConfig) -> None:
+    """Refuse a resume whose settings differ from the checkpoint's (other than RESUME_FREE_KEYS).
+
+    The optimizer and scheduler state carry the old learning rates and the sampler the old seed, so
+    a changed ``--lr-*``, ``--seed``, ``--batch-size`` or data setting would be silently half-applied.
+    """
+    if stored is None:
+        return
+
+    def flat(d: dict, prefix: str = "") -> dict:
+        out = {}
+        for k, v in d.items():
+            if isinstance(v, dict):
+                out.update(flat(v, f"{prefix}{k}."))
+            else:
+                out[f"{prefix}{k}"] = v
+        return out
+
+    old = flat(json.loads(json.dumps(stored, default=str)))
+    now = flat(json.loads(json.dumps(config.to_dict(), default=str)))
+    differ = sorted(k for k in set(old) | set(now)
+                    if k.split(".")[0] not in RESUME_FREE_KEYS and old.get(k) != now.get(k))
+    if differ:
+        detail = "; ".join(f"{k}: checkpoint {old.get(k)!r}, now {now.get(k)!r}" for k in differ)
+        raise CheckpointError(
+            f"{ckpt_path}: cannot resume exactly with different settings ({detail}); repeat the "
+            "original command (only iterations and logging may change), or use another --out / --fresh"
+        )
+
 def train(
     config: TrainConfig, *, resume: bool = True, stop_at_step: int | None = None, progress: bool = True
 ) -> TrainResult:
@@ -310,6 +346,7 @@ def train(
                 f"this run builds {model_config}; "
                 "use another --out or remove the checkpoint"
             )
+        _check_resume_settings(ckpt_path, payload.get("train_config"), config)
         load_state_strict(model, payload["model"], str(ckpt_path))
     elif config.init:
         from trainer.models.dinov2 import load_dinov2
