@@ -255,6 +255,23 @@ def _world(b: _Builder) -> WorldSpec:
 # --------------------------------------------------------------------------- layouts
 
 
+def _four_legs(b: _Builder, x, y, yaw, inset_x_m, inset_y_m, r_leg, height_m, leg_mat, g) -> None:
+    """Four vertical cylinder legs (radius ``r_leg``, from the floor up to ``height_m``) at
+    (+-inset_x_m, +-inset_y_m) in the furniture's frame, rotated by ``yaw`` degrees about (x, y)."""
+    c, s = math.cos(math.radians(yaw)), math.sin(math.radians(yaw))
+    for sx in (-1, 1):
+        for sy in (-1, 1):
+            lx, ly = sx * inset_x_m, sy * inset_y_m
+            b.add(
+                "cylinder",
+                (x + c * lx - s * ly, y + s * lx + c * ly, height_m / 2),
+                (2 * r_leg, 2 * r_leg, height_m),
+                leg_mat,
+                g,
+                "leg",
+            )
+
+
 def _table(b: _Builder, x, y, yaw, mat, leg_mat, top_z=None):
     g = b.group("table")
     w, d = b.u(0.8, 1.6), b.u(0.6, 1.0)
@@ -271,18 +288,7 @@ def _table(b: _Builder, x, y, yaw, mat, leg_mat, top_z=None):
         bevel_m=_r(b.u(0.002, 0.01)),
     )
     r_leg = b.u(0.012, 0.03)
-    c, s = math.cos(math.radians(yaw)), math.sin(math.radians(yaw))
-    for sx in (-1, 1):
-        for sy in (-1, 1):
-            lx, ly = sx * (w / 2 - 0.06), sy * (d / 2 - 0.06)
-            b.add(
-                "cylinder",
-                (x + c * lx - s * ly, y + s * lx + c * ly, (top_z - th) / 2),
-                (2 * r_leg, 2 * r_leg, top_z - th),
-                leg_mat,
-                g,
-                "leg",
-            )
+    _four_legs(b, x, y, yaw, w / 2 - 0.06, d / 2 - 0.06, r_leg, top_z - th, leg_mat, g)
     return top_z, w, d
 
 
@@ -293,17 +299,7 @@ def _chair(b: _Builder, x, y, yaw, mat, leg_mat):
     b.add("box", (x, y, seat_z - th / 2), (w, w, th), mat, g, "seat", (0, 0, yaw), bevel_m=0.005)
     c, s = math.cos(math.radians(yaw)), math.sin(math.radians(yaw))
     r_leg = b.u(0.008, 0.018)
-    for sx in (-1, 1):
-        for sy in (-1, 1):
-            lx, ly = sx * (w / 2 - 0.03), sy * (w / 2 - 0.03)
-            b.add(
-                "cylinder",
-                (x + c * lx - s * ly, y + s * lx + c * ly, (seat_z - th) / 2),
-                (2 * r_leg, 2 * r_leg, seat_z - th),
-                leg_mat,
-                g,
-                "leg",
-            )
+    _four_legs(b, x, y, yaw, w / 2 - 0.03, w / 2 - 0.03, r_leg, seat_z - th, leg_mat, g)
     back_h = b.u(0.35, 0.5)
     bx, by = -s * (-w / 2 + 0.015), c * (-w / 2 + 0.015)
     b.add(

@@ -28,6 +28,18 @@ from .mitsuba.settings import RenderSettings
 from .presets import SensorPreset, resolve_preset
 
 
+def _save_figure(fig, path) -> Path:
+    """Lay out, write (creating the folder) and close a figure; returns the path."""
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def plane(
     distance_m: float,
     reflectance: float = 1.0,
@@ -159,12 +171,7 @@ def plot_ranging(result: dict, path: str | Path) -> Path:
         f"{result['preset']}: ranging performance, plane target, {result['trials']} frames per point "
         "(Mitsuba transient + SPAD model)"
     )
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save_figure(fig, path)
 
 
 def pileup_sweep(
@@ -253,12 +260,7 @@ def plot_pileup(result: dict, path: str | Path) -> Path:
     a.set(xlabel="peak-bin detection probability", ylabel="range error (cm)", title="range bias")
     a.legend(fontsize=8)
     fig.suptitle(f"{result['preset']}: pile-up, plane at {result['distance_m']:g} m")
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save_figure(fig, path)
 
 
 def two_target_sweep(
@@ -331,11 +333,7 @@ def plot_two_targets(result: dict, path: str | Path) -> Path:
     ax[1].set(xlabel="time (ns)", ylabel="counts", title="zone histograms", xlim=(0, t_ns.max() * 0.6))
     ax[1].legend(fontsize=7, ncol=2)
     fig.suptitle(f"{result['preset']}: near plane at {result['near_m']:g} m covering half the zone")
-    fig.tight_layout()
-    path = Path(path)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save_figure(fig, path)
 
 
 def corner_study(
@@ -384,11 +382,7 @@ def plot_corner(result: dict, path: str | Path) -> Path:
         title=f"{result['preset']}: central zone into a concave corner (rho={result['reflectance']:g})",
     )
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    path = Path(path)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save_figure(fig, path)
 
 
 def _lambert_zone_integral(footprints, zone, pivot, angle_deg, m=300) -> float:
@@ -499,11 +493,7 @@ def plot_angle(result: dict, path: str | Path) -> Path:
         f"{result['preset']}: tilted plane at {result['distance_m']:g} m, central zone, "
         f"ambient {result['ambient_w_m2']:g} W/m2 in band"
     )
-    fig.tight_layout()
-    path = Path(path)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save_figure(fig, path)
 
 
 STUDIES = ("ranging", "angle", "pileup", "two_targets", "corner")
