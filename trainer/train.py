@@ -392,8 +392,9 @@ def train(
         net = torch.nn.parallel.DistributedDataParallel(
             model,
             device_ids=[device.index] if device.type == "cuda" else None,
-            # The depth branch's last tapped block and final norm feed nothing (see the model).
-            find_unused_parameters=True,
+            # No find_unused_parameters: the parameters no output depends on (the depth branch's last
+            # block and norm, the mask tokens) are frozen by the model, so every trainable one gets a
+            # gradient each step and DDP need not traverse the graph to find the rest.
         )
 
     loader = torch.utils.data.DataLoader(
