@@ -7,16 +7,16 @@ resumes from ``<out>/checkpoint.pt`` (``trainer.train``), so an interrupted run 
 
 ``small-cpu``: a CPU-sized model trained from our renders only, in a few hours on 2 cores:
 
-- renders: ``indoor_room`` 1600 + ``tabletop`` 600 + ``street`` 300 frames at 160x120, 16 spp
-  (Cycles took 2-3.5 s per frame here on 2 shared cores: about 2 h), the first 20 of each held
-  out of training;
+- renders: ``indoor_room`` 800 + ``tabletop`` 250 + ``street`` 120 frames at 160x120, 16 spp,
+  without the Mitsuba export (training reads only the Cycles passes; 2.1-2.5 s per frame here on
+  2 cores: about 50 min), the first 20 of each held out of training;
 - model: ``dtof_tiny`` (1.65 M parameters) with ``residual_depth`` and ``guidance`` (the demo's
   from-scratch configuration, docs/model.md), config version 2 (normalised decoder);
 - data: crops of 5-12k pixels with 100-1200 random points (``flash:100-1200``): around the density
   of 500 points on a 160x120 image, the size the real frames are completed at (``real_max_side``);
-- training: 8000 steps of batch 6, AdamW lr 1e-3 on both groups halved every 2500 steps, 10 %
+- training: 4000 steps of batch 6, AdamW lr 1e-3 on both groups halved every 1300 steps, 10 %
   low-resolution warm-up, the MoGe losses (measured 1.75 CPU-s per step of batch 8 on 2 threads,
-  so about 1 s per step on 2 free cores: ~2-2.5 h);
+  so about 1 s per step on 2 free cores: ~70-80 min);
 - evaluation: ``random500`` on the held-out renders and the real-frame table (500 points, seed 0),
   written to ``<out>/eval/`` (``eval.md``, ``real.md``, ``real.json``).
 """
@@ -53,6 +53,8 @@ class RenderSpec:
     """Cycles samples per pixel."""
     seed: int = 0
     """Dataset seed."""
+    mitsuba: bool = False
+    """Also write the Mitsuba export (``scene/``, baked textures); training never reads it."""
 
 
 @dataclass(frozen=True)
@@ -86,9 +88,9 @@ RECIPES: dict[str, Recipe] = {
     "small-cpu": Recipe(
         name="small-cpu",
         renders=(
-            RenderSpec("indoor_room", 1600, seed=0),
-            RenderSpec("tabletop", 600, seed=1),
-            RenderSpec("street", 300, seed=2),
+            RenderSpec("indoor_room", 800, seed=0),
+            RenderSpec("tabletop", 250, seed=1),
+            RenderSpec("street", 120, seed=2),
         ),
         root="renders/small",
         out_dir="runs/small",
@@ -102,11 +104,11 @@ RECIPES: dict[str, Recipe] = {
             "max_zoom": 1.5,
         },
         train={
-            "iterations": 8000,
+            "iterations": 4000,
             "batch_size": 6,
             "lr_encoder": 1e-3,
             "lr_decoder": 1e-3,
-            "lr_halving_steps": 2500,
+            "lr_halving_steps": 1300,
             "warmup_fraction": 0.1,
             "max_tokens_per_patch": 2.0,
             "num_workers": 1,
@@ -159,6 +161,8 @@ def render_stage(recipe: Recipe) -> list[Path]:
             "--samples",
             str(spec.samples),
         ]
+        if not spec.mitsuba:
+            cmd.append("--no-mitsuba")
         print("$ " + " ".join(cmd[2:]), flush=True)
         if subprocess.run(cmd, cwd=REPO, env=dict(os.environ, MPLBACKEND="Agg")).returncode != 0:
             raise SystemExit(f"recipe {recipe.name}: rendering {out} failed")
