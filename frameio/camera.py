@@ -11,6 +11,7 @@ import numpy as np
 from frameio.atomic import read_json, write_json
 from frameio.errors import FrameError
 from frameio.layout import CAMERA
+from frameio.lens import COEFF_NAMES, as_coeffs, fold_problem, is_distorted
 
 
 @dataclasses.dataclass
@@ -27,6 +28,16 @@ class Camera:
     """4x4 float64 rigid transform from OpenCV camera coordinates to world coordinates, metres."""
     extra: dict = dataclasses.field(default_factory=dict)
     """Everything else the writer recorded (``hfov_deg``, ``clip_start_m``, ``versions``, ...)."""
+
+    @property
+    def distortion(self) -> np.ndarray:
+        """(5,) float64 OpenCV ``k1, k2, p1, p2, k3`` (:mod:`frameio.lens`); zeros when the file has
+        no ``distortion`` key (every camera.json written before lens distortion existed)."""
+        return as_coeffs(self.extra.get("distortion"))
+
+    @property
+    def is_distorted(self) -> bool:
+        return is_distorted(self.distortion)
 
     def to_dict(self) -> dict:
         """Plain JSON data (lists, not arrays)."""
@@ -71,8 +82,39 @@ def camera_from_dict(
         value = data[key]
         if isinstance(value, bool) or not isinstance(value, int) or value <= 0:
             raise FrameError(f"{source}: key '{key}' must be a positive integer, got {value!r}")
+    if "distortion" in data:
+        _check_distortion(data["distortion"], K, data["width"], data["height"], source)
     extra = {k: v for k, v in data.items() if k not in ("K", "width", "height", "world_from_camera")}
     return Camera(K=K, width=data["width"], height=data["height"], world_from_camera=M, extra=extra)
+
+
+def _check_distortion(value, K: np.ndarray, width: int, height: int, source) -> None:
+    """``distortion`` = ``{"k1": .., "k2": .., "p1": .., "p2": .., "k3": ..}``, finite, not folding."""
+    if not isinstance(value, dict) or set(value) != set(COEFF_NAMES):
+        raise FrameError(f"{source}: key 'distortion' must be an object with keys {', '.join(COEFF_NAMES)}")
+    for name in COEFF_NAMES:
+        x = value[name]
+        if isinstance(x, bool) or not isinstance(x, int | float) or not np.isfinite(x):
+            raise FrameError(f"{source}: key 'distortion.{name}' must be a finite number, got {x!r}")
+    problem = fold_problem(as_coeffs(value), K, width, height)
+    if problem:
+        raise FrameError(f"{source}: key 'distortion': {problem}")
+
+
+def distortion_dict(coeffs) -> dict:
+    """The ``camera.json`` form of (k1, k2, p1, p2, k3): ``{"k1": .., ...}``."""
+    return {k: float(v) for k, v in zip(COEFF_NAMES, as_coeffs(coeffs))}
+
+
+def refuse_distorted(camera: Camera, frame: str | os.PathLike, what: str) -> None:
+    """Raise :class:`FrameError` when ``camera`` has lens distortion: for consumers whose maths is
+    pinhole-only (``what`` says which), so that they never silently use a wrong K."""
+    if camera.is_distorted:
+        coeffs = ", ".join(f"{k}={v:g}" for k, v in zip(COEFF_NAMES, camera.distortion))
+        raise FrameError(
+            f"{frame}: camera.json has lens distortion ({coeffs}); {what} handles pinhole frames only "
+            "(render the dataset without [camera] k1..k3/p1/p2, or undistort it first)"
+        )
 
 
 def read_camera(folder_or_file: str | os.PathLike, required_extra: tuple[str, ...] = ()) -> Camera:

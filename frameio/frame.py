@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from frameio.camera import Camera, read_camera
+from frameio.camera import Camera, read_camera, refuse_distorted
 from frameio.errors import FrameError
 from frameio.exr import decode_exr
 from frameio.layout import FIELDS
@@ -31,6 +31,9 @@ class Frame:
     """Image height in pixels."""
     camera: dict
     """The whole ``camera.json`` (versions and anything else the writer recorded), K as an array."""
+    distortion: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(5))
+    """(5,) OpenCV lens distortion ``k1, k2, p1, p2, k3`` (:mod:`frameio.lens`), zeros = pinhole.
+    Only readers that pass ``allow_distortion=True`` ever see non-zero values."""
     rgb: np.ndarray | None = None
     """HxWx3 uint8 sRGB."""
     z_depth: np.ndarray | None = None
@@ -85,12 +88,17 @@ def frame_from_files(
     read: Callable[[str], bytes],
     fields: Iterable[str],
     where: Callable[[str], str],
+    allow_distortion: bool = False,
 ) -> Frame:
     """Assemble a :class:`Frame` from ``camera`` and the bytes ``read(file_name)`` of each field.
 
     ``where(file_name)`` names the file in errors (a path, or a shard member). Every map is checked
-    against the camera's size.
+    against the camera's size. A camera with lens distortion is refused (:class:`FrameError`
+    naming the frame) unless ``allow_distortion``: the caller then promises to use
+    ``frame.distortion`` wherever it maps pixels to rays.
     """
+    if not allow_distortion:
+        refuse_distorted(camera, path, "this reader (pinhole K only)")
     frame = Frame(
         path=path,
         K=camera.K,
@@ -98,6 +106,7 @@ def frame_from_files(
         width=camera.width,
         height=camera.height,
         camera=camera.as_dict(),
+        distortion=camera.distortion,
     )
     for field in fields:
         if field not in FIELDS:
@@ -119,8 +128,12 @@ def _read_file(path: Path) -> bytes:
     return path.read_bytes()
 
 
-def load_frame(folder: str | Path, fields: Iterable[str] = ("rgb", "z_depth", "mask")) -> Frame:
+def load_frame(
+    folder: str | Path, fields: Iterable[str] = ("rgb", "z_depth", "mask"), allow_distortion: bool = False
+) -> Frame:
     """Load ``camera.json`` and the requested ``fields`` of a frame folder.
+
+    Frames with lens distortion are refused unless ``allow_distortion`` (see :func:`frame_from_files`).
 
     Every map is checked against the camera's ``width`` x ``height``; a missing or malformed file
     raises :class:`FrameError` naming it. Depth maps are cleaned so that "no value" is exactly 0
@@ -133,4 +146,5 @@ def load_frame(folder: str | Path, fields: Iterable[str] = ("rgb", "z_depth", "m
         lambda name: _read_file(folder / name),
         fields,
         lambda name: str(folder / name),
+        allow_distortion,
     )

@@ -168,6 +168,11 @@ COMMON: dict[str, dict[str, Field]] = {
         "min_view_distance_m": F(0.0, 10.0, 0.3, "rays hitting closer than this count as blocked"),
         "max_blocked_fraction": F(0.0, 1.0, 0.3, "reject poses with more blocked test rays"),
         "max_attempts": I(1, 10000, 200, "pose attempts before the frame fails"),
+        "k1": F(-1.0, 1.0, 0.0, "OpenCV radial distortion k1 (negative = barrel); 0 = pinhole"),
+        "k2": F(-1.0, 1.0, 0.0, "OpenCV radial distortion k2"),
+        "k3": F(-1.0, 1.0, 0.0, "OpenCV radial distortion k3"),
+        "p1": F(-0.05, 0.05, 0.0, "OpenCV tangential distortion p1"),
+        "p2": F(-0.05, 0.05, 0.0, "OpenCV tangential distortion p2"),
     },
     "world": {
         "sky_color": C([0.6, 0.7, 0.9], "linear RGB of the sky/background"),
@@ -182,6 +187,22 @@ COMMON: dict[str, dict[str, Field]] = {
         "angle_deg": F(0.0, 10.0, 0.53, "angular diameter, degrees"),
         "color": C([1.0, 0.96, 0.9], "linear RGB tint"),
         "nir_irradiance": F(0.0, 2.0, 0.5, "spectral irradiance at the sensor wavelength, W m^-2 nm^-1"),
+    },
+    "photo": {
+        "auto_exposure": Field("bool", default=False, doc="scale the linear render so that the metered "
+                               "luminance hits exposure_target"),
+        "exposure_metering": Field("str", default="mean_log", choices=("mean_log", "percentile"),
+                                   doc="mean_log = geometric mean luminance, percentile = its exposure_percentile"),
+        "exposure_percentile": F(1.0, 100.0, 97.0, "luminance percentile metered by percentile metering"),
+        "exposure_target": F(0.001, 10.0, 0.18, "metered linear luminance after exposure (0.18 = mid grey)"),
+        "exposure_compensation_ev": F(-4.0, 4.0, 0.0, "stops added after metering (also without auto_exposure)"),
+        "exposure_max_ev": F(0.0, 16.0, 8.0, "largest correction auto exposure may apply, stops"),
+        "noise_shot": F(0.0, 0.5, 0.0, "shot noise std at linear value 1 (variance noise_shot^2 * value)"),
+        "noise_read": F(0.0, 0.5, 0.0, "read noise std, linear units"),
+        "white_balance_kelvin": F(1500.0, 20000.0, 6504.0, "colour temperature the camera balances for; "
+                                  "6504 = neutral, lower = bluer, higher = more orange"),
+        "jpeg": Field("bool", default=False, doc="JPEG-compress rgb.png (the file stays a PNG)"),
+        "jpeg_quality": I(1, 100, 90, "JPEG quality (IJG scale) when jpeg = true"),
     },
 }
 
@@ -363,6 +384,7 @@ def parse_recipe(data: dict, path: str | Path, sha256: str = "") -> Recipe:
     cam = sections["camera"]
     if cam["clip_start_m"].support()[1] >= cam["clip_end_m"].support()[0]:
         fail("camera.clip_end_m", "must exceed camera.clip_start_m")
+    _check_lens(cam, fail)
     return Recipe(
         name=sections["recipe"]["name"],
         layout=layout,
@@ -371,6 +393,26 @@ def parse_recipe(data: dict, path: str | Path, sha256: str = "") -> Recipe:
         sections=sections,
         materials=materials,
     )
+
+
+def _check_lens(cam: Mapping[str, Dist], fail) -> None:
+    """Refuse radial distortion that can fold the image for some draw: ``d r_d / d r`` is linear in
+    (k1, k2, k3), so its minimum over the recipe's ranges is at a corner of their box; checked out to
+    the widest image corner the camera ranges allow (largest hfov, tallest aspect)."""
+    import itertools
+
+    from frameio.lens import radial_fold
+
+    supports = [cam[k].support() for k in ("k1", "k2", "k3")]
+    if all(lo == hi == 0 for lo, hi in supports):
+        return
+    tan_half = math.tan(math.radians(cam["hfov_deg"].support()[1]) / 2.0)
+    aspect = cam["height"].support()[1] / cam["width"].support()[0]
+    r_corner = tan_half * math.hypot(1.0, aspect)
+    for k1, k2, k3 in itertools.product(*supports):
+        problem = radial_fold(k1, k2, k3, r_corner)
+        if problem:
+            fail("camera.k1", f"with k1={k1:g}, k2={k2:g}, k3={k3:g}: {problem}")
 
 
 def _validate_table(table, fields, prefix, fail, materials):

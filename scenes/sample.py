@@ -14,11 +14,13 @@ of test rays through the field of view hits an object box closer than
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 
 import numpy as np
 
+from frameio.lens import fold_problem
 from scenes.materials import sample_pattern
 from scenes.recipe import PRIMITIVES, Dist, Recipe, RecipeError, load_recipe
 from scenes.spec import (
@@ -27,6 +29,7 @@ from scenes.spec import (
     LightSpec,
     MaterialSpec,
     ObjectSpec,
+    PhotoSpec,
     SceneSpec,
     WorldSpec,
     rotation_matrix_deg,
@@ -52,12 +55,13 @@ def sample(recipe: Recipe | str | Path, seed: int, index: int) -> SceneSpec:
     if not isinstance(recipe, Recipe):
         recipe = load_recipe(recipe)
     ss = frame_seed_sequence(seed, index)
-    layout_ss, camera_ss, texture_ss = ss.spawn(3)
+    layout_ss, camera_ss, texture_ss, lens_ss = ss.spawn(4)
     rng = np.random.default_rng(layout_ss)
     b = _Builder(recipe, rng, np.random.default_rng(texture_ss))
     generator = {"room": _room, "street": _street, "tabletop": _tabletop}[recipe.layout]
     pose_sampler, world, lights = generator(b)
     camera, attempts = _sample_camera(recipe, b.objects, pose_sampler, np.random.default_rng(camera_ss))
+    camera, photo = _sample_lens_photo(recipe, camera, np.random.default_rng(lens_ss))
     return SceneSpec(
         spec_version=SPEC_VERSION,
         recipe=recipe.name,
@@ -71,7 +75,36 @@ def sample(recipe: Recipe | str | Path, seed: int, index: int) -> SceneSpec:
         materials=tuple(b.materials),
         objects=tuple(b.objects),
         lights=tuple(lights),
+        photo=photo,
     )
+
+
+def _sample_lens_photo(recipe: Recipe, camera: CameraSpec, rng: np.random.Generator):
+    """Lens distortion and the photo pipeline, from their own stream (so that turning them on
+    changes neither the scene nor the camera pose). Constant fields draw no random numbers."""
+    cam = recipe.sections["camera"]
+    coeffs = tuple(_r(cam[k].sample(rng)) for k in ("k1", "k2", "p1", "p2", "k3"))
+    problem = fold_problem(coeffs, camera.K(), camera.width, camera.height)
+    if problem:
+        raise SamplingError(f"{recipe.path}: camera.k1..k3/p1/p2 drew {coeffs}: {problem}")
+    camera = dataclasses.replace(camera, distortion=coeffs)
+    ph = recipe.sections["photo"]
+    jpeg = bool(ph["jpeg"])
+    photo = PhotoSpec(
+        auto_exposure=bool(ph["auto_exposure"]),
+        exposure_metering=ph["exposure_metering"],
+        exposure_percentile=_r(ph["exposure_percentile"].sample(rng)),
+        exposure_target=_r(ph["exposure_target"].sample(rng)),
+        exposure_compensation_ev=_r(ph["exposure_compensation_ev"].sample(rng)),
+        exposure_max_ev=_r(ph["exposure_max_ev"].sample(rng)),
+        noise_shot=_r(ph["noise_shot"].sample(rng)),
+        noise_read=_r(ph["noise_read"].sample(rng)),
+        white_balance_kelvin=_r(ph["white_balance_kelvin"].sample(rng)),
+        jpeg_quality=int(ph["jpeg_quality"].sample(rng)) if jpeg else 0,
+    )
+    if photo.noise_shot > 0 or photo.noise_read > 0:
+        photo = dataclasses.replace(photo, noise_seed=int(rng.integers(0, 2**31 - 1)))
+    return camera, photo
 
 
 # --------------------------------------------------------------------------- building blocks

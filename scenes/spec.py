@@ -15,6 +15,8 @@ import json
 import math
 from typing import Any
 
+from frameio.lens import fold_problem
+
 SPEC_VERSION = 1
 
 SHAPES = ("box", "cylinder", "sphere", "cone", "torus", "plane", "blob", "mesh")
@@ -161,6 +163,9 @@ class CameraSpec:
     """Near clip, metres."""
     clip_end_m: float
     """Far clip, metres; nothing beyond is rendered (mask 0)."""
+    distortion: tuple[float, float, float, float, float] = (0.0, 0.0, 0.0, 0.0, 0.0)
+    """OpenCV lens distortion ``k1, k2, p1, p2, k3`` of the image (``frameio.lens``); all 0 = pinhole.
+    K (from ``hfov_deg``) stays the distorted image's K; ``camera.json`` records the coefficients."""
 
     @property
     def fx_px(self) -> float:
@@ -170,6 +175,54 @@ class CameraSpec:
         """OpenCV intrinsics: f = W / (2 tan(hfov/2)), cx = W/2 - 0.5, cy = H/2 - 0.5."""
         f = self.fx_px
         return [[f, 0.0, self.width / 2.0 - 0.5], [0.0, f, self.height / 2.0 - 0.5], [0.0, 0.0, 1.0]]
+
+
+METERINGS = ("mean_log", "percentile")
+
+
+@dataclasses.dataclass(frozen=True)
+class PhotoSpec:
+    """What the camera does to the linear render before ``rgb.png`` is written (``[photo]``).
+
+    The defaults change nothing: rgb.png is the render through the view transform. Ground truth is
+    never touched by any of it.
+    """
+
+    auto_exposure: bool = False
+    """Scale the linear render so that the metered luminance equals ``exposure_target``."""
+    exposure_metering: str = "mean_log"
+    """``mean_log`` (geometric mean of the luminance) or ``percentile`` (its ``exposure_percentile``)."""
+    exposure_percentile: float = 97.0
+    """Percentile of the luminance metered by ``percentile`` metering, 1..100."""
+    exposure_target: float = 0.18
+    """Metered linear luminance after exposure (0.18 = mid grey for ``mean_log``), 0.001..10."""
+    exposure_compensation_ev: float = 0.0
+    """Stops added after metering (under/over-exposure), -4..4."""
+    exposure_max_ev: float = 8.0
+    """Largest |log2 scale| auto exposure may apply, stops, 0..16."""
+    noise_shot: float = 0.0
+    """Shot noise: std at linear value 1 (variance noise_shot^2 * value, Poisson-like), 0..0.5."""
+    noise_read: float = 0.0
+    """Read noise: std in linear units, signal independent, 0..0.5."""
+    noise_seed: int = 0
+    """Seed of the noise, 0..2**31-1 (the same seed gives the same rgb.png)."""
+    white_balance_kelvin: float = 6504.0
+    """Colour temperature the camera white-balances for; the render is neutral at 6504 K (D65),
+    a lower value tints rgb.png blue, a higher one orange. 1500..20000."""
+    jpeg_quality: int = 0
+    """JPEG quality (IJG scale) of the compression round trip of rgb.png, 1..100; 0 = none."""
+
+    @property
+    def active(self) -> bool:
+        """Whether any effect is on (else rgb.png is the plain render)."""
+        return (
+            self.auto_exposure
+            or self.exposure_compensation_ev != 0.0
+            or self.noise_shot > 0
+            or self.noise_read > 0
+            or self.white_balance_kelvin != 6504.0
+            or self.jpeg_quality > 0
+        )
 
 
 @dataclasses.dataclass(frozen=True)
@@ -200,6 +253,8 @@ class SceneSpec:
     """All objects, ``instance_id`` 1..M in order."""
     lights: tuple[LightSpec, ...]
     """All lights."""
+    photo: PhotoSpec = PhotoSpec()
+    """The camera's photo pipeline on rgb.png (exposure, noise, white balance, JPEG)."""
 
     def material(self, material_id: int) -> MaterialSpec:
         return self.materials[material_id - 1]
@@ -226,7 +281,7 @@ def _from_dict(cls, data: Any, where: str):
     if unknown:
         raise ValueError(f"{where}: unknown key(s) {sorted(unknown)} for {cls.__name__}")
     kwargs = {}
-    nested = {"camera": CameraSpec, "world": WorldSpec}
+    nested = {"camera": CameraSpec, "world": WorldSpec, "photo": PhotoSpec}
     seqs = {"materials": MaterialSpec, "objects": ObjectSpec, "lights": LightSpec}
     for name, f in fields.items():
         if name not in data:
@@ -275,6 +330,16 @@ _RANGES: dict[tuple[str, str], tuple[float, float]] = {
     ("CameraSpec", "hfov_deg"): (1.0, 179.0),
     ("CameraSpec", "clip_start_m"): (1e-6, 1e6),
     ("CameraSpec", "clip_end_m"): (1e-6, 1e9),
+    ("CameraSpec", "distortion"): (-100.0, 100.0),
+    ("PhotoSpec", "exposure_percentile"): (1.0, 100.0),
+    ("PhotoSpec", "exposure_target"): (0.001, 10.0),
+    ("PhotoSpec", "exposure_compensation_ev"): (-4.0, 4.0),
+    ("PhotoSpec", "exposure_max_ev"): (0.0, 16.0),
+    ("PhotoSpec", "noise_shot"): (0.0, 0.5),
+    ("PhotoSpec", "noise_read"): (0.0, 0.5),
+    ("PhotoSpec", "noise_seed"): (0, 2**31 - 1),
+    ("PhotoSpec", "white_balance_kelvin"): (1500.0, 20000.0),
+    ("PhotoSpec", "jpeg_quality"): (0, 100),
     ("WorldSpec", "sky_color"): (0.0, 1.0),
     ("WorldSpec", "sky_strength"): (0.0, 1e3),
     ("WorldSpec", "nir_sky_radiance"): (0.0, 1e6),
@@ -321,6 +386,9 @@ def _check_value(where: str, value: Any, annotation: str, lo_hi) -> None:
     ann = annotation.replace(" ", "")
     if ann in ("int", "float"):
         _check_number(where, value, ann, lo_hi)
+    elif ann == "bool":
+        if not isinstance(value, bool):
+            raise _bad(where, value, "true or false")
     elif ann == "str":
         if not isinstance(value, str):
             raise _bad(where, value, "a string")
@@ -341,7 +409,7 @@ def _check_value(where: str, value: Any, annotation: str, lo_hi) -> None:
 
 def _check_fields(obj: Any, where: str) -> None:
     for f in dataclasses.fields(obj):
-        if f.name in ("camera", "world", "materials", "objects", "lights"):
+        if f.name in ("camera", "world", "materials", "objects", "lights", "photo"):
             continue
         lo_hi = _RANGES.get((type(obj).__name__, f.name))
         _check_value(f"{where}.{f.name}", getattr(obj, f.name), str(f.type), lo_hi)
@@ -370,6 +438,9 @@ def _check_camera(cam: CameraSpec) -> None:
             dot = sum(r[k][i] * r[k][j] for k in range(3))
             if abs(dot - (1.0 if i == j else 0.0)) > 1e-4:
                 raise _bad("spec.camera.world_from_camera", m, "a rigid transform (orthonormal rotation)")
+    problem = fold_problem(cam.distortion, cam.K(), cam.width, cam.height)
+    if problem:
+        raise _bad("spec.camera.distortion", cam.distortion, f"a lens that does not fold the image ({problem})")
 
 
 def validate_spec(spec: SceneSpec) -> None:
@@ -379,6 +450,9 @@ def validate_spec(spec: SceneSpec) -> None:
     _check_fields(spec.camera, "spec.camera")
     _check_camera(spec.camera)
     _check_fields(spec.world, "spec.world")
+    _check_fields(spec.photo, "spec.photo")
+    if spec.photo.exposure_metering not in METERINGS:
+        raise _bad("spec.photo.exposure_metering", spec.photo.exposure_metering, f"one of {', '.join(METERINGS)}")
     names: set[str] = set()
     for i, m in enumerate(spec.materials):
         where = f"spec.materials[{i}]"

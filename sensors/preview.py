@@ -126,7 +126,7 @@ def make_preview(
         folders = tqdm(folders, desc="preview", unit="frame")
     rows, sections = [], []
     for folder in folders:
-        frame = load_frame(folder, fields=fields)
+        frame = load_frame(folder, fields=fields, allow_distortion=True)  # pictures; K-based panels check
         rows.append(frame_row(frame, panels, width))
         write_rgb(out / f"{folder.name}.png", rows[-1])
         sections.append(

@@ -2,7 +2,9 @@
 
 Each measurement is a 3-D point in the sensor frame (range along its footprint's centre ray).
 Points are moved into the RGB camera with the real ``camera_from_sensor`` extrinsic, projected with
-the camera's K (OpenCV: x right, y down, z forward) and z-buffered: where several points land on
+the camera's K (OpenCV: x right, y down, z forward) and, when the frame's ``camera.json`` has one,
+its lens distortion (``frameio.lens``: the point's normalised ray is distorted before K, exactly
+as the studio distorted rgb.png and the ground truth), and z-buffered: where several points land on
 one pixel the nearest wins, so the parallax between sensor and camera and the resulting
 occlusions are those of the real rig (a point the sensor sees behind a foreground edge lands on
 the same pixel as a nearer point and loses).
@@ -13,6 +15,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+
+from frameio.lens import as_coeffs, distort_normalized, is_distorted
 
 
 @dataclass(frozen=True)
@@ -52,10 +56,13 @@ def project_to_camera(
     width: int,
     height: int,
     confidence: np.ndarray | None = None,
+    distortion=None,
 ) -> SparseDepth:
     """Project sensor-frame points (M, 3) (NaN = no measurement) into the RGB image, nearest wins.
 
-    ``confidence`` (M,) in [0, 1] (default 1) is carried to the winning pixel.
+    ``confidence`` (M,) in [0, 1] (default 1) is carried to the winning pixel. ``distortion``: the
+    camera's OpenCV ``k1, k2, p1, p2, k3`` (``Frame.distortion``; None or zeros = pinhole).
+    The depth written is the point's z in the camera frame either way (distortion moves pixels, not z).
     """
     p = np.asarray(points_sensor, dtype=np.float64).reshape(-1, 3)
     T = np.asarray(camera_from_sensor, dtype=np.float64)
@@ -76,8 +83,12 @@ def project_to_camera(
     z = pc[:, 2]
     ok = np.isfinite(z) & (z > 1e-6)
     zs = np.where(ok, z, 1.0)
-    u = K[0, 0] * pc[:, 0] / zs + K[0, 1] * pc[:, 1] / zs + K[0, 2]
-    v = K[1, 1] * pc[:, 1] / zs + K[1, 2]
+    xn, yn = pc[:, 0] / zs, pc[:, 1] / zs
+    coeffs = as_coeffs(distortion)
+    if is_distorted(coeffs):
+        xn, yn = distort_normalized(np.where(ok, xn, 0.0), np.where(ok, yn, 0.0), coeffs)
+    u = K[0, 0] * xn + K[0, 1] * yn + K[0, 2]
+    v = K[1, 1] * yn + K[1, 2]
     pixel = np.stack([np.where(ok, u, np.nan), np.where(ok, v, np.nan)], axis=1)
     # pixel (col, row) holds centres at integer coordinates (OpenCV): round to the nearest
     col = np.floor(u + 0.5)

@@ -22,6 +22,7 @@ import numpy as np
 from frameio import claim, load_frame, save_npz, select_frames, sensor_lock_path, sensor_path
 from frameio.atomic import remove_stale_temps
 from frameio.errors import ConfigError
+from frameio.lens import as_coeffs
 from frameio.measurement import FORMAT_VERSION
 
 from . import estimate, solar, spad
@@ -196,11 +197,14 @@ def sparse_depth(
     width: int,
     height: int,
     origins: np.ndarray | None = None,
+    distortion=None,
 ) -> SparseDepth:
-    """Every valid target projected into the RGB camera, nearest wins."""
+    """Every valid target projected into the RGB camera (with its lens ``distortion``), nearest wins."""
     pts = target_points(m, origins).reshape(-1, 3)
     conf = np.where(m.targets.valid, m.targets.confidence(), 0.0).reshape(-1)
-    return project_to_camera(pts, camera_from_sensor, K, width, height, confidence=np.clip(conf, 0, 1))
+    return project_to_camera(
+        pts, camera_from_sensor, K, width, height, confidence=np.clip(conf, 0, 1), distortion=distortion
+    )
 
 
 def densify(
@@ -249,14 +253,16 @@ def densify(
     return depth, level
 
 
-def frame_record(returns, m: Measurement, K: np.ndarray, width: int, height: int, extra_meta: dict) -> dict:
-    """The npz arrays of one frame (docs/sensors.md)."""
+def frame_record(
+    returns, m: Measurement, K: np.ndarray, width: int, height: int, extra_meta: dict, distortion=None
+) -> dict:
+    """The npz arrays of one frame (docs/sensors.md); ``distortion``: the camera's k1, k2, p1, p2, k3."""
     rig = returns.rig
     t = m.targets
     g = m.preset.geometry
     rows, cols = rig.footprints.grid_shape
     origins = None if rig.footprints.origin is None else rig.footprints.origin.reshape(rows, cols, 3)
-    sd = sparse_depth(m, rig.camera_from_sensor, K, width, height, origins)
+    sd = sparse_depth(m, rig.camera_from_sensor, K, width, height, origins, distortion)
     Kt = t.distance_m.shape[-1]
     out = {
         "depth": sd.depth,
@@ -279,6 +285,7 @@ def frame_record(returns, m: Measurement, K: np.ndarray, width: int, height: int
         "world_from_laser": rig.world_from_laser,
         "camera_from_sensor": rig.camera_from_sensor,
         "camera_K": np.asarray(K, dtype=np.float64),
+        "camera_distortion": as_coeffs(distortion),
         "bin_width_s": np.float64(m.preset.timing.bin_width_s),
         "start_s": np.float64(m.preset.timing.start_s),
         "n_bins": np.int64(m.preset.timing.n_bins),
@@ -358,7 +365,7 @@ def simulate_frame(
     from .mitsuba.returns import render_returns
 
     scene_xml = rig_mod.frame_scene_path(frame_dir)
-    frame = load_frame(frame_dir, fields=())
+    frame = load_frame(frame_dir, fields=(), allow_distortion=True)  # projection applies it
     if frame_index is None:
         try:
             frame_index = int(frame_dir.name)
@@ -383,7 +390,7 @@ def simulate_frame(
         "render_seconds": round(t_render, 3),
         "versions": backend.versions(),
     }
-    record = frame_record(returns, m, frame.K, frame.width, frame.height, meta)
+    record = frame_record(returns, m, frame.K, frame.width, frame.height, meta, frame.distortion)
     out.parent.mkdir(parents=True, exist_ok=True)
     return save_npz(out, **record)
 

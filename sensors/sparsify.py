@@ -23,6 +23,7 @@ from frameio import (
     save_npy,
     save_npz,
 )
+from frameio.camera import refuse_distorted
 from frameio.errors import ConfigError
 
 DEFAULT_HFOV_DEG = 60.0
@@ -66,7 +67,9 @@ def load_depth_input(
         return z, K, f"{path} (K from --K)"
     camera_json = camera_path(path.parent.parent)
     if fmt == "npz" and path.parent.name == "dtof" and camera_json.is_file():
-        return z, read_camera(camera_json).K, f"{path} (K from {camera_json})"
+        camera = read_camera(camera_json)
+        refuse_distorted(camera, camera_json.parent, "dtof sparsify (pinhole K only)")
+        return z, camera.K, f"{path} (K from {camera_json})"
     return z, intrinsics_from_fov(w, h), f"{path} (K from a {DEFAULT_HFOV_DEG:g} deg horizontal FoV)"
 
 

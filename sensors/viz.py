@@ -83,7 +83,7 @@ def sensor_figure(
 
     frame_dir = Path(frame_dir)
     rec = read_measurement(sensor_path(frame_dir, preset_name))
-    frame = load_frame(frame_dir, fields=("rgb",))
+    frame = load_frame(frame_dir, fields=("rgb",), allow_distortion=True)  # the npz pixels are distorted too
     scale = max(1, 480 // frame.width)
     width = frame.width * scale
     overlay = overlay_points(frame.rgb, rec["depth"], confidence=rec["confidence"], out_width=width)

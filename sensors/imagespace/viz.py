@@ -109,6 +109,13 @@ def register_augment_panels(
         def panel(frame, width: int, name: str = name) -> np.ndarray:
             index = int(frame.path.name) if frame.path.name.isdigit() else 0
             frame_seed = seed * 1_000_003 + index
+            if np.any(frame.distortion != 0):  # the image-space simulators back-project with K only
+                from frameio.errors import FrameError
+
+                raise FrameError(
+                    f"{frame.path}: camera.json has lens distortion; the augment:{name} panel (image-space "
+                    "sensor simulation) handles pinhole frames only"
+                )
             return sample_grid(frame.z_depth, frame.K, name, frame.rgb, frame_seed, n_samples, width)
 
         register_panel(f"augment:{name}", ("rgb", "z_depth"))(panel)

@@ -45,6 +45,7 @@ from frameio import (
     write_png16,
     write_rgb,
 )
+from frameio.camera import refuse_distorted
 
 VIEW_TRANSFORMS = ("Standard", "AgX", "Raw")
 DEFAULT_MAX_DEPTH = 14
@@ -332,7 +333,9 @@ def render_frame_folder(
         )
     if spp < 1:
         raise ValueError(f"spp {spp}: must be >= 1")
-    cam = read_camera(folder, required_extra=("clip_start_m", "clip_end_m")).as_dict()
+    camera = read_camera(folder, required_extra=("clip_start_m", "clip_end_m"))
+    refuse_distorted(camera, folder, "the Mitsuba renderer (pinhole sensor)")
+    cam = camera.as_dict()
     scene_rgb = folder / "scene" / "scene_rgb.xml"
     if not scene_rgb.is_file():
         raise FrameError(f"{scene_rgb}: file not found (re-export the frame with this version of the studio)")
