@@ -172,7 +172,10 @@ def radial_fold(k1: float, k2: float, k3: float, r_corner: float) -> str | None:
     bad = np.nonzero(drd <= 1e-6)[0]
     reach = np.nonzero(rd >= r_corner * 1.001)[0]
     if len(reach) == 0:
-        return f"radial model never reaches the image corner radius {r_corner:.4g}"
+        return (
+            f"radial model r_d(r) never reaches the image corner radius {r_corner:.4g} "
+            f"(it peaks at {rd.max():.4g}): the image would fold"
+        )
     if len(bad) and bad[0] <= reach[0]:
         return (
             f"radial model r_d(r) stops increasing at r = {r[bad[0]]:.4g} (r_d = {rd[bad[0]]:.4g}), inside "

@@ -189,18 +189,31 @@ COMMON: dict[str, dict[str, Field]] = {
         "nir_irradiance": F(0.0, 2.0, 0.5, "spectral irradiance at the sensor wavelength, W m^-2 nm^-1"),
     },
     "photo": {
-        "auto_exposure": Field("bool", default=False, doc="scale the linear render so that the metered "
-                               "luminance hits exposure_target"),
-        "exposure_metering": Field("str", default="mean_log", choices=("mean_log", "percentile"),
-                                   doc="mean_log = geometric mean luminance, percentile = its exposure_percentile"),
+        "auto_exposure": Field(
+            "bool",
+            default=False,
+            doc="scale the linear render so that the metered luminance hits exposure_target",
+        ),
+        "exposure_metering": Field(
+            "str",
+            default="mean_log",
+            choices=("mean_log", "percentile"),
+            doc="mean_log = geometric mean luminance, percentile = its exposure_percentile",
+        ),
         "exposure_percentile": F(1.0, 100.0, 97.0, "luminance percentile metered by percentile metering"),
         "exposure_target": F(0.001, 10.0, 0.18, "metered linear luminance after exposure (0.18 = mid grey)"),
-        "exposure_compensation_ev": F(-4.0, 4.0, 0.0, "stops added after metering (also without auto_exposure)"),
+        "exposure_compensation_ev": F(
+            -4.0, 4.0, 0.0, "stops added after metering (also without auto_exposure)"
+        ),
         "exposure_max_ev": F(0.0, 16.0, 8.0, "largest correction auto exposure may apply, stops"),
         "noise_shot": F(0.0, 0.5, 0.0, "shot noise std at linear value 1 (variance noise_shot^2 * value)"),
         "noise_read": F(0.0, 0.5, 0.0, "read noise std, linear units"),
-        "white_balance_kelvin": F(1500.0, 20000.0, 6504.0, "colour temperature the camera balances for; "
-                                  "6504 = neutral, lower = bluer, higher = more orange"),
+        "white_balance_kelvin": F(
+            1500.0,
+            20000.0,
+            6504.0,
+            "colour temperature the camera balances for; 6504 = neutral, lower = bluer, higher = more orange",
+        ),
         "jpeg": Field("bool", default=False, doc="JPEG-compress rgb.png (the file stays a PNG)"),
         "jpeg_quality": I(1, 100, 90, "JPEG quality (IJG scale) when jpeg = true"),
     },

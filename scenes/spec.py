@@ -440,7 +440,9 @@ def _check_camera(cam: CameraSpec) -> None:
                 raise _bad("spec.camera.world_from_camera", m, "a rigid transform (orthonormal rotation)")
     problem = fold_problem(cam.distortion, cam.K(), cam.width, cam.height)
     if problem:
-        raise _bad("spec.camera.distortion", cam.distortion, f"a lens that does not fold the image ({problem})")
+        raise _bad(
+            "spec.camera.distortion", cam.distortion, f"a lens that does not fold the image ({problem})"
+        )
 
 
 def validate_spec(spec: SceneSpec) -> None:
@@ -452,7 +454,9 @@ def validate_spec(spec: SceneSpec) -> None:
     _check_fields(spec.world, "spec.world")
     _check_fields(spec.photo, "spec.photo")
     if spec.photo.exposure_metering not in METERINGS:
-        raise _bad("spec.photo.exposure_metering", spec.photo.exposure_metering, f"one of {', '.join(METERINGS)}")
+        raise _bad(
+            "spec.photo.exposure_metering", spec.photo.exposure_metering, f"one of {', '.join(METERINGS)}"
+        )
     names: set[str] = set()
     for i, m in enumerate(spec.materials):
         where = f"spec.materials[{i}]"

@@ -41,28 +41,42 @@ from frameio import (
     frame_dir,
     frame_name,
     is_finished_frame,
+    read_rgb,
     read_spec,
     stale_temp_dirs,
     temp_frame_dir,
     write_camera,
+    write_rgb,
     write_spec,
 )
 from frameio.atomic import ensure_dir, probe_writable
+from frameio.camera import distortion_dict
 from frameio.errors import ConfigError, output_error
+from frameio.lens import is_distorted
 from scenes.recipe import Dist, Recipe, load_recipe
 from scenes.sample import sample
 from scenes.spec import SPEC_VERSION
 from studio import compat
 from studio.build import blender_matrix_world, build_scene, reset_scene
 from studio.export_mitsuba import export_scene
+from studio.imaging import (
+    develop,
+    jpeg_roundtrip,
+    lens_map,
+    render_geometry,
+    warp_bilinear,
+    warp_ground_truth,
+)
 from studio.mitsuba_renderer import MITSUBA_VIEW_TRANSFORMS, MitsubaSettings
 from studio.mitsuba_renderer import render_folder as mitsuba_render_folder
 from studio.passes import (
     RenderSettings,
     configure,
     ground_truth_maps,
+    read_linear_beauty,
     render_beauty,
     render_ground_truth,
+    save_view_transformed,
     write_maps,
 )
 from studio.passes_defaults import DEFAULTS
@@ -190,8 +204,10 @@ def _signals_interrupt():
             signal.signal(s, h)
 
 
-def camera_json(spec, versions: dict) -> dict:
+def camera_json(spec, versions: dict, photo: dict | None = None) -> dict:
+    """camera.json of a frame; ``photo``: what the photo pipeline did (exposure used, gains, ...)."""
     cam = spec.camera
+    extra = {"photo": photo} if photo else {}
     return {
         "K": cam.K(),
         "width": cam.width,
@@ -202,8 +218,43 @@ def camera_json(spec, versions: dict) -> dict:
         "clip_start_m": cam.clip_start_m,
         "clip_end_m": cam.clip_end_m,
         "blender_matrix_world": blender_matrix_world(cam.world_from_camera),
+        "distortion": distortion_dict(cam.distortion),
         "versions": versions,
+        **extra,
     }
+
+
+def _render_rgb(scene, spec, folder: Path, cfg: BatchConfig, lens) -> dict | None:
+    """rgb.png: the plain Cycles render, or (lens distortion / [photo]) the linear render warped by
+    the lens and developed by :mod:`studio.imaging`, then saved through Blender's view transform
+    and optionally JPEG round-tripped. Returns the photo record for camera.json (None if no photo)."""
+    seed = spec.frame_entropy[0] ^ spec.index
+    png = folder / "rgb.png"
+    if lens is None and not spec.photo.active:
+        render_beauty(scene, cfg.render, png, seed=seed)
+        return None
+    exr = folder / ".beauty.exr"
+    render_beauty(scene, cfg.render, exr, seed=seed, linear=True)
+    _check_stop()
+    rgb = read_linear_beauty(exr)
+    exr.unlink()
+    if lens is not None:
+        rgb = warp_bilinear(rgb, lens[0], lens[1])
+    record = None
+    if spec.photo.active:
+        rgb, record = develop(rgb, spec.photo)
+    save_view_transformed(scene, rgb, png)
+    if spec.photo.jpeg_quality:
+        write_rgb(png, jpeg_roundtrip(read_rgb(png), spec.photo.jpeg_quality))
+    return record
+
+
+def _refuse_lens_photo_mitsuba(spec) -> None:
+    if is_distorted(spec.camera.distortion) or spec.photo.active:
+        raise ValueError(
+            f"frame {spec.index}: lens distortion and [photo] effects are rendered by --renderer cycles "
+            "only (the Mitsuba renderer has a pinhole sensor and no photo pipeline)"
+        )
 
 
 def render_frame(scene, spec, base_dir: Path, folder: Path, cfg: BatchConfig, versions: dict) -> dict:
@@ -214,10 +265,13 @@ def render_frame(scene, spec, base_dir: Path, folder: Path, cfg: BatchConfig, ve
     objects = build_scene(scene, spec, base_dir, bump=cfg.bump)
     t["build"] = time.perf_counter() - t0
     if cfg.renderer == "mitsuba":
+        _refuse_lens_photo_mitsuba(spec)
         return _render_frame_mitsuba(scene, spec, objects, folder, cfg, versions, t)
+    geometry = render_geometry(spec.camera)
+    lens = lens_map(spec.camera, geometry) if is_distorted(spec.camera.distortion) else None
     t0 = time.perf_counter()
     with _quiet_stdout(cfg.quiet):
-        render_beauty(scene, cfg.render, folder / "rgb.png", seed=spec.frame_entropy[0] ^ spec.index)
+        photo = _render_rgb(scene, spec, folder, cfg, lens)
     _check_stop()
     t["render"] = time.perf_counter() - t0
     t0 = time.perf_counter()
@@ -227,10 +281,12 @@ def render_frame(scene, spec, base_dir: Path, folder: Path, cfg: BatchConfig, ve
     _check_stop()
     t["ground_truth_render"] = time.perf_counter() - t0
     t0 = time.perf_counter()
-    maps = ground_truth_maps(gt_path, spec)
+    maps = ground_truth_maps(gt_path, spec, geometry.K)
     gt_path.unlink()
+    if lens is not None:
+        maps = warp_ground_truth(maps, *lens)
     write_maps(folder, maps)
-    write_camera(folder, camera_json(spec, versions))
+    write_camera(folder, camera_json(spec, versions, photo))
     write_spec(folder, spec)
     t["write"] = time.perf_counter() - t0
     t0 = time.perf_counter()
@@ -300,6 +356,8 @@ def run_batch(
         )
     if cfg.renderer == "mitsuba":
         _refuse_cycles_only(cfg.render)
+        if recipe is not None:
+            _refuse_lens_photo_recipe(recipe)
     scene = bpy.context.scene
     backend = configure(scene, cfg.render)
     versions = {
@@ -374,6 +432,26 @@ def _refuse_cycles_only(render: RenderSettings) -> None:
         raise ConfigError(
             f"{', '.join(changed)}: Cycles-only setting(s), not used by --renderer mitsuba (its noise is set "
             "by --mitsuba-spp, its path length by --max-bounces, its device by --mitsuba-variant); drop them"
+        )
+
+
+def _refuse_lens_photo_recipe(recipe: Recipe) -> None:
+    """``--renderer mitsuba`` with a recipe that turns on lens distortion or a photo effect: refused
+    before any frame, naming the key."""
+    cam, photo = recipe.sections["camera"], recipe.sections["photo"]
+    keys = [f"camera.{k}" for k in ("k1", "k2", "k3", "p1", "p2") if cam[k].support() != (0.0, 0.0)]
+    keys += [f"photo.{k}" for k in ("auto_exposure", "jpeg") if photo[k]]
+    neutral = {
+        "noise_shot": 0.0,
+        "noise_read": 0.0,
+        "exposure_compensation_ev": 0.0,
+        "white_balance_kelvin": 6504.0,
+    }
+    keys += [f"photo.{k}" for k, v in neutral.items() if photo[k].support() != (v, v)]
+    if keys:
+        raise ConfigError(
+            f"{recipe.path}: {', '.join(keys)}: lens distortion and [photo] effects need --renderer cycles "
+            "(the Mitsuba renderer has a pinhole sensor and no photo pipeline)"
         )
 
 

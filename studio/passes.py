@@ -97,7 +97,9 @@ def _set_gt_passes(layer, on: bool) -> None:
     layer.use_pass_material_index = on
 
 
-def render_beauty(scene, settings: RenderSettings, png_path: Path, seed: int) -> None:
+def render_beauty(scene, settings: RenderSettings, png_path: Path, seed: int, linear: bool = False) -> None:
+    """The RGB render: ``png_path`` through the view transform, or with ``linear`` a float32
+    multilayer EXR of the linear scene-referred Combined pass (for :mod:`studio.imaging`)."""
     c = scene.cycles
     c.samples = settings.samples
     c.use_adaptive_sampling = settings.adaptive_threshold > 0
@@ -120,11 +122,38 @@ def render_beauty(scene, settings: RenderSettings, png_path: Path, seed: int) ->
     scene.render.filter_size = 1.5
     c.pixel_filter_type = "BLACKMAN_HARRIS"
     _set_gt_passes(scene.view_layers[0], False)
-    compat.set_png(scene.render.image_settings, "RGB", "8")
+    if linear:
+        compat.set_multilayer_exr(scene.render.image_settings, "32", "NONE")
+    else:
+        compat.set_png(scene.render.image_settings, "RGB", "8")
     scene.render.filepath = str(png_path)
     bpy.ops.render.render(write_still=True)
     if not png_path.is_file():
         raise RuntimeError(f"{png_path}: Cycles did not write the RGB image")
+
+
+def read_linear_beauty(exr_path: Path) -> np.ndarray:
+    """HxWx3 float32 linear Rec.709 Combined pass of a ``render_beauty(linear=True)`` EXR."""
+    ch = read_exr_channels(exr_path)
+    return np.stack([_channel(ch, f".Combined.{a}") for a in "RGB"], axis=-1).astype(np.float32)
+
+
+def save_view_transformed(scene, rgb_linear: np.ndarray, png_path: Path) -> None:
+    """Write linear Rec.709 ``rgb_linear`` (HxWx3) as 8-bit ``png_path`` through the scene's view
+    transform (Blender's own colour management, as a direct render would be saved)."""
+    h, w = rgb_linear.shape[:2]
+    image = bpy.data.images.new("dtof_photo", w, h, alpha=True, float_buffer=True)
+    try:
+        image.colorspace_settings.name = "Linear Rec.709"
+        rgba = np.ones((h, w, 4), np.float32)
+        rgba[..., :3] = rgb_linear
+        image.pixels.foreach_set(rgba[::-1].ravel())  # Blender's rows run bottom to top
+        compat.set_png(scene.render.image_settings, "RGB", "8")
+        image.save_render(str(png_path), scene=scene)
+    finally:
+        bpy.data.images.remove(image)
+    if not png_path.is_file():
+        raise RuntimeError(f"{png_path}: Blender did not write the RGB image")
 
 
 def _bump_strengths(values: dict | None = None) -> dict:
@@ -181,8 +210,9 @@ def pixel_ray_norms(K: np.ndarray, width: int, height: int) -> np.ndarray:
     return np.sqrt(x * x + y * y + 1.0)
 
 
-def ground_truth_maps(exr_path: Path, spec: SceneSpec) -> dict[str, np.ndarray]:
-    """Convert the ground-truth EXR into the frame's maps (see module docstring)."""
+def ground_truth_maps(exr_path: Path, spec: SceneSpec, K: np.ndarray | None = None) -> dict[str, np.ndarray]:
+    """Convert the ground-truth EXR into the frame's maps (see module docstring). ``K``: the
+    render's intrinsics when it is not the frame's (the wider pinhole render of a distorted lens)."""
     ch = read_exr_channels(exr_path)
     z = _channel(ch, ".Depth.Z").astype(np.float64)
     inst = np.rint(_channel(ch, ".Object Index.X")).astype(np.int64)
@@ -196,12 +226,12 @@ def ground_truth_maps(exr_path: Path, spec: SceneSpec) -> dict[str, np.ndarray]:
     n_cam = n_world @ R  # rows: R^T n
     length = np.linalg.norm(n_cam, axis=-1, keepdims=True)
     n_cam = np.where(length > 1e-12, n_cam / np.maximum(length, 1e-12), 0.0)
-    K = np.array(cam.K(), dtype=np.float64)
+    K = np.array(cam.K() if K is None else K, dtype=np.float64)
     z_depth = np.where(mask, z, 0.0)
     m3 = mask[..., None]
     return {
         "z_depth": z_depth.astype(np.float32),
-        "ray_distance": (z_depth * pixel_ray_norms(K, cam.width, cam.height)).astype(np.float32),
+        "ray_distance": (z_depth * pixel_ray_norms(K, z.shape[1], z.shape[0])).astype(np.float32),
         "normal": np.where(m3, n_cam, 0.0).astype(np.float32),
         "albedo": np.where(m3, np.clip(albedo, 0, None), 0.0).astype(np.float32),
         "nir_reflectance": np.where(mask, np.clip(nir, 0, 1), 0.0).astype(np.float32),

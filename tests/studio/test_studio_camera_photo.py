@@ -1,0 +1,191 @@
+"""Lens distortion and the photo pipeline through Blender (tiny 64x48 renders in two subprocesses).
+
+One hand-written scene (a tilted plane and spheres) is replayed as five specs: pinhole, distorted
+(barrel + tangential), auto exposure, auto exposure + noise, auto exposure + JPEG; a second
+process renders the noisy spec again for determinism.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from frameio import load_frame, read_camera, read_exr, read_json, read_png16, read_rgb
+from frameio.lens import distort_normalized, pixel_rays
+from scenes.sample import look_rotation
+from scenes.spec import (
+    SPEC_VERSION,
+    CameraSpec,
+    LightSpec,
+    MaterialSpec,
+    ObjectSpec,
+    PhotoSpec,
+    SceneSpec,
+    WorldSpec,
+    spec_from_json,
+    spec_to_json,
+)
+from studio.testing import run_render
+
+pytestmark = [pytest.mark.blender, pytest.mark.slow]
+
+W, H = 64, 48
+DISTORTION = (-0.12, 0.02, 0.002, -0.003, 0.0)
+AUTO = PhotoSpec(auto_exposure=True, exposure_target=0.18)
+NOISY = dataclasses.replace(AUTO, noise_shot=0.03, noise_read=0.01, noise_seed=1234)
+JPEG = dataclasses.replace(AUTO, jpeg_quality=15)
+
+
+def _spec(index: int, distortion=(0.0,) * 5, photo: PhotoSpec | None = None) -> SceneSpec:
+    M = np.eye(4)
+    M[:3, :3], M[:3, 3] = look_rotation(90.0, -5.0, 0.0), (0.3, -0.2, 1.1)
+    mats = (
+        MaterialSpec(1, "m001_grey", "test", (0.5, 0.45, 0.4), 0.5, 0.8, 0.0, 0.0, 1.5),
+        MaterialSpec(2, "m002_dark", "test", (0.05, 0.1, 0.3), 0.1, 0.6, 0.0, 0.0, 1.5),
+    )
+    plane = ObjectSpec(
+        1, "o0001_plane", "plane", (0.2, 4.0, 1.3), (70.0, 0.0, 25.0), (40, 40, 1), 1, "r", "wall"
+    )
+    balls = [
+        ObjectSpec(k, f"o{k:04d}_ball", "sphere", c, (0, 0, 0), (2 * r,) * 3, 2, f"b{k}", "clutter")
+        for k, (c, r) in enumerate(
+            [((0.3, 2.0, 1.1), 0.15), ((-0.5, 2.5, 1.4), 0.12), ((0.9, 2.4, 0.8), 0.12)], 2
+        )
+    ]
+    return SceneSpec(
+        spec_version=SPEC_VERSION,
+        recipe="test_camera_photo",
+        recipe_sha256="",
+        dataset_seed=0,
+        index=index,
+        frame_entropy=(index, index),  # Cycles seed entropy ^ index = 0 for all: only lens/photo differ
+        camera_attempts=1,
+        camera=CameraSpec(W, H, 70.0, tuple(map(tuple, M.tolist())), 0.01, 100.0, distortion),
+        world=WorldSpec((0.5, 0.5, 0.5), 1.0, 0.0),
+        materials=mats,
+        objects=(plane, *balls),
+        photo=photo or PhotoSpec(),
+        lights=(LightSpec("sun", "sun", (0, 0, 10), (20.0, 0.0, 30.0), 3.0, (1, 1, 1), 0.5, 0.5),),
+    )
+
+
+SPECS = {
+    0: _spec(0),
+    1: _spec(1, DISTORTION),
+    2: _spec(2, photo=AUTO),
+    3: _spec(3, photo=NOISY),
+    4: _spec(4, photo=JPEG),
+}
+ARGS = ["--samples", "8", "--no-denoise", "--threads", "2", "--view-transform", "Standard", "--no-mitsuba"]
+
+
+@pytest.fixture(scope="module")
+def frames(tmp_path_factory):
+    root = tmp_path_factory.mktemp("camera_photo")
+    paths = []
+    for i, spec in SPECS.items():
+        paths.append(root / f"spec{i}.json")
+        paths[-1].write_text(spec_to_json(spec))
+    proc = run_render(["--spec", *map(str, paths), "--out", str(root / "a"), *ARGS])
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    proc = run_render(["--spec", str(paths[3]), "--out", str(root / "b"), *ARGS])
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return root
+
+
+def test_distortion_is_recorded_and_undistorting_z_depth_gives_the_pinhole_render(frames):
+    pin, dist = frames / "a" / "000000", frames / "a" / "000001"
+    cam = read_camera(dist)
+    assert cam.distortion.tolist() == list(DISTORTION)
+    assert read_camera(pin).distortion.tolist() == [0.0] * 5  # pinhole frames record zeros
+    assert spec_from_json((dist / "spec.json").read_text()).camera.distortion == DISTORTION
+    z_pin, z_dist = read_exr(pin / "z_depth.exr"), read_exr(dist / "z_depth.exr")
+    # undistort: pinhole pixel -> its ray -> distorted pixel (model from camera.json), nearest sample
+    u, v = np.meshgrid(np.arange(W, dtype=float), np.arange(H, dtype=float))
+    K = cam.K
+    xd, yd = distort_normalized((u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], cam.distortion)
+    ud, vd = K[0, 0] * xd + K[0, 2], K[1, 1] * yd + K[1, 2]
+    inside = (ud > -0.5) & (ud < W - 0.5) & (vd > -0.5) & (vd < H - 0.5)
+    assert inside.mean() > 0.9  # barrel: the distorted image sees more than the pinhole
+    # inverse depth (linear in the image on a plane) interpolated where the 4 neighbours are one object
+    inst = read_png16(dist / "instance.png")
+    x0 = np.clip(np.floor(ud).astype(int), 0, W - 2)
+    y0 = np.clip(np.floor(vd).astype(int), 0, H - 2)
+    fx, fy = np.clip(ud - x0, 0, 1), np.clip(vd - y0, 0, 1)
+    corners = [(y0, x0), (y0, x0 + 1), (y0 + 1, x0), (y0 + 1, x0 + 1)]
+    weights = [(1 - fx) * (1 - fy), fx * (1 - fy), (1 - fx) * fy, fx * fy]
+    one_object = np.all([inst[r, c] == inst[y0, x0] for r, c in corners], axis=0) & (inst[y0, x0] > 0)
+    inv = sum(w / np.maximum(z_dist[r, c], 1e-9) for w, (r, c) in zip(weights, corners))
+    z_back = 1.0 / inv
+    # away from depth edges: the pinhole pixel and its 3x3 neighbours are on one object
+    inst_pin = read_png16(pin / "instance.png")
+    pad = np.pad(inst_pin, 1, mode="edge")
+    nb = np.stack([pad[1 + dy : 1 + dy + H, 1 + dx : 1 + dx + W] for dy in (-1, 0, 1) for dx in (-1, 0, 1)])
+    smooth = inside & one_object & (inst_pin > 0) & (nb == inst_pin).all(0)
+    rel = np.abs(z_back[smooth] - z_pin[smooth]) / z_pin[smooth]
+    assert smooth.sum() > 0.6 * W * H, smooth.sum()
+    assert np.median(rel) < 1e-3 and np.percentile(rel, 99) < 0.01, (np.median(rel), np.percentile(rel, 99))
+    # the distortion really moved things: the same comparison without it is much worse off-centre
+    rel_plain = np.abs(z_dist[smooth] - z_pin[smooth]) / z_pin[smooth]
+    assert np.percentile(rel_plain, 99) > 5 * np.percentile(rel, 99)
+
+
+def test_distorted_frame_invariants(frames):
+    folder = frames / "a" / "000001"
+    with pytest.raises(ValueError, match="000001.*lens distortion"):
+        load_frame(folder)  # pinhole-only readers refuse, naming the frame
+    f = load_frame(
+        folder, ("z_depth", "ray_distance", "mask", "instance", "normal", "rgb"), allow_distortion=True
+    )
+    assert np.array_equal(f.mask, f.z_depth > 0) and np.array_equal(f.mask, f.instance > 0)
+    x, y = pixel_rays(f.K, W, H, f.distortion)
+    assert np.allclose(f.ray_distance, f.z_depth * np.sqrt(x * x + y * y + 1), rtol=1e-5)
+    n = np.linalg.norm(f.normal[f.mask], axis=-1)
+    assert np.allclose(n, 1.0, atol=1e-3)
+    # the ids take one value of the pinhole render (nearest), never a blend: ids stay in the id set
+    assert set(np.unique(f.instance)) <= {1, 2, 3, 4}
+
+
+def _srgb_to_linear(rgb: np.ndarray) -> np.ndarray:
+    c = rgb.astype(np.float64) / 255.0
+    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
+
+
+def test_auto_exposure_hits_its_target_and_is_recorded(frames):
+    folder = frames / "a" / "000002"
+    photo = read_json(folder / "camera.json")["photo"]
+    assert photo["metered_luminance"] * photo["exposure_scale"] == pytest.approx(0.18, rel=1e-9)
+    lin = _srgb_to_linear(read_rgb(folder / "rgb.png"))  # Standard view: plain sRGB OETF
+    Y = lin @ np.array([0.2126, 0.7152, 0.0722])
+    assert float(np.exp(np.mean(np.log(np.maximum(Y, 1e-4))))) == pytest.approx(0.18, rel=0.05)
+
+
+def _local_std(img: np.ndarray) -> float:
+    g = img.astype(np.float64).mean(axis=-1)
+    h, w = (s // 4 * 4 for s in g.shape)
+    return float(np.median(g[:h, :w].reshape(h // 4, 4, w // 4, 4).std(axis=(1, 3))))
+
+
+def test_noise_is_deterministic_and_raises_local_std(frames):
+    noisy_a, noisy_b = frames / "a" / "000003" / "rgb.png", frames / "b" / "000003" / "rgb.png"
+    assert noisy_a.read_bytes() == noisy_b.read_bytes()  # same spec (seed) -> identical rgb.png
+    clean = read_rgb(frames / "a" / "000002" / "rgb.png")
+    assert _local_std(read_rgb(noisy_a)) > 1.5 * _local_std(clean) + 0.5
+    gt = [read_exr(frames / "a" / f / "z_depth.exr") for f in ("000000", "000002", "000003", "000004")]
+    assert all(np.array_equal(gt[0], g) for g in gt[1:])  # photo effects never touch ground truth
+
+
+def test_jpeg_adds_8x8_block_edges(frames):
+    clean = read_rgb(frames / "a" / "000002" / "rgb.png").astype(np.float64).mean(-1)
+    jpeg = read_rgb(frames / "a" / "000004" / "rgb.png").astype(np.float64).mean(-1)
+
+    def blockiness(g):
+        d = np.abs(np.diff(g, axis=1))
+        at_edges = d[:, 7::8].mean()
+        inside = np.delete(d, np.s_[7::8], axis=1).mean()
+        return at_edges / max(inside, 1e-6)
+
+    assert blockiness(jpeg) > 1.3 * blockiness(clean)
+    assert read_json(frames / "a" / "000004" / "camera.json")["photo"]["jpeg_quality"] == 15
