@@ -29,6 +29,7 @@ import numpy as np
 
 from frameio.lens import (
     as_coeffs,
+    fold_problem,
     is_distorted,
     normalized_to_pixel,
     pixel_rays,
@@ -76,6 +77,9 @@ def render_geometry(camera) -> RenderGeometry:
     coeffs = as_coeffs(camera.distortion)
     if not is_distorted(coeffs):
         return RenderGeometry(W, H, K, 0, 0)
+    problem = fold_problem(coeffs, K, W, H)
+    if problem:
+        raise ValueError(f"camera.distortion {tuple(coeffs.tolist())}: {problem}")
     us = np.linspace(-0.5, W - 0.5, 4 * W + 1)
     vs = np.linspace(-0.5, H - 0.5, 4 * H + 1)
     border_u = np.concatenate([us, us, np.full_like(vs, -0.5), np.full_like(vs, W - 0.5)])
@@ -155,7 +159,7 @@ def warp_ground_truth(maps: dict[str, np.ndarray], u, v, x, y) -> dict[str, np.n
         lin = warp_bilinear(maps[name], u, v)
         if name == "normal":
             lin /= np.maximum(np.linalg.norm(lin, axis=-1, keepdims=True), 1e-12)
-        s = smooth[..., None] if near.ndim == 3 else smooth
+        s = smooth[..., None] if near.ndim > smooth.ndim else smooth
         out[name] = np.where(s, lin, near).astype(np.float32)
     for name in ("instance", "material_id", "mask"):
         out[name] = maps[name][nv, nu]

@@ -1,0 +1,179 @@
+"""studio.imaging without Blender: lens warps and the photo pipeline on synthetic images (core layer)."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from scenes.spec import CameraSpec, PhotoSpec
+from studio.imaging import (
+    add_noise,
+    develop,
+    exposure_scale,
+    jpeg_roundtrip,
+    jpeg_tables,
+    lens_map,
+    luminance,
+    meter,
+    render_geometry,
+    warp_ground_truth,
+    white_balance_gains,
+)
+
+pytestmark = pytest.mark.core
+
+RNG = np.random.default_rng(0)
+
+
+def _camera(distortion=(0.0,) * 5, w=64, h=48, hfov=70.0) -> CameraSpec:
+    return CameraSpec(w, h, hfov, tuple(map(tuple, np.eye(4).tolist())), 0.01, 100.0, distortion)
+
+
+def _smooth_image(h=48, w=64) -> np.ndarray:
+    """A smooth linear RGB image (gradients and a soft blob), 0.02..0.8."""
+    v, u = np.mgrid[0:h, 0:w] / np.array([h, w])[:, None, None]
+    base = 0.1 + 0.5 * u + 0.2 * np.exp(-((u - 0.6) ** 2 + (v - 0.4) ** 2) / 0.05)
+    return np.stack([base, 0.8 * base + 0.02, 0.6 * base + 0.05 * v], axis=-1)
+
+
+@pytest.mark.parametrize("coeffs", [(-0.2, 0.03, 0.0, 0.0, 0.0), (0.1, 0.0, 0.003, -0.002, 0.0)])
+def test_render_geometry_covers_every_distorted_pixel(coeffs):
+    cam = _camera(coeffs)
+    g = render_geometry(cam)
+    u, v, _, _ = lens_map(cam, g)
+    assert u.min() >= 0.5 and u.max() <= g.width - 1.5 and v.min() >= 0.5 and v.max() <= g.height - 1.5
+    assert g.K[0, 0] == pytest.approx(cam.fx_px) and g.K[0, 2] == pytest.approx(g.width / 2 - 0.5)
+    assert render_geometry(_camera()).width == 64  # pinhole: the frame itself
+
+
+def test_too_wide_an_undistorted_field_is_refused():
+    with pytest.raises(ValueError, match="camera.distortion.*render"):
+        render_geometry(_camera((-0.2, 0.02, 0.0, 0.0, 0.0), hfov=100.0))  # needs 130x100 for 64x48
+    with pytest.raises(ValueError, match="camera.distortion.*fold"):
+        render_geometry(_camera((-0.3, 0.04, 0.0, 0.0, 0.0), hfov=120.0))
+
+
+def test_ground_truth_warp_is_exact_on_a_plane_and_never_blends_across_an_edge():
+    h, w = 40, 60
+    K = np.array([[40.0, 0, 29.5], [0, 40.0, 19.5], [0, 0, 1]])
+    uu, vv = np.meshgrid(np.arange(w, dtype=float), np.arange(h, dtype=float))
+    x, y = (uu - K[0, 2]) / K[0, 0], (vv - K[1, 2]) / K[1, 1]
+    n, d = np.array([0.2, -0.5, 1.0]), 3.0  # plane n . X = d
+    z_plane = d / (n[0] * x + n[1] * y + n[2])
+    near = uu < 25  # a box in front of the left part, an edge at u = 24.5
+    z = np.where(near, 1.0, z_plane)
+    inst = np.where(near, 2, 1).astype(np.uint16)
+    maps = {
+        "z_depth": z.astype(np.float32),
+        "ray_distance": z.astype(np.float32),
+        "normal": np.broadcast_to(np.array([0, 0, -1.0], np.float32), (h, w, 3)).copy(),
+        "albedo": np.full((h, w, 3), 0.5, np.float32),
+        "nir_reflectance": np.full((h, w), 0.3, np.float32),
+        "instance": inst,
+        "material_id": inst,
+        "mask": np.full((h, w), 255, np.uint8),
+    }
+    su = RNG.uniform(1, w - 2, 500)
+    sv = RNG.uniform(1, h - 2, 500)
+    xs, ys = (su - K[0, 2]) / K[0, 0], (sv - K[1, 2]) / K[1, 1]
+    out = warp_ground_truth(maps, su, sv, xs, ys)
+    exact = d / (n[0] * xs + n[1] * ys + n[2])
+    on_plane = out["instance"] == 1
+    far_from_edge = su > 26
+    np.testing.assert_allclose(
+        out["z_depth"][on_plane & far_from_edge], exact[on_plane & far_from_edge], rtol=1e-5
+    )
+    # every depth is the box's 1.0 or a plane depth: nothing in between the two surfaces
+    zo = out["z_depth"]
+    assert np.all((zo == 1.0) | (zo > 2.0))
+    assert np.array_equal(out["instance"] == 2, zo == 1.0)
+    np.testing.assert_allclose(out["ray_distance"], zo * np.sqrt(xs**2 + ys**2 + 1), rtol=1e-6)
+
+
+def test_auto_exposure_hits_its_target():
+    img = _smooth_image() * 3.0
+    for photo in (
+        PhotoSpec(auto_exposure=True, exposure_target=0.18),
+        PhotoSpec(
+            auto_exposure=True, exposure_metering="percentile", exposure_percentile=95.0, exposure_target=0.9
+        ),
+    ):
+        scale, record = exposure_scale(img, photo)
+        after = meter(img * scale, photo.exposure_metering, photo.exposure_percentile)
+        assert after == pytest.approx(photo.exposure_target, rel=1e-9)
+        assert record["exposure_scale"] == scale and record["metered_luminance"] > 0
+    # clamped to exposure_max_ev, and compensation on top
+    photo = PhotoSpec(
+        auto_exposure=True, exposure_target=0.18, exposure_max_ev=1.0, exposure_compensation_ev=0.5
+    )
+    scale, _ = exposure_scale(img * 1e-3, photo)
+    assert scale == pytest.approx(2**1.5)
+    assert exposure_scale(img, PhotoSpec())[0] == 1.0
+
+
+def _local_std(img):
+    g = luminance(img)
+    return float(np.median(g.reshape(12, 4, 16, 4).std(axis=(1, 3))))
+
+
+def test_noise_is_seeded_and_raises_local_std():
+    img = _smooth_image()
+    a = add_noise(img, 0.02, 0.005, seed=7)
+    assert np.array_equal(a, add_noise(img, 0.02, 0.005, seed=7))
+    assert not np.array_equal(a, add_noise(img, 0.02, 0.005, seed=8))
+    assert _local_std(a) > 1.4 * _local_std(img)
+    # shot noise grows with the signal: variance noise_shot^2 * value
+    flat = np.full((200, 200, 3), 0.5)
+    assert add_noise(flat, 0.04, 0.0, 1).std() == pytest.approx(0.04 * np.sqrt(0.5), rel=0.03)
+    assert add_noise(flat, 0.0, 0.01, 1).std() == pytest.approx(0.01, rel=0.03)
+    assert add_noise(img, 0.0, 0.0, 1) is img
+
+
+def test_white_balance_gains_follow_the_colour_temperature():
+    np.testing.assert_array_equal(white_balance_gains(6504.0), [1.0, 1.0, 1.0])
+    warm_assumed, cold_assumed = white_balance_gains(3200.0), white_balance_gains(10000.0)
+    assert warm_assumed[2] > warm_assumed[0]  # balancing for tungsten light: a bluish picture
+    assert cold_assumed[0] > cold_assumed[2]
+    for g in (warm_assumed, cold_assumed):
+        assert g @ [0.2126, 0.7152, 0.0722] == pytest.approx(1.0)  # brightness kept
+    out, record = develop(_smooth_image(), PhotoSpec(white_balance_kelvin=3200.0))
+    assert record["white_balance_gains"] == pytest.approx(list(warm_assumed))
+    ratio = out.mean(axis=(0, 1)) / _smooth_image().mean(axis=(0, 1))
+    assert ratio[2] > 1.2 > 0.8 > ratio[0]
+
+
+def _psnr(a, b):
+    return 10 * np.log10(255**2 / np.mean((a.astype(float) - b.astype(float)) ** 2))
+
+
+def _blockiness(rgb):
+    g = rgb.astype(float).mean(-1)
+    d = np.abs(np.diff(g, axis=1))
+    return d[:, 7::8].mean() / np.delete(d, np.s_[7::8], axis=1).mean()
+
+
+def test_jpeg_round_trip_lowers_quality_and_makes_8x8_blocks():
+    rgb = np.clip(np.round(_smooth_image() * 255 + RNG.normal(0, 6, (48, 64, 3))), 0, 255).astype(np.uint8)
+    psnr = [_psnr(jpeg_roundtrip(rgb, q), rgb) for q in (95, 75, 40, 10)]
+    assert all(a > b for a, b in zip(psnr, psnr[1:])), psnr
+    assert psnr[0] > 32 and psnr[-1] < 30
+    assert _blockiness(jpeg_roundtrip(rgb, 10)) > 1.5 * _blockiness(rgb)
+    assert jpeg_roundtrip(rgb, 50).dtype == np.uint8 and jpeg_roundtrip(rgb[:45, :61], 50).shape == (
+        45,
+        61,
+        3,
+    )
+    luma50, _ = jpeg_tables(50)
+    assert luma50[0, 0] == 16 and jpeg_tables(100)[0].max() == 1  # IJG scaling of Annex K
+    for bad in (0, 101, 50.0):
+        with pytest.raises(ValueError, match="jpeg_quality"):
+            jpeg_tables(bad)
+
+
+def test_develop_leaves_a_default_photo_unchanged():
+    img = _smooth_image()
+    out, record = develop(img, PhotoSpec())
+    np.testing.assert_array_equal(out, img)
+    assert record["exposure_scale"] == 1.0 and record["jpeg_quality"] == 0
+    noisy = dataclasses.replace(PhotoSpec(), noise_shot=0.01, noise_seed=3)
+    assert np.array_equal(develop(img, noisy)[0], develop(img, noisy)[0])
