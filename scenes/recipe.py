@@ -209,7 +209,7 @@ COMMON: dict[str, dict[str, Field]] = {
         "noise_shot": F(0.0, 0.5, 0.0, "shot noise std at linear value 1 (variance noise_shot^2 * value)"),
         "noise_read": F(0.0, 0.5, 0.0, "read noise std, linear units"),
         "white_balance_kelvin": F(
-            1500.0,
+            2000.0,
             20000.0,
             6504.0,
             "colour temperature the camera balances for; 6504 = neutral, lower = bluer, higher = more orange",

@@ -208,7 +208,7 @@ class PhotoSpec:
     """Seed of the noise, 0..2**31-1 (the same seed gives the same rgb.png)."""
     white_balance_kelvin: float = 6504.0
     """Colour temperature the camera white-balances for; the render is neutral at 6504 K (D65),
-    a lower value tints rgb.png blue, a higher one orange. 1500..20000."""
+    a lower value tints rgb.png blue, a higher one orange. 2000..20000."""
     jpeg_quality: int = 0
     """JPEG quality (IJG scale) of the compression round trip of rgb.png, 1..100; 0 = none."""
 
@@ -338,7 +338,7 @@ _RANGES: dict[tuple[str, str], tuple[float, float]] = {
     ("PhotoSpec", "noise_shot"): (0.0, 0.5),
     ("PhotoSpec", "noise_read"): (0.0, 0.5),
     ("PhotoSpec", "noise_seed"): (0, 2**31 - 1),
-    ("PhotoSpec", "white_balance_kelvin"): (1500.0, 20000.0),
+    ("PhotoSpec", "white_balance_kelvin"): (2000.0, 20000.0),
     ("PhotoSpec", "jpeg_quality"): (0, 100),
     ("WorldSpec", "sky_color"): (0.0, 1.0),
     ("WorldSpec", "sky_strength"): (0.0, 1e3),

@@ -27,7 +27,7 @@ from scenes.spec import (
     spec_from_json,
     spec_to_json,
 )
-from studio.testing import run_render
+from studio.testing import ROOT, run_render
 
 pytestmark = [pytest.mark.blender, pytest.mark.slow]
 
@@ -189,3 +189,15 @@ def test_jpeg_adds_8x8_block_edges(frames):
 
     assert blockiness(jpeg) > 1.3 * blockiness(clean)
     assert read_json(frames / "a" / "000004" / "camera.json")["photo"]["jpeg_quality"] == 15
+
+
+def test_mitsuba_renderer_refuses_lens_and_photo_recipes(tmp_path):
+    recipe = (ROOT / "scenes" / "tabletop.toml").read_text().replace("[camera]\n", "[camera]\nk1 = -0.1\n", 1)
+    path = tmp_path / "lens.toml"
+    path.write_text(recipe + "\n[photo]\njpeg = true\n")
+    proc = run_render(
+        ["--recipe", str(path), "--count", "1", "--out", str(tmp_path / "out"), "--renderer", "mitsuba"]
+    )
+    assert proc.returncode == 2, proc.stderr[-2000:]
+    assert "camera.k1, photo.jpeg" in proc.stderr and "--renderer cycles" in proc.stderr
+    assert not list((tmp_path / "out").glob("0*"))  # refused before any frame
