@@ -4,7 +4,9 @@ Each frame is rendered twice with Cycles:
 
 1. **Beauty**: ``rgb.png`` (8-bit sRGB through the chosen view transform), with the quality
    settings of :class:`RenderSettings` (samples, adaptive sampling, denoising, bounces, a
-   1.5 px Blackman-Harris pixel filter).
+   1.5 px Blackman-Harris pixel filter). With lens distortion or a ``[photo]`` effect it is
+   rendered as a linear EXR instead (:func:`read_linear_beauty`), developed by
+   :mod:`studio.imaging` and saved through the same view transform (:func:`save_view_transformed`).
 2. **Ground truth**: 1 sample, 0 bounces, pixel filter width 0.01 px (Blender's minimum), so every
    pixel sees exactly one camera ray through its centre (within +-0.005 px) and no value is mixed
    across an edge. Cycles writes the depth, object index and material index passes from the
@@ -18,7 +20,9 @@ Each frame is rendered twice with Cycles:
    - ``instance.png`` / ``material_id.png``: 16-bit ids (0 = background); ``mask.png``: 255 where
      a ray hit geometry before ``clip_end``.
 
-   Pixels without a hit are 0 in every float map.
+   Pixels without a hit are 0 in every float map. With lens distortion the ground truth is
+   rendered as the wider pinhole image of ``studio.imaging.render_geometry`` and warped to the
+   distorted frame by ``studio.imaging.warp_ground_truth`` (edge-preserving, never blending depths).
 """
 
 from __future__ import annotations
