@@ -201,3 +201,23 @@ def test_mitsuba_renderer_refuses_lens_and_photo_recipes(tmp_path):
     assert proc.returncode == 2, proc.stderr[-2000:]
     assert "camera.k1, photo.jpeg" in proc.stderr and "--renderer cycles" in proc.stderr
     assert not list((tmp_path / "out").glob("0*"))  # refused before any frame
+
+
+def test_recipe_with_lens_and_photo_same_seed_same_frame(tmp_path):
+    text = (ROOT / "scenes" / "tabletop.toml").read_text().replace("[camera]\n", "[camera]\nk1 = -0.1\n", 1)
+    path = tmp_path / "lens_photo.toml"
+    path.write_text(
+        text + "\n[photo]\nauto_exposure = true\nnoise_shot = 0.02\njpeg = true\njpeg_quality = 70\n"
+    )
+    args = ["--recipe", str(path), "--count", "1", "--seed", "4", "--width", "64", "--height", "48"]
+    for out in ("x", "y"):
+        proc = run_render(
+            [*args, "--out", str(tmp_path / out), "--samples", "2", "--no-mitsuba", "--threads", "2"]
+        )
+        assert proc.returncode == 0, proc.stderr[-3000:]
+    x, y = tmp_path / "x" / "000000", tmp_path / "y" / "000000"
+    for name in ("spec.json", "rgb.png", "z_depth.exr", "instance.png"):
+        assert (x / name).read_bytes() == (y / name).read_bytes(), name
+    spec = spec_from_json((x / "spec.json").read_text())
+    assert spec.camera.distortion[0] == -0.1 and spec.photo.jpeg_quality == 70 and spec.photo.noise_seed > 0
+    assert read_camera(x).distortion[0] == -0.1
