@@ -76,8 +76,9 @@ def undistort_normalized(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Distorted normalised coordinates -> undistorted ones and the residual |distort(x) - xd|.
 
-    Newton's method from ``(xd, yd)``; converges to ~1e-12 for any model that passes
-    :func:`fold_problem` inside the image. Returns ``(x, y, residual)``.
+    Newton's method from ``(xd, yd)`` (at most ``iterations`` steps, stopping once every step is
+    below 1e-14); converges to ~1e-12 for any model that passes :func:`fold_problem` inside the
+    image. Returns ``(x, y, residual)``.
     """
     xd = np.asarray(xd, dtype=np.float64)
     yd = np.asarray(yd, dtype=np.float64)
@@ -96,6 +97,8 @@ def undistort_normalized(
         step = np.hypot(dx, dy)
         scale = np.minimum(1.0, (0.5 + np.hypot(x, y)) / np.maximum(step, 1e-300))  # damp wild steps
         x, y = x - dx * scale, y - dy * scale
+        if float(np.max(step, initial=0.0)) < 1e-14:  # quadratic convergence: done
+            break
     fx, fy = distort_normalized(x, y, c)
     return x, y, np.hypot(fx - xd, fy - yd)
 
