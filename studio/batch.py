@@ -249,12 +249,15 @@ def _render_rgb(scene, spec, folder: Path, cfg: BatchConfig, lens) -> dict | Non
     return record
 
 
+_LENS_PHOTO_MITSUBA = (
+    "lens distortion and [photo] effects are rendered by --renderer cycles only "
+    "(the Mitsuba renderer has a pinhole sensor and no photo pipeline)"
+)
+
+
 def _refuse_lens_photo_mitsuba(spec) -> None:
     if is_distorted(spec.camera.distortion) or spec.photo.active:
-        raise ValueError(
-            f"frame {spec.index}: lens distortion and [photo] effects are rendered by --renderer cycles "
-            "only (the Mitsuba renderer has a pinhole sensor and no photo pipeline)"
-        )
+        raise ValueError(f"frame {spec.index}: {_LENS_PHOTO_MITSUBA}")
 
 
 def render_frame(scene, spec, base_dir: Path, folder: Path, cfg: BatchConfig, versions: dict) -> dict:
@@ -358,6 +361,9 @@ def run_batch(
         _refuse_cycles_only(cfg.render)
         if recipe is not None:
             _refuse_lens_photo_recipe(recipe)
+        for path, spec in zip(spec_paths or [], replay.values()):  # replay keeps the order of spec_paths
+            if is_distorted(spec.camera.distortion) or spec.photo.active:
+                raise ConfigError(f"{path}: {_LENS_PHOTO_MITSUBA}")
     scene = bpy.context.scene
     backend = configure(scene, cfg.render)
     versions = {
@@ -449,10 +455,7 @@ def _refuse_lens_photo_recipe(recipe: Recipe) -> None:
     }
     keys += [f"photo.{k}" for k, v in neutral.items() if photo[k].support() != (v, v)]
     if keys:
-        raise ConfigError(
-            f"{recipe.path}: {', '.join(keys)}: lens distortion and [photo] effects need --renderer cycles "
-            "(the Mitsuba renderer has a pinhole sensor and no photo pipeline)"
-        )
+        raise ConfigError(f"{recipe.path}: {', '.join(keys)}: {_LENS_PHOTO_MITSUBA}")
 
 
 def _read_replay(spec_paths: list[str], recipe: Recipe | None, cfg: BatchConfig) -> tuple[dict, dict]:

@@ -201,6 +201,10 @@ def test_mitsuba_renderer_refuses_lens_and_photo_recipes(tmp_path):
     assert proc.returncode == 2, proc.stderr[-2000:]
     assert "camera.k1, photo.jpeg" in proc.stderr and "--renderer cycles" in proc.stderr
     assert not list((tmp_path / "out").glob("0*"))  # refused before any frame
+    spec = tmp_path / "distorted.json"
+    spec.write_text(spec_to_json(SPECS[1]))
+    proc = run_render(["--spec", str(spec), "--out", str(tmp_path / "out2"), "--renderer", "mitsuba"])
+    assert proc.returncode == 2 and "distorted.json: lens distortion" in proc.stderr, proc.stderr[-2000:]
 
 
 def test_recipe_with_lens_and_photo_same_seed_same_frame(tmp_path):
