@@ -39,6 +39,7 @@ from frameio import (
     read_sensor_depth,
     sensor_path,
 )
+from frameio.camera import read_camera, refuse_distorted
 from frameio.shards import (
     REQUIRED_FILES,
     ShardSet,
@@ -227,7 +228,10 @@ def dataset_sources(data_dir: str | Path, bad_shards: str = "stop") -> tuple[lis
     dataset, or the usable samples of local shards (a shard folder, ``SHARDS/*.tar``, a ``.tar``);
     ``problems`` lists the bad shards and samples left out under ``bad_shards="skip"``."""
     if not is_shard_source(data_dir):
-        return [FolderFrame(p) for p in list_frames(data_dir)], []
+        folders = list_frames(data_dir)
+        if folders:  # a lens-distorted dataset fails here, not mid-run (every frame is checked on load)
+            refuse_distorted(read_camera(folders[0]), folders[0], "the trainer (pinhole K in its losses)")
+        return [FolderFrame(p) for p in folders], []
     if is_shard_url(data_dir):
         raise FrameError(
             f"{data_dir}: a shard URL is streamed, it cannot be indexed for random access "

@@ -102,3 +102,22 @@ def test_bad_steps_are_skipped_counted_and_abort_past_the_share(
     calls["n"] = 0
     with pytest.raises(RuntimeError, match=r"steps skipped .* max_skipped_share 0\.0"):
         train(TrainConfig(out_dir=str(tmp_path / "strict"), max_skipped_share=0.0, **base), progress=False)
+
+
+def test_lens_distorted_datasets_are_refused_up_front(tmp_path):
+    from frameio import FrameError, write_camera, write_rgb
+    from frameio.camera import distortion_dict
+    from trainer.data import dataset_sources
+
+    frame = tmp_path / "ds" / "000000"
+    frame.mkdir(parents=True)
+    K = [[50.0, 0, 31.5], [0, 50.0, 23.5], [0, 0, 1]]
+    write_rgb(frame / "rgb.png", np.zeros((48, 64, 3), np.uint8))
+    write_exr(frame / "z_depth.exr", np.ones((48, 64), np.float32))
+    write_mask(frame / "mask.png", np.ones((48, 64), bool))
+    cam = {"K": K, "width": 64, "height": 48, "world_from_camera": np.eye(4).tolist()}
+    write_camera(frame, {**cam, "distortion": distortion_dict((-0.1, 0, 0, 0, 0))})
+    with pytest.raises(FrameError, match=r"000000: camera.json has lens distortion.*the trainer"):
+        dataset_sources(tmp_path / "ds")
+    write_camera(frame, cam)  # the same frame as a pinhole is a training source
+    assert len(dataset_sources(tmp_path / "ds")[0]) == 1
