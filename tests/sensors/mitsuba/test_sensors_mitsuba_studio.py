@@ -64,3 +64,50 @@ def test_sensor_depth_matches_studio_ground_truth(studio_frame, preset, mode):
     assert keep.sum() >= 20
     rel = np.abs(d["depth"][v, u][keep] - gt[v, u][keep]) / gt[v, u][keep]
     assert np.median(rel) < 0.03  # the calibrated unit errs by 1-3 % (Table 19 allows 5 %)
+
+
+@pytest.fixture(scope="module")
+def distorted_frame(tmp_path_factory):
+    from studio.testing import ROOT, run_render
+
+    root = tmp_path_factory.mktemp("sensors_distorted")
+    text = (
+        (ROOT / "scenes" / "tabletop.toml")
+        .read_text()
+        .replace("[camera]\n", "[camera]\nk1 = -0.2\nk2 = 0.03\n", 1)
+    )
+    (root / "lens.toml").write_text(text)
+    args = ["--recipe", str(root / "lens.toml"), "--count", "1", "--out", str(root / "ds"), "--width", "96"]
+    proc = run_render([*args, "--height", "72", "--samples", "2", "--no-denoise", "--threads", "2"])
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return root / "ds" / "000000"
+
+
+def test_sensor_points_land_on_the_distorted_pixels(distorted_frame):
+    """The projection into a lens-distorted camera uses camera.json's distortion: the sensor depth
+    agrees with the distorted ground truth better than a pinhole projection of the same points."""
+    from frameio import read_camera, read_measurement
+    from frameio.lens import pixel_to_normalized, undistort_normalized
+    from sensors.mitsuba.settings import RenderSettings
+    from sensors.simulate import SimulationOptions, simulate_frame
+
+    cam = read_camera(distorted_frame)
+    assert cam.distortion[0] == -0.2
+    opts = SimulationOptions(render=RenderSettings(mode="ray", spp=4), ambient_irradiance_w_m2=0.05)
+    d = read_measurement(simulate_frame(distorted_frame, "apple_lidar", opts, overwrite=True))
+    assert d["camera_distortion"].tolist() == cam.distortion.tolist()
+    gt = read_exr(distorted_frame / "z_depth.exr")
+    h, w = gt.shape
+    v, u = np.nonzero(d["depth"] > 0)
+    keep = gt[v, u] > 0
+    u, v, z = u[keep], v[keep], d["depth"][v[keep], u[keep]]
+    rel = np.abs(z - gt[v, u]) / gt[v, u]
+    # where a pinhole projection would have put the same points (distortion ignored)
+    x, y, _ = undistort_normalized(*pixel_to_normalized(u, v, cam.K), cam.distortion)
+    up = np.rint(cam.K[0, 0] * x + cam.K[0, 2]).astype(int)
+    vp = np.rint(cam.K[1, 1] * y + cam.K[1, 2]).astype(int)
+    ok = (up >= 0) & (up < w) & (vp >= 0) & (vp < h)
+    ok &= gt[np.clip(vp, 0, h - 1), np.clip(up, 0, w - 1)] > 0
+    rel_pin = np.abs(z[ok] - gt[vp[ok], up[ok]]) / gt[vp[ok], up[ok]]
+    assert len(rel) >= 100 and np.median(rel) < 0.03
+    assert (rel > 0.05).mean() < 0.5 * (rel_pin > 0.05).mean()
