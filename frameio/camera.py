@@ -1,4 +1,5 @@
-"""``camera.json``: the frame's pinhole camera (OpenCV axes: x right, y down, z forward)."""
+"""``camera.json``: the frame's camera (OpenCV axes: x right, y down, z forward): K, size, pose and
+an optional OpenCV lens ``distortion`` (:mod:`frameio.lens`; absent = pinhole)."""
 
 from __future__ import annotations
 
