@@ -341,3 +341,80 @@ def sample_pattern(
 
 def _r(x: float) -> float:
     return float(round(float(x), 9))
+
+
+# --------------------------------------------------------------------------- image textures (assets.textures)
+
+IMAGE_PATTERN = "image"
+"""``MaterialSpec.pattern`` of a material that uses a user texture set (``[assets] textures``); not
+a recipe value: the sampler sets it for ``assets.texture_probability`` of the opaque materials."""
+
+VISIBLE_TO_NIR: dict[str, tuple[float, float]] = {
+    # family: (a, b) in NIR = clip(a + b * Y, 0, 1), Y = linear luminance of the colour map.
+    # Lines through the visible/NIR figure pairs of the module docstring (USGS v7, ECOSTRESS).
+    "wood": (0.37, 0.83),  # visible 0.1-0.4 -> 0.45-0.7; grain contrast shrinks to ~1/3
+    "brick": (0.25, 1.0),  # red 0.1-0.3 -> 0.35-0.55 (iron oxide absorbs only in the visible)
+    "concrete": (0.1, 1.0),  # 0.2-0.35 -> 0.3-0.45
+    "pavement": (0.1, 1.0),  # paving stone as concrete
+    "stone": (0.05, 1.3),  # rock, soil, gravel, sand: NIR ~1.3x the visible
+    "asphalt": (0.01, 1.0),  # 0.05-0.1 -> 0.05-0.12; white/yellow paint 0.6-0.8 -> 0.6-0.8
+    "plaster": (0.65, 0.3),  # TiO2 emulsion paint 0.7-0.9 even when tinted
+    "paper": (0.05, 1.0),  # paper 0.8-0.9; carbon ink (Y ~0.02) 0.03-0.1
+    "cardboard": (0.25, 1.0),  # kraft 0.3-0.45 -> 0.55-0.7
+    "fabric": (0.5, 0.3),  # dyed textiles 0.5-0.8 whatever their visible colour
+    "carpet": (0.5, 0.3),
+    "leather": (0.25, 1.0),  # 0.05-0.3 -> 0.3-0.55
+    "marble": (0.36, 0.7),  # white 0.7 -> 0.85, veins 0.2 -> 0.5
+    "metal": (0.35, 0.6),  # aluminium 0.85-0.9, steel 0.55-0.65 (used as a diffuse surface)
+    "foliage": (0.3, 2.0),  # green 0.05-0.15 -> 0.4-0.6 (red edge)
+    "rubber": (0.02, 0.3),  # carbon black: dark in NIR
+    "generic": (0.1, 1.0),  # most non-carbon materials: at least as bright in NIR as in the visible
+}
+"""Visible -> NIR relation of an image texture by the family its folder name suggests; each pixel's
+NIR reflectance is ``a + b * Y`` of its colour (so the NIR map shows the texture, as for the
+procedural families). A linear relation cannot tell carbon-black from dyed dark pixels: dark
+pixels of ``paper`` are taken as carbon ink, of ``fabric`` as dyes (``rubber`` for tyres, cables)."""
+
+TEXTURE_SIZE_M: dict[str, float] = {
+    "wood": 2.0, "brick": 2.0, "concrete": 2.0, "pavement": 2.0, "stone": 2.0, "asphalt": 2.0,
+    "plaster": 2.0, "paper": 0.5, "cardboard": 0.5, "fabric": 0.5, "carpet": 1.0, "leather": 0.5,
+    "marble": 2.0, "metal": 1.0, "foliage": 2.0, "rubber": 0.5, "tiles": 2.0, "generic": 1.0,
+}  # fmt: skip
+"""Side of the square that one image of a texture set covers, metres, by family (ambientCG and
+Poly Haven scans are mostly 1-3 m across; fabrics and paper are shot closer), times the recipe's
+``assets.texture_scale``."""
+
+_TEXTURE_WORDS = (
+    ("wood", ("wood", "plank", "parquet", "bark", "veneer", "oak", "pine", "walnut", "bamboo")),
+    ("brick", ("brick",)),
+    ("tiles", ("tile",)),
+    ("concrete", ("concrete", "cement")),
+    ("pavement", ("paving", "pavement", "cobble", "sidewalk", "flagstone")),
+    ("asphalt", ("asphalt", "road", "tarmac")),
+    ("stone", ("rock", "stone", "gravel", "ground", "soil", "sand", "dirt", "mud", "cliff", "granite")),
+    ("plaster", ("plaster", "paint", "stucco", "wall")),
+    ("cardboard", ("cardboard", "carton")),
+    ("paper", ("paper",)),
+    ("carpet", ("carpet", "rug")),
+    ("fabric", ("fabric", "cloth", "textile", "denim", "linen", "wool", "velvet", "cotton", "knit")),
+    ("leather", ("leather",)),
+    ("marble", ("marble", "terrazzo")),
+    ("metal", ("metal", "steel", "iron", "alumin", "rust", "chrome", "copper", "brass")),
+    ("foliage", ("grass", "leaf", "leaves", "moss", "foliage", "hedge", "ivy")),
+    ("rubber", ("rubber", "tyre", "tire")),
+)
+
+
+def texture_family(name: str) -> str:
+    """The family of a texture folder from its name (``Wood049_2K`` -> ``wood``, ``red_brick_03``
+    -> ``brick``; ``generic`` when no word matches). Tiles take the generic NIR relation."""
+    low = name.lower()
+    for family, words in _TEXTURE_WORDS:
+        if any(w in low for w in words):
+            return family
+    return "generic"
+
+
+def texture_nir_relation(family: str) -> tuple[float, float]:
+    """``(a, b)`` of NIR = a + b * luminance for a texture family (``generic`` for unknown ones)."""
+    return VISIBLE_TO_NIR.get(family, VISIBLE_TO_NIR["generic"])

@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 
 from frameio.errors import UserError
+from scenes.assets import AssetError, AssetLibrary, scan_library
 from scenes.materials import PATTERNS
 
 
@@ -185,6 +186,24 @@ COMMON: dict[str, dict[str, Field]] = {
     },
 }
 
+ASSETS: dict[str, Field] = {
+    "textures": Field(
+        "path", default="", doc="folder of texture sets (ambientCG / Poly Haven layout), optional"
+    ),
+    "texture_probability": F(
+        0.0, 1.0, 0.5, "share of opaque, non-metal material instances given a texture set"
+    ),
+    "texture_scale": F(0.1, 10.0, 1.0, "multiplier of the physical size of one texture image (per family)"),
+    "hdris": Field("path", default="", doc="folder of .exr/.hdr environment maps, optional"),
+    "hdri_probability": F(0.0, 1.0, 1.0, "chance that a frame is lit by an environment map"),
+    "hdri_strength": F(0.0, 100.0, 1.0, "multiplier of the environment map's radiance"),
+    "hdri_rotation_deg": F(-360.0, 360.0, {"uniform": [0.0, 360.0]}, "rotation about world z, degrees"),
+    "models": Field("path", default="", doc="folder of OBJ/glTF/GLB/FBX/PLY/.blend models, optional"),
+    "models_per_frame": I(0, 100, {"int": [1, 3]}, "user models placed in each frame"),
+    "model_material": M("", "class of the models (required with models)"),
+}
+"""``[assets]``: optional user asset libraries (``scenes/assets.py``); folders relative to the recipe."""
+
 ROOM: dict[str, Field] = {
     "width_m": F(1.5, 30.0, doc="room extent along x, metres"),
     "depth_m": F(1.5, 30.0, doc="room extent along y, metres"),
@@ -261,9 +280,9 @@ TABLETOP: dict[str, Field] = {
 }
 
 SCHEMAS: dict[str, dict[str, dict[str, Field]]] = {
-    "room": {**COMMON, "room": ROOM},
-    "street": {**COMMON, "street": STREET},
-    "tabletop": {**COMMON, "tabletop": TABLETOP},
+    "room": {**COMMON, "assets": ASSETS, "room": ROOM},
+    "street": {**COMMON, "assets": ASSETS, "street": STREET},
+    "tabletop": {**COMMON, "assets": ASSETS, "tabletop": TABLETOP},
 }
 
 # Pose fields whose meaning depends on the layout (documented in docs/studio.md).
@@ -289,6 +308,8 @@ class Recipe:
     """section -> key -> Dist or plain value (str/bool/path)."""
     materials: Mapping[str, Mapping[str, Dist]]
     """material class -> field -> Dist."""
+    assets: AssetLibrary = AssetLibrary()
+    """The scanned ``[assets]`` folders (empty when the recipe names none)."""
 
     def get(self, section: str, key: str):
         return self.sections[section][key]
@@ -358,8 +379,10 @@ def parse_recipe(data: dict, path: str | Path, sha256: str = "") -> Recipe:
                 p = Path(sections[section][key])
                 p = (p if p.is_absolute() else base / p).resolve()
                 if not p.is_dir():
-                    fail(f"{section}.{key}", f"mesh folder {p} not found")
+                    what = "mesh folder" if key == "mesh_dir" else "folder"
+                    fail(f"{section}.{key}", f"{what} {p} not found")
                 sections[section][key] = str(p)
+    library = _scan_assets(sections["assets"], fail)
     cam = sections["camera"]
     if cam["clip_start_m"].support()[1] >= cam["clip_end_m"].support()[0]:
         fail("camera.clip_end_m", "must exceed camera.clip_start_m")
@@ -370,7 +393,21 @@ def parse_recipe(data: dict, path: str | Path, sha256: str = "") -> Recipe:
         sha256=sha256,
         sections=sections,
         materials=materials,
+        assets=library,
     )
+
+
+def _scan_assets(table: dict, fail) -> AssetLibrary:
+    """Scan the ``[assets]`` folders (already resolved); bad files fail naming them."""
+    if table["models"] and not table["model_material"]:
+        fail("assets.model_material", "required when assets.models is set (a material class)")
+    try:
+        return scan_library(table["textures"], table["hdris"], table["models"])
+    except AssetError as exc:
+        key = next(
+            (k for k in ("textures", "hdris", "models") if table[k] and table[k] in str(exc)), "assets"
+        )
+        fail(f"assets.{key}" if key != "assets" else key, str(exc))
 
 
 def _validate_table(table, fields, prefix, fail, materials):
@@ -400,6 +437,8 @@ def _validate_value(value, field: Field, kp: str, fail, materials):
     kind = field.kind
     if kind in ("str", "path", "bool"):
         return _validate_plain(value, field, kp, fail)
+    if kind == "material" and value == "" and field.default == "":
+        return ""  # an optional material class left out
     if kind in ("shape", "material", "pattern"):
         return _validate_name(value, kind, kp, fail, materials)
     if kind == "color":
@@ -561,6 +600,7 @@ def schema_markdown() -> str:
         **COMMON["camera"],
         "distance_m (tabletop only, replaces height_m)": CAMERA_DISTANCE["tabletop"],
     }
+    sections["assets"] = ASSETS
     sections.update(
         {"room (layout room)": ROOM, "street (layout street)": STREET, "tabletop (layout tabletop)": TABLETOP}
     )

@@ -14,15 +14,24 @@ of test rays through the field of view hits an object box closer than
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 
 import numpy as np
 
-from scenes.materials import sample_pattern
+from scenes.assets import MODEL_CATEGORIES, file_record
+from scenes.materials import (
+    IMAGE_PATTERN,
+    TEXTURE_SIZE_M,
+    sample_pattern,
+    texture_family,
+    texture_nir_relation,
+)
 from scenes.recipe import PRIMITIVES, Dist, Recipe, RecipeError, load_recipe
 from scenes.spec import (
     SPEC_VERSION,
+    AssetSpec,
     CameraSpec,
     LightSpec,
     MaterialSpec,
@@ -52,11 +61,14 @@ def sample(recipe: Recipe | str | Path, seed: int, index: int) -> SceneSpec:
     if not isinstance(recipe, Recipe):
         recipe = load_recipe(recipe)
     ss = frame_seed_sequence(seed, index)
-    layout_ss, camera_ss, texture_ss = ss.spawn(3)
+    # A fourth stream for the user assets: spawn(4) leaves the first three streams as spawn(3) made them.
+    layout_ss, camera_ss, texture_ss, asset_ss = ss.spawn(4)
+    hdri_ss, model_ss = asset_ss.spawn(2)
     rng = np.random.default_rng(layout_ss)
-    b = _Builder(recipe, rng, np.random.default_rng(texture_ss))
+    b = _Builder(recipe, rng, np.random.default_rng(texture_ss), np.random.default_rng(model_ss))
     generator = {"room": _room, "street": _street, "tabletop": _tabletop}[recipe.layout]
     pose_sampler, world, lights = generator(b)
+    world = _hdri(b, world, np.random.default_rng(hdri_ss))
     camera, attempts = _sample_camera(recipe, b.objects, pose_sampler, np.random.default_rng(camera_ss))
     return SceneSpec(
         spec_version=SPEC_VERSION,
@@ -71,6 +83,7 @@ def sample(recipe: Recipe | str | Path, seed: int, index: int) -> SceneSpec:
         materials=tuple(b.materials),
         objects=tuple(b.objects),
         lights=tuple(lights),
+        assets=tuple(AssetSpec(**file_record(*key)) for key in sorted(b.asset_files, key=lambda k: k[1:])),
     )
 
 
@@ -87,13 +100,22 @@ def _v(xs) -> tuple[float, ...]:
 
 
 class _Builder:
-    def __init__(self, recipe: Recipe, rng: np.random.Generator, texture_rng: np.random.Generator):
+    def __init__(
+        self,
+        recipe: Recipe,
+        rng: np.random.Generator,
+        texture_rng: np.random.Generator,
+        model_rng: np.random.Generator | None = None,
+    ):
         self.recipe = recipe
         self.rng = rng
         self.texture_rng = texture_rng
+        self.model_rng = model_rng if model_rng is not None else np.random.default_rng(0)
         self.materials: list[MaterialSpec] = []
         self.objects: list[ObjectSpec] = []
         self._groups: dict[str, int] = {}
+        self.asset_files: set[tuple[str, str, str]] = set()
+        """(library, root, relative path) of every user asset file the frame uses."""
 
     def draw(self, section: str, key: str):
         return self.recipe.draw(section, key, self.rng)
@@ -119,6 +141,10 @@ class _Builder:
             contrast=tex["pattern_contrast"],
             wear=None if tex["wear"] < 0 else tex["wear"],
         )
+        lib = self.recipe.assets
+        if lib.textures and values["transmission"] < 0.5 and values["metallic"] < 0.5:
+            if trng.uniform() < self.recipe.draw("assets", "texture_probability", trng):
+                pattern = self._image_texture(trng, values)
         self.materials.append(
             MaterialSpec(
                 material_id=mid,
@@ -134,6 +160,34 @@ class _Builder:
             )
         )
         return mid
+
+    def _image_texture(self, trng: np.random.Generator, values: dict) -> dict:
+        """The MaterialSpec fields of a texture set of ``[assets] textures`` (drawn with ``trng``);
+        sets ``values["nir_reflectance"]`` to the family's NIR relation at the base colour."""
+        lib = self.recipe.assets
+        ts = lib.textures[int(trng.integers(len(lib.textures)))]
+        family = texture_family(ts.name)
+        a, k = texture_nir_relation(family)
+        size = TEXTURE_SIZE_M.get(family, 1.0) * self.recipe.draw("assets", "texture_scale", trng)
+        lum = float(np.dot(values["base_color"], (0.2126, 0.7152, 0.0722)))
+        values["nir_reflectance"] = min(max(a + k * lum, 0.0), 1.0)
+        for _, rel in ts.maps:
+            self.asset_files.add(("textures", lib.textures_root, rel))
+        root = Path(lib.textures_root)
+        normal = ts.map("normal_gl") or ts.map("normal_dx")
+        return {
+            "pattern": IMAGE_PATTERN,
+            "pattern_scale_m": _r(size),
+            "pattern_period_m": _r(size),
+            "bump": 1.0 if normal or ts.map("displacement") else 0.0,
+            "texture_color": str(root / ts.map("color")),
+            "texture_roughness": str(root / ts.map("roughness")) if ts.map("roughness") else "",
+            "texture_normal": str(root / normal) if normal else "",
+            "texture_normal_convention": ("gl" if ts.map("normal_gl") else "dx") if normal else "",
+            "texture_displacement": str(root / ts.map("displacement")) if ts.map("displacement") else "",
+            "texture_family": family,
+            "texture_nir": (_r(a), _r(k)),
+        }
 
     def group(self, kind: str) -> str:
         n = self._groups.get(kind, 0) + 1
@@ -352,6 +406,7 @@ def _room(b: _Builder):
     tops = _room_furniture(b, W, D, foot)
     _room_wall_items(b, W, D, H)
     _room_clutter(b, W, D, foot, tops)
+    _asset_models(b, [(foot, (-W / 2, W / 2), (-D / 2, D / 2), 0.0)], tops)
     lights = _room_lights(b, W, D, H)
 
     targets = [o.location_m for o in b.objects if o.group != "room"]
@@ -733,6 +788,7 @@ def _street(b: _Builder):
             displacement_m=_r(cs * 0.08),
             displacement_seed=int(b.rng.integers(0, 2**31 - 1)),
         )
+    _asset_models(b, _sidewalks(b, R, S, L, kh), [])
 
     def pose(rng: np.random.Generator):
         x = rng.uniform(-R / 2 + 0.8, R / 2 - 0.8)
@@ -873,6 +929,7 @@ def _tabletop(b: _Builder):
             "thin",
             (0.0, 90.0, b.u(0, 180)),
         )
+    centres += _asset_models(b, _tabletop_floor(b, tw, td), [(0.0, 0.0, top, tw, td, 0.0)], {0: foot})
 
     def pose(rng: np.random.Generator):
         if centres and rng.uniform() < 0.7:
@@ -909,6 +966,114 @@ def _tabletop(b: _Builder):
             )
         ],
     )
+
+
+# --------------------------------------------------------------------------- user assets
+
+
+def _hdri(b: _Builder, world: WorldSpec, rng: np.random.Generator) -> WorldSpec:
+    """The world with an environment map of ``[assets] hdris`` (with ``hdri_probability``)."""
+    lib = b.recipe.assets
+    if not lib.hdris or rng.uniform() >= b.recipe.draw("assets", "hdri_probability", rng):
+        return world
+    rel = lib.hdris[int(rng.integers(len(lib.hdris)))]
+    b.asset_files.add(("hdris", lib.hdris_root, rel))
+    return dataclasses.replace(
+        world,
+        hdri_path=str(Path(lib.hdris_root) / rel),
+        hdri_rotation_deg=_r(b.recipe.draw("assets", "hdri_rotation_deg", rng)),
+        hdri_strength=_r(b.recipe.draw("assets", "hdri_strength", rng)),
+    )
+
+
+def _floor_discs(b: _Builder, foot: _Footprints, xlim, ylim, z: float) -> _Footprints:
+    """``foot`` with a disc for every object standing on the floor at height ``z`` inside the region."""
+    for o in b.objects:
+        bottom = o.location_m[2] - o.size_m[2] / 2
+        x, y = o.location_m[:2]
+        if abs(bottom - z) < 0.05 and xlim[0] <= x <= xlim[1] and ylim[0] <= y <= ylim[1]:
+            foot.discs.append((x, y, 0.5 * math.hypot(o.size_m[0], o.size_m[1])))
+    return foot
+
+
+def _sidewalks(b: _Builder, R, S, L, kh):
+    """The street's two sidewalks as model floors (poles and trees already on them are avoided)."""
+    floors = []
+    for side in (-1, 1):
+        xlim = tuple(sorted((side * R / 2, side * (R / 2 + S))))
+        floors.append(
+            (_floor_discs(b, _Footprints(b.model_rng), xlim, (-L / 2, L / 2), kh), xlim, (-L / 2, L / 2), kh)
+        )
+    return floors
+
+
+def _tabletop_floor(b: _Builder, tw, td):
+    """The tabletop layout's floor in front of the wall, around the table."""
+    foot = _Footprints(b.model_rng)
+    foot.discs.append((0.0, 0.0, 0.5 * math.hypot(tw, td) + 0.1))
+    return [(foot, (-3.0, 3.0), (-3.0, td / 2), 0.0)]
+
+
+def _asset_models(b: _Builder, floors, tops, top_feet: dict | None = None) -> list:
+    """Place ``models_per_frame`` user models of ``[assets] models`` by their category
+    (:data:`scenes.assets.MODEL_CATEGORIES`): floor models on one of ``floors`` ((footprints,
+    xlim, ylim, z) with non-overlapping footprints), table-top models on one of ``tops`` ((x, y,
+    z, w, d, yaw); ``top_feet``: footprints of a top in its own frame). Every draw comes from the
+    model stream, so adding models leaves the rest of the scene as it was. Returns the centres."""
+    lib = b.recipe.assets
+    if not lib.models:
+        return []
+    rng = b.model_rng
+    saved, b.rng = b.rng, rng  # b.material() draws the models' materials from the model stream
+    feet = {i: _Footprints(rng) for i in range(len(tops))} | dict(top_feet or {})
+    floors = [(_shared(f, rng), xl, yl, z) for f, xl, yl, z in floors]
+    centres = []
+    try:
+        for _ in range(b.recipe.draw("assets", "models_per_frame", rng)):
+            category, rel = lib.models[int(rng.integers(len(lib.models)))]
+            (h_lo, h_hi), side, where = MODEL_CATEGORIES[category]
+            size = (side, side, float(rng.uniform(h_lo, h_hi)))
+            r = side / math.sqrt(2.0)
+            on_top = tops and (where == "top" or (where == "any" and rng.uniform() < 0.5))
+            if on_top:
+                k = int(rng.integers(len(tops)))
+                x, y, z, w, d, yaw = tops[k]
+                p = _shared(feet[k], rng).place(r, (-w / 2, w / 2), (-d / 2, d / 2))
+                if p is None:
+                    continue
+                c, s = math.cos(math.radians(yaw)), math.sin(math.radians(yaw))
+                p = (x + c * p[0] - s * p[1], y + s * p[0] + c * p[1])
+            elif floors:
+                foot, xlim, ylim, z = floors[int(rng.integers(len(floors)))]
+                p = foot.place(r, xlim, ylim)
+                if p is None:
+                    continue
+            else:
+                continue
+            o = b.add(
+                "mesh",
+                (p[0], p[1], z + size[2] / 2),
+                size,
+                b.material("assets", "model_material"),
+                b.group("model"),
+                f"model_{category}",
+                (0.0, 0.0, float(rng.uniform(0, 360))),
+                mesh_path=str(Path(lib.models_root) / rel),
+                mesh_fit="uniform",
+                uv_offset_m=_v(rng.uniform(0.0, 100.0, size=2)),
+            )
+            b.asset_files.add(("models", lib.models_root, rel))
+            centres.append(o.location_m)
+    finally:
+        b.rng = saved
+    return centres
+
+
+def _shared(foot: _Footprints, rng: np.random.Generator) -> _Footprints:
+    """Footprints with the same (shared, growing) discs as ``foot`` but drawing from ``rng``."""
+    out = _Footprints(rng)
+    out.discs = foot.discs
+    return out
 
 
 # --------------------------------------------------------------------------- camera

@@ -13,6 +13,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import re
 from typing import Any
 
 SPEC_VERSION = 1
@@ -64,6 +65,21 @@ class MaterialSpec:
     """Bump strength of the pattern's relief, 0..1 (Blender Bump node strength)."""
     wear: float = 0.0
     """Amount of scratches, dust, dirt or road markings, 0..1."""
+    texture_color: str = ""
+    """For ``pattern == "image"`` (a texture set of ``[assets] textures``): absolute path of the
+    colour map (sRGB). One image covers ``pattern_period_m`` metres square, repeated."""
+    texture_roughness: str = ""
+    """Roughness map (linear, 0..1), or ``""`` for the constant ``roughness``."""
+    texture_normal: str = ""
+    """Tangent-space normal map, or ``""``; used (like a pattern's bump) only when relief is on."""
+    texture_normal_convention: str = ""
+    """``gl`` (OpenGL, +y up: ambientCG ``NormalGL``, Poly Haven ``nor_gl``) or ``dx`` (green flipped)."""
+    texture_displacement: str = ""
+    """Height map 0..1 (relief through a bump of ``bump`` strength when there is no normal map)."""
+    texture_family: str = ""
+    """The family guessed from the texture folder's name (``scenes.materials.texture_family``)."""
+    texture_nir: tuple[float, float] = (0.0, 0.0)
+    """``(a, b)``: NIR reflectance = clip(a + b * luminance of the colour map) per pixel."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -103,6 +119,10 @@ class ObjectSpec:
     uv_offset_m: tuple[float, float] = (0.0, 0.0)
     """Offset of the object's texture coordinates, metres (so that objects sharing a material do
     not show the same patch of its pattern)."""
+    mesh_fit: str = "stretch"
+    """How a ``mesh`` fills ``size_m``: ``stretch`` (each axis scaled to the box) or ``uniform``
+    (one scale, proportions kept, the largest that fits; centred in x and y, resting on the box's
+    bottom face): user models of ``[assets] models``."""
 
     def bounds_axes(self) -> tuple[tuple[float, float, float], tuple[tuple[float, ...], ...]]:
         """Half extents and the 3x3 rotation (rows = world coords of local axes, as columns)."""
@@ -143,6 +163,29 @@ class WorldSpec:
     """Blender background strength, 0..10."""
     nir_sky_radiance: float
     """Sky spectral radiance at the sensor wavelength, W m^-2 sr^-1 nm^-1 (0 indoors)."""
+    hdri_path: str = ""
+    """An equirectangular environment map (``[assets] hdris``, absolute path) that replaces the
+    uniform sky colour for lighting and background; ``""`` = none."""
+    hdri_rotation_deg: float = 0.0
+    """Rotation of the environment map about world +z, degrees (Blender Mapping node rotation)."""
+    hdri_strength: float = 1.0
+    """Multiplier of the environment map's radiance (Blender Background strength)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class AssetSpec:
+    """One file of a user asset library that the frame uses (``SceneSpec.assets``)."""
+
+    library: str
+    """``textures``, ``hdris`` or ``models``."""
+    root: str
+    """The library folder (absolute)."""
+    path: str
+    """The file, relative to ``root`` (POSIX separators)."""
+    sha256: str
+    """SHA-256 of the file's bytes when the frame was sampled: a replay checks it."""
+    size_bytes: int
+    """File size, bytes."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -200,6 +243,8 @@ class SceneSpec:
     """All objects, ``instance_id`` 1..M in order."""
     lights: tuple[LightSpec, ...]
     """All lights."""
+    assets: tuple[AssetSpec, ...] = ()
+    """User asset files the frame uses (textures, environment map, models), sorted by path."""
 
     def material(self, material_id: int) -> MaterialSpec:
         return self.materials[material_id - 1]
@@ -227,7 +272,7 @@ def _from_dict(cls, data: Any, where: str):
         raise ValueError(f"{where}: unknown key(s) {sorted(unknown)} for {cls.__name__}")
     kwargs = {}
     nested = {"camera": CameraSpec, "world": WorldSpec}
-    seqs = {"materials": MaterialSpec, "objects": ObjectSpec, "lights": LightSpec}
+    seqs = {"materials": MaterialSpec, "objects": ObjectSpec, "lights": LightSpec, "assets": AssetSpec}
     for name, f in fields.items():
         if name not in data:
             if f.default is dataclasses.MISSING:
@@ -256,7 +301,7 @@ def spec_from_json(text: str) -> SceneSpec:
         raise ValueError(f"spec: expected a JSON object, got {type(data).__name__}")
     if data.get("spec_version") != SPEC_VERSION:
         raise ValueError(f"spec.spec_version: expected {SPEC_VERSION}, got {data.get('spec_version')!r}")
-    for key in ("materials", "objects", "lights"):
+    for key in ("materials", "objects", "lights", "assets"):
         if key in data and not isinstance(data[key], list):
             raise ValueError(f"spec.{key}: expected a list, got {type(data[key]).__name__}")
     spec = SceneSpec.from_dict(data)
@@ -291,6 +336,9 @@ _RANGES: dict[tuple[str, str], tuple[float, float]] = {
     ("ObjectSpec", "subdivision"): (0, 3),
     ("ObjectSpec", "displacement_m"): (0.0, 1e3),
     ("ObjectSpec", "displacement_seed"): (0, 2**31 - 1),
+    ("WorldSpec", "hdri_rotation_deg"): (-360.0, 360.0),
+    ("WorldSpec", "hdri_strength"): (0.0, 1e3),
+    ("AssetSpec", "size_bytes"): (0, 2**62),
     ("LightSpec", "strength"): (0.0, 1e7),
     ("LightSpec", "color"): (0.0, 1.0),
     ("LightSpec", "size_m"): (0.0, 1e4),
@@ -341,7 +389,7 @@ def _check_value(where: str, value: Any, annotation: str, lo_hi) -> None:
 
 def _check_fields(obj: Any, where: str) -> None:
     for f in dataclasses.fields(obj):
-        if f.name in ("camera", "world", "materials", "objects", "lights"):
+        if f.name in ("camera", "world", "materials", "objects", "lights", "assets"):
             continue
         lo_hi = _RANGES.get((type(obj).__name__, f.name))
         _check_value(f"{where}.{f.name}", getattr(obj, f.name), str(f.type), lo_hi)
@@ -401,7 +449,15 @@ def validate_spec(spec: SceneSpec) -> None:
             raise _bad(f"{where}.size_m", o.size_m, "extents > 0 metres")
         if o.shape == "mesh" and not o.mesh_path:
             raise _bad(f"{where}.mesh_path", o.mesh_path, "a mesh file path (shape is 'mesh')")
+        if o.mesh_fit not in ("stretch", "uniform"):
+            raise _bad(f"{where}.mesh_fit", o.mesh_fit, "stretch or uniform")
         _check_name(f"{where}.name", o.name, names)
+    for i, a in enumerate(spec.assets):
+        _check_fields(a, f"spec.assets[{i}]")
+        if a.library not in ("textures", "hdris", "models"):
+            raise _bad(f"spec.assets[{i}].library", a.library, "textures, hdris or models")
+        if not re.fullmatch(r"[0-9a-f]{64}", a.sha256):
+            raise _bad(f"spec.assets[{i}].sha256", a.sha256, "64 lower-case hex digits")
     names = set()
     for i, light in enumerate(spec.lights):
         where = f"spec.lights[{i}]"

@@ -32,6 +32,7 @@ import bpy
 import numpy as np
 
 from frameio import encode_png
+from scenes.materials import IMAGE_PATTERN
 from scenes.spec import MaterialSpec, SceneSpec
 from studio.build import BUMP_DISTANCE_M, PATTERN_SOCKETS, UV_MAP
 from studio.materials import Nodes
@@ -45,6 +46,14 @@ BAKE_KIND_UV = "dtof_bake_kind"
 _CACHE: OrderedDict[str, dict[str, bytes]] = OrderedDict()
 """Baked PNGs per material instance (key: its parameters and the bake size), least recently used first."""
 _CACHE_MAX = 512
+IMAGE_BAKE_SCALE = 4
+"""Texture sets (``pattern == "image"``, one image per period) are baked at this many times
+``bake_px`` per period (256 px at the default 64): an image covers 1-2 m, a pattern period less."""
+
+
+def bake_px_of(m: MaterialSpec, px: int) -> int:
+    """Pixels per period of ``m``'s baked maps at the export's ``bake_px``."""
+    return px * IMAGE_BAKE_SCALE if m.pattern == IMAGE_PATTERN else px
 
 
 def baked(m: MaterialSpec) -> bool:
@@ -154,12 +163,35 @@ def _files(m: MaterialSpec, colour: np.ndarray, data: np.ndarray) -> dict[str, b
     file's first row (checked with a ray-traced quad whose corners carry known UVs)."""
     height = data[..., 2]
     relief = float(m.bump) * BUMP_DISTANCE_M
+    if m.pattern == IMAGE_PATTERN and m.texture_normal:
+        normal = _resampled_normal_map(m, colour.shape[0])
+    else:
+        normal = normal_map(height, float(m.pattern_period_m), relief)
     return {
         "rgb": encode_png(srgb_encode(colour)),
         "rough": encode_png(_u8(data[..., 0])),
         "nir": encode_png(_u8(data[..., 1])),
-        "normal": encode_png(normal_map(height, float(m.pattern_period_m), relief)),
+        "normal": encode_png(normal),
     }
+
+
+def _resampled_normal_map(m: MaterialSpec, px: int) -> np.ndarray:
+    """A texture set's own normal map at ``px`` x ``px`` (one period; Blender's row order, like the
+    baked tiles), OpenGL convention (DirectX green flipped), 8-bit ``(n + 1) / 2``."""
+    src = bpy.data.images.load(m.texture_normal, check_existing=False)
+    try:
+        src.colorspace_settings.name = "Non-Color"
+        if src.size[0] == 0:
+            raise RuntimeError(f"{m.texture_normal}: Blender cannot read this normal map")
+        src.scale(px, px)
+        buf = np.empty(px * px * 4, dtype=np.float32)
+        src.pixels.foreach_get(buf)
+    finally:
+        bpy.data.images.remove(src)
+    rgb = buf.reshape(px, px, 4)[..., :3].copy()
+    if m.texture_normal_convention == "dx":
+        rgb[..., 1] = 1.0 - rgb[..., 1]
+    return _u8(rgb)
 
 
 def bake_textures(scene, spec: SceneSpec, out_dir: Path, px: int = BAKE_PX) -> dict[int, dict]:
@@ -169,10 +201,11 @@ def bake_textures(scene, spec: SceneSpec, out_dir: Path, px: int = BAKE_PX) -> d
     if not todo:
         return {}
     (out_dir / TEXTURE_DIR).mkdir(parents=True, exist_ok=True)
-    found = {_key(m, px): _CACHE[_key(m, px)] for m in todo if _key(m, px) in _CACHE}
-    missing = [m for m in todo if _key(m, px) not in found]
-    if missing:
-        found.update(_bake(scene, missing, px))
+    keys = {m.material_id: _key(m, bake_px_of(m, px)) for m in todo}
+    found = {keys[m.material_id]: _CACHE[keys[m.material_id]] for m in todo if keys[m.material_id] in _CACHE}
+    missing = list({keys[m.material_id]: m for m in todo if keys[m.material_id] not in found}.values())
+    for size in sorted({bake_px_of(m, px) for m in missing}):  # one bake per tile size
+        found.update(_bake(scene, [m for m in missing if bake_px_of(m, px) == size], size))
     for key, files in found.items():  # keep this frame's bakes the most recent; evict the oldest
         _CACHE[key] = files
         _CACHE.move_to_end(key)
@@ -180,8 +213,8 @@ def bake_textures(scene, spec: SceneSpec, out_dir: Path, px: int = BAKE_PX) -> d
         _CACHE.popitem(last=False)
     result = {}
     for m in todo:
-        files = found[_key(m, px)]
-        entry = {"period_m": m.pattern_period_m, "px": px}
+        files = found[keys[m.material_id]]
+        entry = {"period_m": m.pattern_period_m, "px": bake_px_of(m, px)}
         for kind, data in files.items():
             rel = f"{TEXTURE_DIR}/{m.name}_{kind}.png"
             (out_dir / rel).write_bytes(data)

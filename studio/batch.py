@@ -53,6 +53,7 @@ from scenes.recipe import Dist, Recipe, load_recipe
 from scenes.sample import sample
 from scenes.spec import SPEC_VERSION
 from studio import compat
+from studio.assets import check_assets
 from studio.build import blender_matrix_world, build_scene, reset_scene
 from studio.export_mitsuba import export_scene
 from studio.mitsuba_renderer import MITSUBA_VIEW_TRANSFORMS, MitsubaSettings
@@ -283,6 +284,7 @@ def run_batch(
     if recipe is None and not spec_paths:
         raise ConfigError("a recipe is required unless spec files are replayed")
     replay, base_dirs = _read_replay(spec_paths or [], recipe, cfg)
+    check_assets(recipe, replay.values())  # models import, HDRIs load, replayed files unchanged
     out = Path(cfg.out_dir)
     ensure_dir(out)
     if cfg.renderer not in ("cycles", "mitsuba"):

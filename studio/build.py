@@ -16,9 +16,10 @@ import bmesh
 import bpy
 import numpy as np
 
+from scenes.materials import IMAGE_PATTERN
 from scenes.spec import LightSpec, MaterialSpec, ObjectSpec, SceneSpec
 from studio import compat
-from studio.materials import Nodes, TreeProxy, pattern_sockets
+from studio.materials import Nodes, TreeProxy, image_normal, image_sockets, pattern_sockets
 
 AOV_ALBEDO = "albedo"
 AOV_NIR = "nir"
@@ -96,7 +97,7 @@ _TEMPLATES: dict[tuple[str, bool], list[str]] = {}
 def _material(m: MaterialSpec, bump: bool = False):
     """The Blender material of ``m``; patterned ones are copied from a per-family template (see
     :class:`studio.materials.TreeProxy`) and their constants set by replaying the builder."""
-    if m.pattern == "none":
+    if m.pattern in ("none", IMAGE_PATTERN):  # image textures: no template (their nodes hold images)
         mat = bpy.data.materials.new(m.name)
         compat.enable_nodes(mat)
         _fill_material(mat, mat.node_tree, m, bump)
@@ -138,7 +139,8 @@ def _fill_material(mat, nt, m: MaterialSpec, bump: bool) -> None:
     if m.pattern != "none":
         uv = nt.nodes.new("ShaderNodeUVMap")
         uv.uv_map = UV_MAP
-        col, rough, nir, height = pattern_sockets(nt, uv.outputs["UV"], m)
+        image = m.pattern == IMAGE_PATTERN
+        col, rough, nir, height = (image_sockets if image else pattern_sockets)(nt, uv.outputs["UV"], m)
         for sock, target in (
             (col, compat.principled_input(bsdf, "Base Color")),
             (rough, compat.principled_input(bsdf, "Roughness")),
@@ -146,12 +148,15 @@ def _fill_material(mat, nt, m: MaterialSpec, bump: bool) -> None:
             (nir, aov_v.inputs["Value"]),
         ):
             nt.links.new(sock, target)
-        mixed = _diffuse_rays_plain(nt, bsdf, m)
-        out = next(node for node in nt.nodes if node.type == "OUTPUT_MATERIAL")
-        nt.links.new(mixed.outputs[0], out.inputs["Surface"])
+        if not image:  # an image lookup is cheap: every ray sees the texture
+            mixed = _diffuse_rays_plain(nt, bsdf, m)
+            out = next(node for node in nt.nodes if node.type == "OUTPUT_MATERIAL")
+            nt.links.new(mixed.outputs[0], out.inputs["Surface"])
         # where studio/bake.py finds the pattern's outputs in a copy of this material
         mat[PATTERN_SOCKETS] = [[s.node.name, s.identifier] for s in (col, rough, nir, height)]
-        if bump and m.bump > 0:
+        if bump and m.bump > 0 and image and m.texture_normal:
+            nt.links.new(image_normal(nt, uv.outputs["UV"], m), compat.principled_input(bsdf, "Normal"))
+        elif bump and m.bump > 0:
             node = nt.nodes.new("ShaderNodeBump")
             node.name = BUMP_NODE
             node.inputs["Strength"].default_value = m.bump
@@ -302,41 +307,88 @@ def _displace(bm, o: ObjectSpec):
         v.co = p
 
 
+def import_objects(path: Path) -> list:
+    """Import a model file (OBJ, PLY, glTF/GLB, FBX, .blend) into ``bpy.data``; returns the new
+    objects (the caller removes them). Raises :class:`BuildError` naming the file when Blender
+    cannot read it."""
+    before = set(bpy.data.objects)
+    suffix = path.suffix.lower()
+    try:
+        if suffix == ".obj":
+            bpy.ops.wm.obj_import(filepath=str(path))
+        elif suffix == ".ply":
+            bpy.ops.wm.ply_import(filepath=str(path))
+        elif suffix in (".glb", ".gltf"):
+            bpy.ops.import_scene.gltf(filepath=str(path))
+        elif suffix == ".fbx":
+            bpy.ops.import_scene.fbx(filepath=str(path))
+        elif suffix == ".blend":
+            with bpy.data.libraries.load(str(path), link=False) as (src, dst):
+                dst.objects = list(src.objects)
+        else:
+            raise BuildError(f"{path}: unsupported model format {suffix!r}")
+    except (RuntimeError, OSError, ValueError) as exc:  # the importers' "Error: ..." reports
+        new = [ob for ob in bpy.data.objects if ob not in before]
+        if new:
+            bpy.data.batch_remove(new)
+        raise BuildError(f"{path}: Blender cannot import this model ({str(exc).strip()[:200]})") from None
+    return [ob for ob in bpy.data.objects if ob not in before]
+
+
+def model_vertices(path: Path, bm=None) -> np.ndarray:
+    """World-space vertices (N, 3) of every mesh in a model file (appended to ``bm`` when given,
+    material indices reset to 0); raises :class:`BuildError` for a file without mesh or of zero size."""
+    new = import_objects(path)
+    meshes = [ob for ob in new if ob.type == "MESH" and len(ob.data.vertices)]
+    co = [np.zeros((0, 3))]
+    try:
+        for ob in meshes:
+            M = np.array(ob.matrix_world, dtype=np.float64)
+            v = np.empty(len(ob.data.vertices) * 3, dtype=np.float64)
+            ob.data.vertices.foreach_get("co", v)
+            co.append(v.reshape(-1, 3) @ M[:3, :3].T + M[:3, 3])
+            if bm is not None:
+                tmp = bmesh.new()
+                tmp.from_mesh(ob.data)
+                tmp.transform(ob.matrix_world)
+                for f in tmp.faces:
+                    f.material_index = 0
+                m = bpy.data.meshes.new("tmp_import")
+                tmp.to_mesh(m)
+                tmp.free()
+                bm.from_mesh(m)
+                bpy.data.meshes.remove(m)
+    finally:
+        if new:
+            bpy.data.batch_remove(new)
+    co = np.concatenate(co)
+    if len(co) == 0:
+        raise BuildError(f"{path}: the model contains no mesh")
+    if float((co.max(axis=0) - co.min(axis=0)).max()) <= 1e-9:
+        raise BuildError(f"{path}: the model has zero size (all vertices at one point)")
+    return co
+
+
 def _import_mesh(bm, o: ObjectSpec, base_dir: Path | None):
     path = Path(o.mesh_path)
     if not path.is_absolute() and base_dir is not None:
         path = base_dir / path
     if not path.is_file():
         raise BuildError(f"{o.name}: mesh file not found: {path}")
-    before = set(bpy.data.objects)
-    suffix = path.suffix.lower()
-    if suffix == ".obj":
-        bpy.ops.wm.obj_import(filepath=str(path))
-    elif suffix == ".ply":
-        bpy.ops.wm.ply_import(filepath=str(path))
-    elif suffix in (".glb", ".gltf"):
-        bpy.ops.import_scene.gltf(filepath=str(path))
-    else:
-        raise BuildError(f"{o.name}: unsupported mesh format {path}")
-    new = [ob for ob in bpy.data.objects if ob not in before]
-    meshes = [ob for ob in new if ob.type == "MESH"]
-    if not meshes:
-        raise BuildError(f"{o.name}: {path} contains no mesh")
-    for ob in meshes:
-        tmp = bmesh.new()
-        tmp.from_mesh(ob.data)
-        tmp.transform(ob.matrix_world)
-        m = bpy.data.meshes.new("tmp_import")
-        tmp.to_mesh(m)
-        tmp.free()
-        bm.from_mesh(m)
-        bpy.data.meshes.remove(m)
-    bpy.data.batch_remove(new)
+    model_vertices(path, bm)
     co = np.array([v.co[:] for v in bm.verts])
     lo, hi = co.min(axis=0), co.max(axis=0)
-    ext = np.maximum(hi - lo, 1e-9)
-    # Fit into a unit box centred at the origin; the caller scales it to size_m.
-    for v, p in zip(bm.verts, ((co - (lo + hi) / 2) / ext).tolist()):
+    if o.mesh_fit == "uniform":
+        # One scale s (the largest that fits size_m), centred in x, y, bottom on the box's bottom:
+        # the caller multiplies by size_m, so divide each axis by it here.
+        ext = hi - lo
+        s = min(sz / e for sz, e in zip(o.size_m, ext) if e > 1e-9)
+        size = np.asarray(o.size_m, dtype=np.float64)
+        centre = np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, lo[2]])
+        unit = (co - centre) * s / size - np.array([0.0, 0.0, 0.5])
+    else:  # stretch into a unit box centred at the origin; the caller scales it to size_m
+        unit = (co - (lo + hi) / 2) / np.maximum(hi - lo, 1e-9)
+    for v, p in zip(bm.verts, unit.tolist()):
         v.co = p
 
 
@@ -395,12 +447,40 @@ def _light(spec: LightSpec):
 
 
 def _world(scene, spec: SceneSpec):
+    if spec.world.hdri_path:
+        return _world_hdri(scene, spec)
     world = bpy.data.worlds.new("world")
     compat.enable_nodes(world)
     bg = next(n for n in world.node_tree.nodes if n.type == "BACKGROUND")
     bg.inputs["Color"].default_value = (*spec.world.sky_color, 1.0)
     bg.inputs["Strength"].default_value = spec.world.sky_strength
     world["dtof_nir_sky_radiance"] = spec.world.nir_sky_radiance
+    scene.world = world
+
+
+def _world_hdri(scene, spec: SceneSpec):
+    """World lit by the environment map ``spec.world.hdri_path`` (``[assets] hdris``): Environment
+    Texture (equirectangular) looked up with the view direction rotated by ``hdri_rotation_deg``
+    about +z (Mapping node, type Vector), Background strength ``hdri_strength``."""
+    w = spec.world
+    world = bpy.data.worlds.new("world")
+    compat.enable_nodes(world)
+    nt = world.node_tree
+    bg = next(n for n in nt.nodes if n.type == "BACKGROUND")
+    env = nt.nodes.new("ShaderNodeTexEnvironment")
+    env.image = bpy.data.images.load(w.hdri_path, check_existing=True)
+    if env.image.size[0] == 0:
+        raise BuildError(f"{w.hdri_path}: Blender cannot read this environment map")
+    env.projection = "EQUIRECTANGULAR"
+    coord = nt.nodes.new("ShaderNodeTexCoord")
+    mapping = nt.nodes.new("ShaderNodeMapping")
+    mapping.vector_type = "VECTOR"
+    mapping.inputs["Rotation"].default_value = (0.0, 0.0, math.radians(w.hdri_rotation_deg))
+    nt.links.new(coord.outputs["Generated"], mapping.inputs["Vector"])
+    nt.links.new(mapping.outputs["Vector"], env.inputs["Vector"])
+    nt.links.new(env.outputs["Color"], bg.inputs["Color"])
+    bg.inputs["Strength"].default_value = w.hdri_strength
+    world["dtof_nir_sky_radiance"] = w.nir_sky_radiance
     scene.world = world
 
 

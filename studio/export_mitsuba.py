@@ -21,7 +21,10 @@
 - ``scene/materials.json``: material id -> full material (RGB and NIR) and object -> ids, for tools
   that need more than the XML says.
 - ``scene/scene_rgb.xml``: the same meshes and camera with the RGB materials and visible lights
-  (``studio/export_mitsuba_rgb.py``), which ``--renderer mitsuba`` renders.
+  (``studio/export_mitsuba_rgb.py``), which ``--renderer mitsuba`` renders; a frame lit by an
+  environment map gets a copy of it (``scene/textures/envmap.exr``, ``studio/assets.py``) as an
+  ``envmap`` emitter there. ``scene.xml`` keeps the constant NIR sky (an RGB map says nothing
+  about 905-940 nm).
 """
 
 from __future__ import annotations
@@ -35,6 +38,7 @@ import numpy as np
 
 from frameio import confined
 from scenes.spec import MaterialSpec, SceneSpec, rotation_matrix_deg
+from studio.assets import export_envmap
 from studio.bake import BAKE_PX, bake_textures
 from studio.build import UV_MAP
 from studio.export_mitsuba_rgb import bitmap, bsdf_family, rgb_scene_xml
@@ -309,7 +313,7 @@ def export_scene(
     ]
     (out_dir / "scene.xml").write_text("".join(parts), encoding="utf-8")
     rgb_tex = textures if bump else {k: {**v, "normal": None} for k, v in textures.items()}
-    rgb_xml = rgb_scene_xml(spec, rgb_shapes, sensor, rgb_tex)
+    rgb_xml = rgb_scene_xml(spec, rgb_shapes, sensor, rgb_tex, export_envmap(spec, out_dir))
     (out_dir / "scene_rgb.xml").write_text(rgb_xml, encoding="utf-8")
     (out_dir / "materials.json").write_text(
         json.dumps(_materials_info(spec, textures), indent=1, sort_keys=True) + "\n", encoding="utf-8"

@@ -26,6 +26,10 @@ sun -> ``directional`` (irradiance = strength * colour, W m^-2); world backgroun
 area (square, one-sided, 180 deg spread) -> a ``rectangle`` with an ``area`` emitter (radiance =
 P * colour / (pi * side^2)) and a black, two-sided BSDF on its back.
 
+Environment map (``[assets] hdris``, ``WorldSpec.hdri_path``): an ``envmap`` emitter (radiance
+scale = ``hdri_strength``) on the resampled copy in ``scene/textures/``, replacing the constant
+sky; :func:`envmap_to_world` turns Mitsuba's y-up lat-long frame into Blender's z-up one.
+
 Camera: the same ``perspective`` sensor as ``scene.xml`` with a Gaussian pixel filter of standard
 deviation 0.4155 px, the standard deviation of Cycles' Blackman-Harris filter of width 1.5 px
 (which Cycles evaluates over twice its width, +-1.5 px).
@@ -209,18 +213,46 @@ def _light_xml(light: LightSpec) -> str:
     raise ValueError(f"light {light.name}: kind {light.kind!r} has no Mitsuba mapping")
 
 
+def envmap_to_world(rotation_deg: float) -> np.ndarray:
+    """Mitsuba ``envmap`` to_world (4x4) that shows an equirectangular image as Blender's World
+    Environment Texture does behind a Mapping node rotating the view direction by
+    ``rotation_deg`` about +z.
+
+    Blender looks up direction d (world, z up) at u = 0.5 - atan2(d_y, d_x) / 2pi, row-from-top
+    acos(d_z) / pi; Mitsuba looks up local l at u = 0.5 - atan2(l_x, l_z) / 2pi, row-from-top
+    acos(l_y) / pi (checked on Mitsuba 3 by evaluating an envmap whose pixels hold their own u,
+    v). So l = C Rz(theta) d with C = [[0,1,0],[0,0,1],[1,0,0]], and to_world = (C Rz)^T."""
+    t = math.radians(rotation_deg)
+    rz = np.array([[math.cos(t), -math.sin(t), 0.0], [math.sin(t), math.cos(t), 0.0], [0.0, 0.0, 1.0]])
+    c = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]])
+    M = np.eye(4)
+    M[:3, :3] = (c @ rz).T
+    return M
+
+
+def _envmap_xml(spec: SceneSpec, filename: str) -> str:
+    matrix = " ".join(_f(x) for x in envmap_to_world(spec.world.hdri_rotation_deg).ravel())
+    return (
+        f'  <emitter type="envmap" id="world"><string name="filename" value={quoteattr(filename)}/>'
+        f'<float name="scale" value="{_f(spec.world.hdri_strength)}"/>'
+        f'<transform name="to_world"><matrix value="{matrix}"/></transform></emitter>\n'
+    )
+
+
 def rgb_scene_xml(
     spec: SceneSpec,
     shapes: list[tuple[str, int, bool, bool]],
     sensor_xml: str,
     textures: dict[int, dict] | None = None,
+    envmap: str = "",
 ) -> str:
     """Text of ``scene_rgb.xml``.
 
     ``shapes``: (object name, material id, face_normals, thin) for each exported mesh
     ``meshes/<name>.ply``; ``sensor_xml``: the ``<sensor>`` element (shared with scene.xml, with
     the Gaussian filter substituted for the box filter); ``textures``: material id -> baked
-    texture paths (``studio/bake.py``).
+    texture paths (``studio/bake.py``); ``envmap``: the environment map's path in ``scene/``
+    (``studio/assets.py``), when the frame has one.
     """
     textures = textures or {}
     used = {(mid, thin) for _, mid, _, thin in shapes}
@@ -253,7 +285,9 @@ def rgb_scene_xml(
         if light.strength > 0:
             parts.append(_light_xml(light))
     sky = np.asarray(spec.world.sky_color, dtype=np.float64) * spec.world.sky_strength
-    if sky.max() > 0:
+    if envmap:
+        parts.append(_envmap_xml(spec, envmap))
+    elif sky.max() > 0:
         parts.append(f'  <emitter type="constant" id="world">{_rgb("radiance", sky)}</emitter>\n')
     parts.append("</scene>\n")
     return "".join(parts)

@@ -511,3 +511,96 @@ def pattern_sockets(nt, uv, m: MaterialSpec):
     nir = n.clamp01(n.mul(nir, n.add(1.0, n.mul(var, 0.5))))
     rough = n.clamp01(n.add(n.mix(float(m.roughness), float(m.secondary_roughness), mask), n.mul(var, 0.3)))
     return color, rough, nir, n.clamp01(height)
+
+
+# --------------------------------------------------------------------------- image textures (assets.textures)
+
+NORMAL_MAP_NODE = "dtof_normal_map"
+"""Name of the Normal Map node of an image-textured material (off in the ground-truth render)."""
+
+
+def _image(path: str, colorspace: str):
+    """The Blender image of ``path`` in ``colorspace`` (``sRGB`` or ``Non-Color``), loaded once per scene."""
+    import bpy
+
+    name = f"dtof_tex_{colorspace}_{path}"
+    img = bpy.data.images.get(name)
+    if img is None:
+        img = bpy.data.images.load(path, check_existing=False)
+        img.name = name
+        img.colorspace_settings.name = colorspace
+    if img.size[0] == 0 or img.size[1] == 0:
+        raise ValueError(f"{path}: Blender cannot read this image")
+    return img
+
+
+def _image_node(nt, coord, path: str, colorspace: str):
+    node = nt.nodes.new("ShaderNodeTexImage")
+    node.image = _image(path, colorspace)
+    node.extension = "REPEAT"
+    node.interpolation = "Linear"
+    nt.links.new(coord, node.inputs["Vector"])
+    return node
+
+
+def _grey(nt, color):
+    bw = nt.nodes.new("ShaderNodeRGBToBW")
+    nt.links.new(color, bw.inputs[0])
+    return bw.outputs[0]
+
+
+def _image_coord(nt, uv, m: MaterialSpec):
+    """The texture-set coordinate: ``dtof_uv`` (metres) / ``pattern_period_m`` (one image = one period)."""
+    scale = nt.nodes.new("ShaderNodeVectorMath")
+    scale.operation = "SCALE"
+    nt.links.new(uv, scale.inputs[0])
+    scale.inputs["Scale"].default_value = 1.0 / m.pattern_period_m
+    return scale.outputs["Vector"]
+
+
+def image_sockets(nt, uv, m: MaterialSpec):
+    """``(color, roughness, nir, height)`` sockets of a texture-set material (``pattern == "image"``),
+    like :func:`pattern_sockets`: the colour map (sRGB -> linear), the roughness map (else the
+    constant), NIR = clip(a + b * luminance(colour)) with ``(a, b) = m.texture_nir``
+    (``scenes.materials.VISIBLE_TO_NIR``; Blender's RGB-to-BW is the Rec.709 luminance of the
+    scene-linear colour) and the displacement map (else 0.5)."""
+    n = Nodes(nt)
+    coord = _image_coord(nt, uv, m)
+    color = _image_node(nt, coord, m.texture_color, "sRGB").outputs["Color"]
+    a, b = m.texture_nir
+    nir = n.clamp01(n.mad(_grey(nt, color), float(b), float(a)))
+    if m.texture_roughness:
+        rough = n.clamp01(
+            _grey(nt, _image_node(nt, coord, m.texture_roughness, "Non-Color").outputs["Color"])
+        )
+    else:
+        rough = n.clamp01(float(m.roughness))
+    if m.texture_displacement:
+        height = n.clamp01(
+            _grey(nt, _image_node(nt, coord, m.texture_displacement, "Non-Color").outputs["Color"])
+        )
+    else:
+        height = n.clamp01(0.5)
+    return color, rough, nir, height
+
+
+def image_normal(nt, uv, m: MaterialSpec):
+    """The shading-normal socket of the texture set's normal map (tangent space of ``dtof_uv``;
+    DirectX maps get their green channel flipped), in a node named :data:`NORMAL_MAP_NODE`."""
+    from studio.build import UV_MAP
+
+    col = _image_node(nt, _image_coord(nt, uv, m), m.texture_normal, "Non-Color").outputs["Color"]
+    if m.texture_normal_convention == "dx":
+        flip = nt.nodes.new("ShaderNodeVectorMath")
+        flip.operation = "MULTIPLY_ADD"
+        nt.links.new(col, flip.inputs[0])
+        flip.inputs[1].default_value = (1.0, -1.0, 1.0)
+        flip.inputs[2].default_value = (0.0, 1.0, 0.0)
+        col = flip.outputs["Vector"]
+    node = nt.nodes.new("ShaderNodeNormalMap")
+    node.name = NORMAL_MAP_NODE
+    node.space = "TANGENT"
+    node.uv_map = UV_MAP
+    nt.links.new(col, node.inputs["Color"])
+    node.inputs["Strength"].default_value = float(m.bump)
+    return node.outputs["Normal"]

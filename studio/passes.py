@@ -33,6 +33,7 @@ from frameio import read_exr_channels, write_exr, write_png
 from scenes.spec import SceneSpec
 from studio import compat
 from studio.build import AOV_ALBEDO, AOV_NIR, BUMP_NODE
+from studio.materials import NORMAL_MAP_NODE
 from studio.passes_defaults import DEFAULTS
 
 NO_HIT_Z = 1e9  # Cycles writes 1e10 where the camera ray escapes
@@ -128,14 +129,16 @@ def render_beauty(scene, settings: RenderSettings, png_path: Path, seed: int) ->
 
 
 def _bump_strengths(values: dict | None = None) -> dict:
-    """Bump strengths of the pattern materials; with ``values``, set them (material name -> strength)."""
+    """Strengths of the pattern materials' bump and the texture sets' normal-map nodes; with
+    ``values``, set them ((material name, node name) -> strength; missing = 0)."""
     out = {}
     for mat in bpy.data.materials:
-        node = mat.node_tree.nodes.get(BUMP_NODE) if mat.node_tree else None
-        if node is not None:
-            out[mat.name] = node.inputs["Strength"].default_value
-            if values is not None:
-                node.inputs["Strength"].default_value = values.get(mat.name, 0.0)
+        for name in (BUMP_NODE, NORMAL_MAP_NODE):
+            node = mat.node_tree.nodes.get(name) if mat.node_tree else None
+            if node is not None:
+                out[mat.name, name] = node.inputs["Strength"].default_value
+                if values is not None:
+                    node.inputs["Strength"].default_value = values.get((mat.name, name), 0.0)
     return out
 
 
