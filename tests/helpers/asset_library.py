@@ -3,11 +3,15 @@ written with frameio's PNG/EXR writers and by hand."""
 
 from __future__ import annotations
 
+import subprocess
 from pathlib import Path
 
 import numpy as np
 
 from frameio import write_exr, write_png
+from studio.testing import run_render
+
+W, H = 64, 48
 
 TEXTURE_SRGB = (200, 40, 30)
 """8-bit sRGB of the test texture's colour map (a brick-red with a darker stripe)."""
@@ -75,3 +79,63 @@ def write_library(root: Path) -> dict[str, Path]:
     write_hdri(root / "hdris" / "sky.exr")
     write_cube(root / "models" / "toy" / "cube.obj")
     return {"textures": root / "textures", "hdris": root / "hdris", "models": root / "models"}
+
+
+RECIPE = """[recipe]
+name = "assets_test"
+layout = "tabletop"
+
+[camera]
+width = 64
+height = 48
+hfov_deg = {hfov}
+distance_m = {{uniform = [0.5, 0.7]}}
+pitch_deg = {pitch}
+clip_end_m = 20.0
+min_clearance_m = 0.05
+min_view_distance_m = 0.1
+
+[world]
+sky_color = [1.0, 1.0, 1.0]
+sky_strength = 0.05
+
+[sun]
+probability = 0.0
+
+[tabletop]
+table_width_m = 0.8
+table_depth_m = 0.6
+table_material = "paint"
+back_wall = {wall}
+wall_material = "paint"
+objects = 0
+object_size_m = 0.1
+object_material = "paint"
+thin_objects = 0
+lamp_power_w = 0.0
+
+[materials.paint]
+base_color = [0.5, 0.5, 0.5]
+nir_reflectance = 0.6
+roughness = 1.0
+
+[assets]
+{assets}
+"""
+LIB_KEYS = 'textures = "textures"\ntexture_probability = 1.0\nmodels = "models"\nmodels_per_frame = 2\n'
+LIB_KEYS += 'model_material = "paint"\n'
+
+
+def write_recipe(root: Path, name: str, assets: str, hfov=70.0, pitch=-35.0, wall="true") -> Path:
+    """A 64x48 tabletop recipe lit only by a faint sky (no sun, no lamp) with ``assets`` as its
+    ``[assets]`` table (folders relative to ``root``)."""
+    path = root / f"{name}.toml"
+    path.write_text(RECIPE.format(assets=assets, hfov=hfov, pitch=pitch, wall=wall))
+    return path
+
+
+def render_recipe(recipe: Path, out: Path, *extra: str) -> subprocess.CompletedProcess:
+    """One 64x48 frame, 4 samples, in a subprocess (``studio.testing.run_render``)."""
+    args = ["--recipe", str(recipe), "--count", "1", "--out", str(out), "--width", str(W)]
+    args += ["--height", str(H), "--samples", "4", "--no-denoise", "--threads", "2", *extra]
+    return run_render(args)

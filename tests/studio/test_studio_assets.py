@@ -1,0 +1,143 @@
+"""User asset libraries (``[assets]``) in the studio: a tiny texture set, HDRI and OBJ cube made
+here are used by a 64x48 Cycles render and its Mitsuba export; bad files stop the batch before
+any frame, naming the file."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+from asset_library import (
+    LIB_KEYS,
+    STRIPE_SRGB,
+    TEXTURE_SRGB,
+    render_recipe,
+    srgb_to_linear,
+    write_cube,
+    write_hdri,
+    write_library,
+    write_recipe,
+)
+
+from frameio import decode_png, load_frame, read_exr, read_json, read_png16, read_rgb
+from scenes.materials import texture_nir_relation
+from studio.testing import run_render
+
+pytestmark = pytest.mark.blender
+
+
+@pytest.fixture(scope="module")
+def frames(tmp_path_factory):
+    root = tmp_path_factory.mktemp("assets")
+    write_library(root)
+    lit = write_recipe(root, "lit", LIB_KEYS + 'hdris = "hdris"\nhdri_strength = 1.0\n')
+    dark = write_recipe(root, "dark", LIB_KEYS)
+    for recipe, extra in ((lit, ()), (dark, ("--no-mitsuba",))):
+        proc = render_recipe(recipe, root / recipe.stem, *extra)
+        assert proc.returncode == 0, proc.stderr
+    return root
+
+
+def test_frame_uses_the_texture_set_hdri_and_model(frames):
+    folder = frames / "lit" / "000000"
+    spec = read_json(folder / "spec.json")
+    used = {(a["library"], a["path"]) for a in spec["assets"]}
+    assert ("hdris", "sky.exr") in used and ("models", "toy/cube.obj") in used
+    assert ("textures", "Bricks076_1K-PNG/Bricks076_1K-PNG_Color.png") in used
+    frame = load_frame(folder)
+    mask = frame.mask > 0
+    # the colour map's two colours (linear) are the albedo of nearly every visible pixel
+    albedo = read_exr(folder / "albedo.exr")[mask]
+    main, stripe = srgb_to_linear(TEXTURE_SRGB), srgb_to_linear(STRIPE_SRGB)
+    near_main = np.abs(albedo - main).max(axis=1) < 0.01
+    near_stripe = np.abs(albedo - stripe).max(axis=1) < 0.01
+    assert near_main.mean() > 0.5 and near_stripe.any() and (near_main | near_stripe).mean() > 0.8
+    # NIR follows the brick relation of the colour map pixel by pixel
+    a, b = texture_nir_relation("brick")
+    nir = read_exr(folder / "nir_reflectance.exr")[mask]
+    lum = main @ np.array([0.2126, 0.7152, 0.0722])
+    assert np.allclose(nir[near_main], a + b * lum, atol=0.005)
+    # the OBJ cube is in the instance mask, with depth
+    models = [o["instance_id"] for o in spec["objects"] if o["role"] == "model_toy"]
+    inst = read_png16(folder / "instance.png")
+    seen = np.isin(inst, models)
+    assert seen.sum() >= 20 and (read_exr(folder / "z_depth.exr")[seen] > 0).all()
+
+
+def test_mitsuba_export_carries_textures_envmap_and_model_mesh(frames):
+    scene = frames / "lit" / "000000" / "scene"
+    spec = read_json(frames / "lit" / "000000" / "spec.json")
+    env = read_exr(scene / "textures" / "envmap.exr")
+    source = read_exr(frames / "hdris" / "sky.exr")
+    assert env.shape == source.shape and np.allclose(env, source, rtol=1e-5)
+    assert 'type="envmap"' in (scene / "scene_rgb.xml").read_text()
+    info = read_json(scene / "materials.json")
+    textured = {k: v for k, v in info["materials"].items() if v["pattern"] == "image"}
+    assert textured and all(v["textures"]["px"] == 256 for v in textured.values())
+    a, b = texture_nir_relation("brick")
+    lum = srgb_to_linear(TEXTURE_SRGB) @ np.array([0.2126, 0.7152, 0.0722])
+    for v in textured.values():  # the NIR map of scene.xml holds the same relation
+        nir = decode_png((scene / v["textures"]["nir"]).read_bytes()).astype(float) / 255
+        assert np.abs(np.median(nir) - (a + b * lum)) < 2 / 255
+        assert f'value="{v["textures"]["nir"]}"' in (scene / "scene.xml").read_text()
+    model = next(o["name"] for o in spec["objects"] if o["role"] == "model_toy")
+    assert (scene / "meshes" / f"{model}.ply").stat().st_size > 100
+
+
+def test_hdri_lights_the_scene(frames):
+    lit = read_rgb(frames / "lit" / "000000" / "rgb.png").astype(float).mean()
+    dark = read_rgb(frames / "dark" / "000000" / "rgb.png").astype(float).mean()
+    assert lit > 2.0 * dark + 10.0, (lit, dark)
+
+
+def _corrupt(root: Path, case: str) -> tuple[str, Path, str]:
+    if case == "hdri_unreadable":  # the header is fine, the pixels are missing
+        path = write_hdri(root / "hdris" / "sky.exr", w=64, h=32)
+        path.write_bytes(path.read_bytes()[:400])
+        return 'hdris = "hdris"', path, "cannot read this environment map"
+    if case == "obj_garbage":
+        path = root / "models" / "toy" / "bad.obj"
+        path.parent.mkdir(parents=True)
+        path.write_bytes(b"\x01\x02 not an obj line\n" * 20)
+        words = "contains no mesh"
+    elif case == "obj_zero_size":
+        path = root / "models" / "flat.obj"
+        path.parent.mkdir(parents=True)
+        path.write_text("v 0 0 0\nv 0 0 0\nv 0 0 0\nf 1 2 3\n")
+        words = "zero size"
+    else:
+        path = root / "models" / "bad.glb"
+        path.parent.mkdir(parents=True)
+        path.write_bytes(b"glTF garbage, not a binary glTF\n" * 10)
+        words = "cannot import"
+    return 'models = "models"\nmodel_material = "paint"', path, words
+
+
+@pytest.mark.parametrize("case", ["hdri_unreadable", "obj_garbage", "obj_zero_size", "glb_garbage"])
+def test_bad_asset_stops_the_batch_before_any_frame(tmp_path, case):
+    keys, path, words = _corrupt(tmp_path, case)
+    write_cube(tmp_path / "models_ok" / "cube.obj")
+    recipe = write_recipe(tmp_path, "bad", keys)
+    out = tmp_path / "out"
+    proc = render_recipe(recipe, out)
+    assert proc.returncode == 2, proc.stderr
+    assert str(path) in proc.stderr and words in proc.stderr
+    assert not out.exists() or not any(out.iterdir())
+
+
+def test_replay_refuses_a_changed_asset_file(frames, tmp_path):
+    copy = tmp_path / "lib"
+    for name in ("textures", "hdris", "models"):
+        shutil.copytree(frames / name, copy / name)
+    text = (frames / "lit" / "000000" / "spec.json").read_text().replace(str(frames), str(copy))
+    spec = tmp_path / "spec.json"
+    spec.write_text(text)
+    color = copy / "textures" / "Bricks076_1K-PNG" / "Bricks076_1K-PNG_Color.png"
+    write_hdri(color.with_suffix(".exr"))  # unrelated new file: fine
+    color.write_bytes(color.read_bytes() + b"\0")
+    proc = run_render(["--spec", str(spec), "--out", str(tmp_path / "replay"), "--no-mitsuba"])
+    assert proc.returncode == 2, proc.stderr
+    assert f"{color} changed since the frame was sampled" in proc.stderr
+    assert not any((tmp_path / "replay").glob("0*"))
