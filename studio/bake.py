@@ -211,15 +211,20 @@ def bake_textures(scene, spec: SceneSpec, out_dir: Path, px: int = BAKE_PX) -> d
         _CACHE.move_to_end(key)
     while len(_CACHE) > _CACHE_MAX:
         _CACHE.popitem(last=False)
-    result = {}
+    result, written = {}, {}
     for m in todo:
-        files = found[keys[m.material_id]]
+        key = keys[m.material_id]
+        if (
+            key in written
+        ):  # the same appearance (e.g. one texture set on several instances): one set of files
+            result[m.material_id] = dict(written[key])
+            continue
         entry = {"period_m": m.pattern_period_m, "px": bake_px_of(m, px)}
-        for kind, data in files.items():
+        for kind, data in found[key].items():
             rel = f"{TEXTURE_DIR}/{m.name}_{kind}.png"
             (out_dir / rel).write_bytes(data)
             entry[kind] = rel
-        result[m.material_id] = entry
+        result[m.material_id] = written[key] = entry
     return result
 
 
