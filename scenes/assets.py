@@ -84,7 +84,7 @@ MODEL_CATEGORIES: dict[str, tuple[tuple[float, float], float, str]] = {
     "plant": ((0.30, 1.80), 0.9, "floor"),
     "lamp": ((1.20, 1.80), 0.5, "floor"),
     "tree": ((3.00, 8.00), 4.0, "floor"),
-    "car": ((1.35, 1.90), 5.0, "floor"),
+    "car": ((1.35, 1.90), 5.0, "road"),
     "bicycle": ((0.90, 1.15), 1.9, "floor"),
     "person": ((1.50, 1.95), 0.7, "floor"),
     "bottle": ((0.15, 0.35), 0.12, "top"),
@@ -102,7 +102,8 @@ MODEL_CATEGORIES: dict[str, tuple[tuple[float, float], float, str]] = {
 """Model category (sub-folder name, singular) -> height range (metres), the largest side of its
 footprint (metres) and where it is placed: ``floor`` (the room floor, the tabletop layout's
 floor, the street's sidewalks; footprints do not overlap), ``top`` (table tops; on the floor
-where there are none) or ``any`` (a table top when the layout has one, else the floor).
+where there are none), ``road`` (the street's carriageway, parked cars avoided; elsewhere the
+floor) or ``any`` (a table top when the layout has one, else the floor).
 Models in the library's root folder or in a folder of another name are ``object``. A model is
 scaled uniformly (its proportions kept) to fit a box of the sampled height and footprint."""
 

@@ -997,12 +997,25 @@ def _floor_discs(b: _Builder, foot: _Footprints, xlim, ylim, z: float) -> _Footp
 
 
 def _sidewalks(b: _Builder, R, S, L, kh):
-    """The street's two sidewalks as model floors (poles and trees already on them are avoided)."""
-    floors = []
+    """The street's two sidewalks as model floors (poles and trees already on them are avoided),
+    and the road for ``road`` models (cars; the parked cars' footprints are avoided)."""
+    road = _Footprints(b.model_rng)
+    road.discs += [
+        (o.location_m[0], o.location_m[1], 0.5 * math.hypot(o.size_m[0], o.size_m[1]))
+        for o in b.objects
+        if o.role == "car_body"
+    ]
+    floors = [(road, (-R / 2, R / 2), (-L / 2, L / 2), 0.0, "road")]
     for side in (-1, 1):
         xlim = tuple(sorted((side * R / 2, side * (R / 2 + S))))
         floors.append(
-            (_floor_discs(b, _Footprints(b.model_rng), xlim, (-L / 2, L / 2), kh), xlim, (-L / 2, L / 2), kh)
+            (
+                _floor_discs(b, _Footprints(b.model_rng), xlim, (-L / 2, L / 2), kh),
+                xlim,
+                (-L / 2, L / 2),
+                kh,
+                "floor",
+            )
         )
     return floors
 
@@ -1011,7 +1024,7 @@ def _tabletop_floor(b: _Builder, tw, td):
     """The tabletop layout's floor in front of the wall, around the table."""
     foot = _Footprints(b.model_rng)
     foot.discs.append((0.0, 0.0, 0.5 * math.hypot(tw, td) + 0.1))
-    return [(foot, (-3.0, 3.0), (-3.0, td / 2), 0.0)]
+    return [(foot, (-3.0, 3.0), (-3.0, td / 2), 0.0, "floor")]
 
 
 def _asset_models(b: _Builder, floors, tops, top_feet: dict | None = None) -> list:
@@ -1026,7 +1039,7 @@ def _asset_models(b: _Builder, floors, tops, top_feet: dict | None = None) -> li
     rng = b.model_rng
     saved, b.rng = b.rng, rng  # b.material() draws the models' materials from the model stream
     feet = {i: _Footprints(rng) for i in range(len(tops))} | dict(top_feet or {})
-    floors = [(_shared(f, rng), xl, yl, z) for f, xl, yl, z in floors]
+    floors = [(_shared(f[0], rng), *f[1:4], f[4] if len(f) > 4 else "floor") for f in floors]
     centres = []
     try:
         for _ in range(b.recipe.draw("assets", "models_per_frame", rng)):
@@ -1035,6 +1048,9 @@ def _asset_models(b: _Builder, floors, tops, top_feet: dict | None = None) -> li
             size = (side, side, float(rng.uniform(h_lo, h_hi)))
             r = side / math.sqrt(2.0)
             on_top = tops and (where == "top" or (where == "any" and rng.uniform() < 0.5))
+            kinds = [f for f in floors if f[4] == ("road" if where == "road" else "floor")] or [
+                f for f in floors if f[4] == "floor"
+            ]
             if on_top:
                 k = int(rng.integers(len(tops)))
                 x, y, z, w, d, yaw = tops[k]
@@ -1043,8 +1059,8 @@ def _asset_models(b: _Builder, floors, tops, top_feet: dict | None = None) -> li
                     continue
                 c, s = math.cos(math.radians(yaw)), math.sin(math.radians(yaw))
                 p = (x + c * p[0] - s * p[1], y + s * p[0] + c * p[1])
-            elif floors:
-                foot, xlim, ylim, z = floors[int(rng.integers(len(floors)))]
+            elif kinds:
+                foot, xlim, ylim, z, _ = kinds[int(rng.integers(len(kinds)))]
                 p = foot.place(r, xlim, ylim)
                 if p is None:
                     continue

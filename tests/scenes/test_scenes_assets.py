@@ -184,3 +184,31 @@ def test_radiance_hdr_header_is_accepted(tmp_path):
     recipe = load_recipe(_recipe(tmp_path, 'hdris = "hdris"\n'))
     assert recipe.assets.hdris == ("a.hdr", "b.exr")
     assert np.isfinite(sample(recipe, 0, 0).world.hdri_strength)
+
+
+def test_street_models_go_on_the_road_and_sidewalks(tmp_path):
+    write_cube(tmp_path / "models" / "cars" / "c.obj")
+    write_cube(tmp_path / "models" / "person" / "p.obj")
+    path = _recipe(
+        tmp_path, 'models = "models"\nmodels_per_frame = 6\nmodel_material = "brick"\n', base="street"
+    )
+    recipe, roles = load_recipe(path), set()
+    for index in range(3):
+        spec = sample(recipe, 2, index)
+        road = next(o for o in spec.objects if o.role == "road")
+        kerb = next(o for o in spec.objects if o.role == "sidewalk")
+        bodies = [o for o in spec.objects if o.role == "car_body"]
+        for o in spec.objects:
+            bottom = o.location_m[2] - o.size_m[2] / 2
+            if o.role == "model_car":
+                assert abs(o.location_m[0]) <= road.size_m[0] / 2 and bottom == pytest.approx(0.0, abs=1e-6)
+                for c in bodies:  # parked cars are avoided
+                    d = math.dist(o.location_m[:2], c.location_m[:2])
+                    assert d >= o.size_m[0] / math.sqrt(2) + 0.5 * math.hypot(*c.size_m[:2]) - 1e-6
+            elif o.role == "model_person":
+                kerb_top = kerb.location_m[2] + kerb.size_m[2] / 2
+                assert abs(o.location_m[0]) >= road.size_m[0] / 2 and bottom == pytest.approx(
+                    kerb_top, abs=1e-6
+                )
+            roles.add(o.role)
+    assert {"model_car", "model_person"} <= roles
