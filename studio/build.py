@@ -325,6 +325,10 @@ def import_objects(path: Path) -> list:
         elif suffix == ".blend":
             with bpy.data.libraries.load(str(path), link=False) as (src, dst):
                 dst.objects = list(src.objects)
+            for ob in dst.objects:  # linked, so that Blender evaluates matrix_world (parents, scale)
+                if ob is not None:
+                    bpy.context.scene.collection.objects.link(ob)
+            bpy.context.view_layer.update()
         else:
             raise BuildError(f"{path}: unsupported model format {suffix!r}")
     except (RuntimeError, OSError, ValueError) as exc:  # the importers' "Error: ..." reports

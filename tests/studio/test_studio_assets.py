@@ -4,7 +4,10 @@ any frame, naming the file."""
 
 from __future__ import annotations
 
+import json
 import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -23,7 +26,7 @@ from asset_library import (
 
 from frameio import decode_png, load_frame, read_exr, read_json, read_png16, read_rgb
 from scenes.materials import texture_nir_relation
-from studio.testing import run_render
+from studio.testing import ROOT, run_render
 
 pytestmark = pytest.mark.blender
 
@@ -141,3 +144,61 @@ def test_replay_refuses_a_changed_asset_file(frames, tmp_path):
     assert proc.returncode == 2, proc.stderr
     assert f"{color} changed since the frame was sampled" in proc.stderr
     assert not any((tmp_path / "replay").glob("0*"))
+
+
+FORMATS_SCRIPT = """
+import json, sys
+from pathlib import Path
+sys.path.insert(0, sys.argv[2])
+import bpy
+import bmesh
+import numpy as np
+from scenes.spec import ObjectSpec
+from studio.build import _bm_for, model_vertices
+
+out = Path(sys.argv[1])
+me = bpy.data.meshes.new("box")
+bm = bmesh.new()
+bmesh.ops.create_cube(bm, size=1.0)
+bm.to_mesh(me)
+bm.free()
+ob = bpy.data.objects.new("box", me)
+bpy.context.scene.collection.objects.link(ob)
+ob.scale = (2.0, 1.0, 0.5)
+bpy.context.view_layer.update()
+for o in bpy.context.view_layer.objects:
+    o.select_set(o is ob)
+bpy.context.view_layer.objects.active = ob
+bpy.ops.wm.obj_export(filepath=str(out / "m.obj"), export_selected_objects=True)
+bpy.ops.wm.ply_export(filepath=str(out / "m.ply"), export_selected_objects=True)
+bpy.ops.export_scene.gltf(filepath=str(out / "m.glb"), use_selection=True)
+bpy.ops.export_scene.fbx(filepath=str(out / "m.fbx"), use_selection=True)
+bpy.data.libraries.write(str(out / "m.blend"), {ob})
+bpy.data.objects.remove(ob)
+res = {}
+for f in sorted(p for p in out.glob("m.*") if p.suffix != ".mtl"):
+    co = model_vertices(f)
+    o = ObjectSpec(1, "o", "mesh", (0, 0, 0), (0, 0, 0), (1.0, 1.0, 1.0), 1, "g", "r", mesh_path=str(f),
+                   mesh_fit="uniform")
+    fitted, _ = _bm_for(o, None)
+    fc = np.array([v.co[:] for v in fitted.verts])
+    res[f.suffix] = [(co.max(0) - co.min(0)).tolist(), fc.min(0).tolist(), fc.max(0).tolist()]
+print("RESULT " + json.dumps(res))
+"""
+
+
+def test_every_model_format_imports_and_fits_uniformly(tmp_path):
+    """OBJ, PLY, GLB, FBX and .blend files written by Blender's exporters import with their
+    extents, and a uniform fit into a 1 m box keeps the proportions, resting on the box's bottom."""
+    script = tmp_path / "formats.py"
+    script.write_text(FORMATS_SCRIPT)
+    proc = subprocess.run(
+        [sys.executable, str(script), str(tmp_path), str(ROOT)], capture_output=True, text=True, timeout=300
+    )
+    assert proc.returncode == 0, proc.stderr
+    res = json.loads(proc.stdout.split("RESULT ", 1)[1])
+    assert set(res) == {".obj", ".ply", ".glb", ".fbx", ".blend"}
+    for suffix, (ext, lo, hi) in res.items():
+        assert np.allclose(ext, [2.0, 1.0, 0.5], atol=1e-4), suffix
+        assert np.allclose(lo, [-0.5, -0.25, -0.5], atol=1e-4), suffix  # bottom on the box's bottom
+        assert np.allclose(hi, [0.5, 0.25, -0.25], atol=1e-4), suffix  # scale 0.5: the x axis limits
