@@ -43,23 +43,26 @@ def reset_scene(scene) -> None:
     for coll in list(scene.collection.children):
         scene.collection.children.unlink(coll)
     ids = []
-    for data in (
-        bpy.data.objects,
-        bpy.data.meshes,
-        bpy.data.materials,
-        bpy.data.lights,
-        bpy.data.cameras,
-        bpy.data.worlds,
-        bpy.data.images,
-        bpy.data.textures,
-        bpy.data.collections,
-        bpy.data.node_groups,
+    # (bpy.data.<x> is a new wrapper at every access: compare the collections' names, not identity)
+    keep = {"images": ("Render Result",)}
+    for kind in (
+        "objects",
+        "meshes",
+        "materials",
+        "lights",
+        "cameras",
+        "worlds",
+        "images",
+        "textures",
+        "collections",
+        "node_groups",
     ):
         ids.extend(
             i
-            for i in data
-            if not (data is bpy.data.images and i.name in ("Render Result",))
-            and not (data is bpy.data.materials and i.name.startswith(TEMPLATE_PREFIX))
+            for i in getattr(bpy.data, kind)
+            if i.name not in keep.get(kind, ())
+            and not (kind == "materials" and i.name.startswith(TEMPLATE_PREFIX))
+            and not (kind == "meshes" and i.name.startswith(MODEL_PREFIX))
         )
     if ids:
         bpy.data.batch_remove(ids)
@@ -339,38 +342,67 @@ def import_objects(path: Path) -> list:
     return [ob for ob in bpy.data.objects if ob not in before]
 
 
-def model_vertices(path: Path, bm=None) -> np.ndarray:
-    """World-space vertices (N, 3) of every mesh in a model file (appended to ``bm`` when given,
-    material indices reset to 0); raises :class:`BuildError` for a file without mesh or of zero size."""
+MODEL_PREFIX = "dtof_model_"
+"""Name prefix of the cached model meshes (kept across frames by :func:`reset_scene`)."""
+_MODELS: dict[tuple[str, int, int], str] = {}
+"""(path, size, mtime) of a model file -> its joined world-space mesh in ``bpy.data.meshes``."""
+MODEL_CACHE_MAX = 64
+
+
+def model_mesh(path: Path):
+    """The model file's meshes joined into one Blender mesh in file (world) coordinates, material
+    indices 0, imported once per process (an LRU of :data:`MODEL_CACHE_MAX` files). Raises
+    :class:`BuildError` naming the file for a file Blender cannot import, without mesh, or of
+    zero size (all vertices at one point)."""
+    st = path.stat()
+    key = (str(path), st.st_size, st.st_mtime_ns)
+    mesh = bpy.data.meshes.get(_MODELS.get(key, ""))
+    if mesh is not None:
+        _MODELS[key] = _MODELS.pop(key)  # most recently used last
+        return mesh
     new = import_objects(path)
-    meshes = [ob for ob in new if ob.type == "MESH" and len(ob.data.vertices)]
-    co = [np.zeros((0, 3))]
+    joined = bmesh.new()
     try:
-        for ob in meshes:
-            M = np.array(ob.matrix_world, dtype=np.float64)
-            v = np.empty(len(ob.data.vertices) * 3, dtype=np.float64)
-            ob.data.vertices.foreach_get("co", v)
-            co.append(v.reshape(-1, 3) @ M[:3, :3].T + M[:3, 3])
-            if bm is not None:
+        for ob in new:
+            if ob.type == "MESH" and len(ob.data.vertices):
                 tmp = bmesh.new()
                 tmp.from_mesh(ob.data)
                 tmp.transform(ob.matrix_world)
-                for f in tmp.faces:
-                    f.material_index = 0
                 m = bpy.data.meshes.new("tmp_import")
                 tmp.to_mesh(m)
                 tmp.free()
-                bm.from_mesh(m)
+                joined.from_mesh(m)
                 bpy.data.meshes.remove(m)
+        for f in joined.faces:
+            f.material_index = 0
+        co = np.array([v.co[:] for v in joined.verts]).reshape(-1, 3)
+        if len(co) == 0:
+            raise BuildError(f"{path}: the model contains no mesh")
+        if float((co.max(axis=0) - co.min(axis=0)).max()) <= 1e-9:
+            raise BuildError(f"{path}: the model has zero size (all vertices at one point)")
+        mesh = bpy.data.meshes.new(f"{MODEL_PREFIX}{len(_MODELS)}_{path.stem}"[:60])
+        joined.to_mesh(mesh)
+        mesh.use_fake_user = True
     finally:
+        joined.free()
         if new:
             bpy.data.batch_remove(new)
-    co = np.concatenate(co)
-    if len(co) == 0:
-        raise BuildError(f"{path}: the model contains no mesh")
-    if float((co.max(axis=0) - co.min(axis=0)).max()) <= 1e-9:
-        raise BuildError(f"{path}: the model has zero size (all vertices at one point)")
-    return co
+    _MODELS[key] = mesh.name
+    while len(_MODELS) > MODEL_CACHE_MAX:
+        old = bpy.data.meshes.get(_MODELS.pop(next(iter(_MODELS))))
+        if old is not None:
+            bpy.data.meshes.remove(old)
+    return mesh
+
+
+def model_vertices(path: Path, bm=None) -> np.ndarray:
+    """World-space vertices (N, 3) of a model file (:func:`model_mesh`), appended to ``bm`` when given."""
+    mesh = model_mesh(path)
+    if bm is not None:
+        bm.from_mesh(mesh)
+    co = np.empty(len(mesh.vertices) * 3, dtype=np.float64)
+    mesh.vertices.foreach_get("co", co)
+    return co.reshape(-1, 3)
 
 
 def _import_mesh(bm, o: ObjectSpec, base_dir: Path | None):
