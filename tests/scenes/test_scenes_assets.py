@@ -212,3 +212,11 @@ def test_street_models_go_on_the_road_and_sidewalks(tmp_path):
                 )
             roles.add(o.role)
     assert {"model_car", "model_person"} <= roles
+
+
+def test_docs_carry_the_generated_assets_schema():
+    from scenes.recipe import schema_markdown
+
+    generated = schema_markdown()
+    table = generated[generated.index("#### `[assets]`") :].split("\n\n#### ")[0]
+    assert table in (ROOT / "docs" / "studio.md").read_text()
