@@ -1,9 +1,11 @@
 """``sample(recipe, seed, index) -> SceneSpec``: deterministic scene sampling, plain numpy.
 
-Per frame, ``SeedSequence(seed, spawn_key=(index,))`` spawns three streams: one for the layout and
+Per frame, ``SeedSequence(seed, spawn_key=(index,))`` spawns four streams: one for the layout and
 materials, one for the camera, so that rejected camera poses never change the scene, and one for
 the procedural textures (pattern family and parameters, texture offsets), so that texturing a
-recipe's materials leaves its layout unchanged. The entropy
+recipe's materials leaves its layout unchanged. A fourth stream draws the user assets of
+``[assets]`` (environment map, model placement and the models' materials), so that adding a
+library leaves the rest of the scene as it was. The entropy
 and spawn key are stored in the spec (``frame_entropy``). No global RNG is used anywhere.
 
 Camera poses are rejected when the camera is closer than ``camera.min_clearance_m`` to any
