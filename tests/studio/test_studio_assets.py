@@ -202,3 +202,15 @@ def test_every_model_format_imports_and_fits_uniformly(tmp_path):
         assert np.allclose(ext, [2.0, 1.0, 0.5], atol=1e-4), suffix
         assert np.allclose(lo, [-0.5, -0.25, -0.5], atol=1e-4), suffix  # bottom on the box's bottom
         assert np.allclose(hi, [0.5, 0.25, -0.25], atol=1e-4), suffix  # scale 0.5: the x axis limits
+
+
+def test_replay_of_an_assets_frame_reproduces_its_ground_truth(frames, tmp_path):
+    folder = frames / "lit" / "000000"
+    args = ["--spec", str(folder / "spec.json"), "--out", str(tmp_path), "--samples", "2", "--no-mitsuba"]
+    proc = run_render(args + ["--no-denoise", "--threads", "2"])
+    assert proc.returncode == 0, proc.stderr
+    again = tmp_path / "000000"
+    assert (again / "spec.json").read_text() == (folder / "spec.json").read_text()
+    for name in ("z_depth.exr", "albedo.exr", "nir_reflectance.exr"):
+        assert np.array_equal(read_exr(again / name), read_exr(folder / name)), name
+    assert np.array_equal(read_png16(again / "instance.png"), read_png16(folder / "instance.png"))
