@@ -152,7 +152,9 @@ MATERIAL_FIELDS: dict[str, Field] = {
 COMMON: dict[str, dict[str, Field]] = {
     "recipe": {
         "name": Field("str", doc="recipe name, recorded in spec.json"),
-        "layout": Field("str", choices=("room", "street", "tabletop"), doc="scene generator"),
+        "layout": Field(
+            "str", choices=("room", "office", "kitchen", "street", "tabletop"), doc="scene generator"
+        ),
         "description": Field("str", default="", doc="free text"),
     },
     "camera": {
@@ -185,7 +187,13 @@ COMMON: dict[str, dict[str, Field]] = {
     },
 }
 
-ROOM: dict[str, Field] = {
+
+def SAME(key: str, doc: str = "") -> Field:  # noqa: N802
+    """A material key that defaults to the class drawn for ``key`` of the same section."""
+    return Field("material", default=f"@{key}", doc=doc)
+
+
+ROOM_SHELL: dict[str, Field] = {
     "width_m": F(1.5, 30.0, doc="room extent along x, metres"),
     "depth_m": F(1.5, 30.0, doc="room extent along y, metres"),
     "height_m": F(2.0, 10.0, doc="floor to ceiling, metres"),
@@ -194,14 +202,45 @@ ROOM: dict[str, Field] = {
     "floor_material": M(doc="material class of the floor"),
     "wall_material": M(doc="material class of each wall"),
     "ceiling_material": M(doc="material class of the ceiling"),
+    "windows": I(0, 10, doc="windows: glass pane and frame in a hole of a wall, exterior behind"),
+    "window_material": M(doc="class of window panes (e.g. a glass class)"),
+    "window_frame_material": SAME("wall_material", "class of window frames and sills"),
+    "exterior_probability": F(0.0, 1.0, 1.0, "chance that a wall with windows faces a facade (else sky)"),
+    "exterior_distance_m": F(1.0, 500.0, {"uniform": [4.0, 30.0]}, "window wall to the facade outside, m"),
+    "exterior_material": SAME("wall_material", "class of the facade seen through windows"),
+    "ground_material": SAME("floor_material", "class of the ground outside"),
+    "curtain_probability": F(0.0, 1.0, 0.0, "chance that a window has curtains (folded, displaced)"),
+    "curtain_material": SAME("wall_material", "class of curtains"),
+    "skirting_probability": F(0.0, 1.0, 0.0, "chance that the walls have skirting boards"),
+    "skirting_height_m": F(0.01, 0.5, {"uniform": [0.05, 0.12]}, "skirting board height, metres"),
+    "skirting_material": SAME("wall_material", "class of skirting boards"),
+    "pictures": I(0, 20, 0, "framed pictures on walls (frame + printed picture)"),
+    "picture_material": SAME("wall_material", "class of the pictures (e.g. a print class)"),
+    "rugs": I(0, 10, 0, "rugs on the floor (thin bevelled slabs)"),
+    "rug_material": SAME("floor_material", "class of rugs"),
+    "plants": I(0, 20, 0, "potted plants (pot, soil, displaced foliage)"),
+    "plant_material": SAME("floor_material", "class of foliage (e.g. a foliage class)"),
+    "pot_material": SAME("wall_material", "class of plant pots"),
+    "bevel_m": F(0.0, 0.05, {"uniform": [0.002, 0.008]}, "edge bevel of furniture boxes, metres"),
+    "ceiling_lights": I(0, 20, 2, "area lights under the ceiling"),
+    "lamp_fixture_probability": F(0.0, 1.0, 0.0, "chance that a ceiling light has a fixture (disc/pendant)"),
+    "lamp_fixture_material": SAME("ceiling_material", "class of ceiling lamp fixtures"),
+    "light_power_w": F(0.0, 5000.0, 200.0, "power of each ceiling light, W"),
+    "light_nir_intensity": F(0.0, 1.0, 0.0, "NIR radiant intensity of each lamp, W sr^-1 nm^-1"),
+}
+"""The room shell of every indoor layout (room, office, kitchen): walls with windows, decoration
+and ceiling lights, in the ``[room]`` table."""
+
+ROOM: dict[str, Field] = {
     "tables": I(0, 20, doc="tables (top + 4 thin legs)"),
     "chairs": I(0, 40, doc="chairs (seat, back, 4 thin legs)"),
-    "shelves": I(0, 20, doc="shelves along walls (sides, boards, items)"),
-    "cabinets": I(0, 20, doc="bevelled cabinets"),
-    "sofas": I(0, 10, 0, "sofas against walls (bevelled + subdivided seat, back, armrests)"),
+    "shelves": I(0, 20, doc="shelves along walls (sides, boards, books and boxes)"),
+    "cabinets": I(0, 20, doc="cabinets (bevelled body, doors or drawers, handles)"),
+    "sofas": I(0, 10, 0, "sofas against walls (base, arms, back and seat cushions)"),
+    "beds": I(0, 4, 0, "beds against walls (frame, mattress, duvet, pillows, headboard)"),
+    "desks": I(0, 10, 0, "desks against walls (monitor with stand, keyboard, mouse)"),
     "lamps": I(0, 20, doc="floor lamps (thin pole + shade)"),
     "mirrors": I(0, 10, doc="wall mirrors"),
-    "windows": I(0, 10, doc="glass panes on walls"),
     "clutter": I(0, 200, doc="loose objects on the floor and on tables"),
     "clutter_size_m": F(0.02, 2.0, doc="clutter object size, metres"),
     "clutter_shapes": S("primitive of each clutter object (box/cylinder/sphere/cone/torus/blob)"),
@@ -209,14 +248,65 @@ ROOM: dict[str, Field] = {
     "leg_material": M(doc="class of thin legs and poles"),
     "shelf_material": M(doc="class of shelves"),
     "mirror_material": M(doc="class of wall mirrors (e.g. a mirror/polished metal class)"),
-    "window_material": M(doc="class of window panes (e.g. a glass class)"),
     "clutter_material": M(doc="class of clutter and shelf items"),
+    "handle_material": SAME("leg_material", "class of cabinet handles"),
+    "upholstery_material": SAME("furniture_material", "class of sofas, cushions, mattresses"),
+    "book_material": SAME("clutter_material", "class of books on shelves (e.g. print/paper classes)"),
+    "screen_material": SAME("clutter_material", "class of monitor screens (glossy, showing content)"),
+    "device_material": SAME("leg_material", "class of monitor housings, keyboards and mice"),
     "mesh_dir": Field("path", default="", doc="optional folder of OBJ/PLY/glTF meshes used as clutter"),
     "mesh_probability": F(0.0, 1.0, 0.0, "chance that a clutter object is a user mesh"),
-    "ceiling_lights": I(0, 20, 2, "area lights under the ceiling"),
-    "light_power_w": F(0.0, 5000.0, 200.0, "power of each ceiling light, W"),
-    "light_nir_intensity": F(0.0, 1.0, 0.0, "NIR radiant intensity of each lamp, W sr^-1 nm^-1"),
 }
+"""Contents of the ``room`` layout (``[room]``, with :data:`ROOM_SHELL`)."""
+
+OFFICE: dict[str, Field] = {
+    "desks": I(0, 20, doc="desks (top, panel or leg frame, monitors, keyboard, mouse)"),
+    "monitors_per_desk": I(1, 3, {"int": [1, 2]}, "monitors on each desk"),
+    "office_chairs": F(0.0, 1.0, 0.8, "chance that a desk has an office chair (5-star base, chrome column)"),
+    "partitions": I(0, 10, 0, "glass partitions or doors (glass in a thin metal frame)"),
+    "cabinets": I(0, 20, 0, "filing cabinets with drawers and handles"),
+    "shelves": I(0, 20, 0, "shelves with books, binders and boxes"),
+    "clutter": I(0, 200, 0, "loose objects on desks and the floor"),
+    "clutter_size_m": F(0.02, 2.0, {"loguniform": [0.05, 0.3]}, "clutter object size, metres"),
+    "clutter_shapes": S("primitive of each clutter object (box/cylinder/sphere/cone/torus/blob)"),
+    "desk_material": M(doc="class of desk tops and cabinets"),
+    "leg_material": M(doc="class of desk frames and legs"),
+    "chair_material": M(doc="class of office chair seats and backs (e.g. black plastic, fabric)"),
+    "chrome_material": M(doc="class of chair columns and bases (polished metal)"),
+    "screen_material": M(doc="class of monitor screens (glossy black glass showing content)"),
+    "device_material": M(doc="class of monitor housings, keyboards and mice (e.g. black plastic)"),
+    "glass_material": M(doc="class of glass partitions"),
+    "frame_material": M(doc="class of partition frames (aluminium)"),
+    "handle_material": M(doc="class of cabinet handles"),
+    "shelf_material": SAME("desk_material", "class of shelves"),
+    "book_material": M(doc="class of books and binders (print/paper classes)"),
+    "clutter_material": M(doc="class of clutter"),
+}
+"""Contents of the ``office`` layout (``[office]``; the shell is ``[room]``)."""
+
+KITCHEN: dict[str, Field] = {
+    "counter_walls": I(1, 2, {"int": [1, 2]}, "walls with a counter run (2 = L-shaped kitchen)"),
+    "counter_height_m": F(0.7, 1.1, {"uniform": [0.86, 0.94]}, "floor to worktop surface, metres"),
+    "counter_depth_m": F(0.4, 0.9, {"uniform": [0.58, 0.65]}, "front to back of the counter, metres"),
+    "wall_cabinet_probability": F(0.0, 1.0, 0.8, "chance of wall cabinets above a counter run"),
+    "glass_door_probability": F(0.0, 1.0, 0.3, "chance that a wall cabinet has a glass door"),
+    "fridge_probability": F(0.0, 1.0, 0.8, "chance of a tall fridge at the end of the first run"),
+    "tables": I(0, 4, 0, "dining tables in the room (with chairs)"),
+    "clutter": I(0, 200, 0, "loose objects on the worktop and tables"),
+    "clutter_size_m": F(0.02, 2.0, {"loguniform": [0.05, 0.3]}, "clutter object size, metres"),
+    "clutter_shapes": S("primitive of each clutter object (box/cylinder/sphere/cone/torus/blob)"),
+    "cabinet_material": M(doc="class of cabinet bodies and fronts"),
+    "handle_material": M(doc="class of handles and the tap (polished/brushed metal)"),
+    "worktop_material": M(doc="class of the worktop (glossy stone / marble)"),
+    "backsplash_material": M(doc="class of the wall between worktop and wall cabinets (tiles)"),
+    "appliance_material": M(doc="class of oven, dishwasher, fridge fronts and the hob (glossy black)"),
+    "sink_material": M(doc="class of the sink basin (metal)"),
+    "glass_material": M(doc="class of glass cabinet doors and the oven window"),
+    "table_material": M(doc="class of dining tables and chairs"),
+    "leg_material": M(doc="class of table and chair legs"),
+    "clutter_material": M(doc="class of clutter and cabinet contents"),
+}
+"""Contents of the ``kitchen`` layout (``[kitchen]``; the shell is ``[room]``)."""
 
 STREET: dict[str, Field] = {
     "length_m": F(10.0, 500.0, doc="street length along y, metres"),
@@ -261,7 +351,9 @@ TABLETOP: dict[str, Field] = {
 }
 
 SCHEMAS: dict[str, dict[str, dict[str, Field]]] = {
-    "room": {**COMMON, "room": ROOM},
+    "room": {**COMMON, "room": {**ROOM_SHELL, **ROOM}},
+    "office": {**COMMON, "room": ROOM_SHELL, "office": OFFICE},
+    "kitchen": {**COMMON, "room": ROOM_SHELL, "kitchen": KITCHEN},
     "street": {**COMMON, "street": STREET},
     "tabletop": {**COMMON, "tabletop": TABLETOP},
 }
@@ -280,7 +372,7 @@ class Recipe:
     name: str
     """``[recipe] name``."""
     layout: str
-    """``room``, ``street`` or ``tabletop``."""
+    """``room``, ``office``, ``kitchen``, ``street`` or ``tabletop``."""
     path: str
     """The TOML file it came from."""
     sha256: str
@@ -382,6 +474,9 @@ def _validate_table(table, fields, prefix, fail, materials):
         kp = f"{prefix}.{key}"
         if key in table:
             value = table[key]
+        elif isinstance(field.default, str) and field.default.startswith("@"):
+            out[key] = out[field.default[1:]]  # SAME(key): the class drawn for that key
+            continue
         elif field.default is not None:
             value = field.default
         else:
@@ -546,6 +641,8 @@ def schema_markdown() -> str:
     def fmt_default(f: Field) -> str:
         if f.default is None:
             return "required"
+        if isinstance(f.default, str) and f.default.startswith("@"):
+            return f"as `{f.default[1:]}`"
         return f"`{f.default!r}`".replace("'", '"')
 
     def fmt_range(f: Field) -> str:
@@ -562,7 +659,14 @@ def schema_markdown() -> str:
         "distance_m (tabletop only, replaces height_m)": CAMERA_DISTANCE["tabletop"],
     }
     sections.update(
-        {"room (layout room)": ROOM, "street (layout street)": STREET, "tabletop (layout tabletop)": TABLETOP}
+        {
+            "room (layouts room, office, kitchen: the shell)": ROOM_SHELL,
+            "room (layout room: contents)": ROOM,
+            "office (layout office)": OFFICE,
+            "kitchen (layout kitchen)": KITCHEN,
+            "street (layout street)": STREET,
+            "tabletop (layout tabletop)": TABLETOP,
+        }
     )
     for name, fields in sections.items():
         lines += [f"#### `[{name}]`", "", "| key | type | range | default | meaning |"]

@@ -55,7 +55,13 @@ def sample(recipe: Recipe | str | Path, seed: int, index: int) -> SceneSpec:
     layout_ss, camera_ss, texture_ss = ss.spawn(3)
     rng = np.random.default_rng(layout_ss)
     b = _Builder(recipe, rng, np.random.default_rng(texture_ss))
-    generator = {"room": _room, "street": _street, "tabletop": _tabletop}[recipe.layout]
+    generator = {
+        "room": _room,
+        "office": _office,
+        "kitchen": _kitchen,
+        "street": _street,
+        "tabletop": _tabletop,
+    }[recipe.layout]
     pose_sampler, world, lights = generator(b)
     camera, attempts = _sample_camera(recipe, b.objects, pose_sampler, np.random.default_rng(camera_ss))
     return SceneSpec(
@@ -334,27 +340,105 @@ def _chair(b: _Builder, x, y, yaw, mat, leg_mat):
     )
 
 
-def _wall_slot(b: _Builder, W, D, width, depth):
-    """A position against a random wall: (x, y, yaw) with the object's local -y facing the room."""
+class _Frame:
+    """The frame of one furniture composition: origin (x, y) on the floor, ``yaw`` degrees about z.
+    Local -y is the front (it faces the room when the back stands against a wall), local x runs
+    along the front; every part is placed in local coordinates, metres."""
+
+    def __init__(self, b: _Builder, x: float, y: float, yaw: float, group: str):
+        self.b, self.x, self.y, self.yaw, self.g = b, x, y, yaw, group
+        self.c, self.s = math.cos(math.radians(yaw)), math.sin(math.radians(yaw))
+
+    def at(self, lx: float, ly: float, z: float) -> tuple[float, float, float]:
+        return (self.x + self.c * lx - self.s * ly, self.y + self.s * lx + self.c * ly, z)
+
+    def add(self, shape, lx, ly, z, size, mat, role, rot=(0.0, 0.0, 0.0), **kw) -> ObjectSpec:
+        """A part centred at local (lx, ly, z); ``rot`` is its own XYZ rotation before the yaw."""
+        rotation = (rot[0], rot[1], self.yaw + rot[2])
+        return self.b.add(shape, self.at(lx, ly, z), size, mat, self.g, role, rotation, **kw)
+
+    def box(self, lx, ly, z, size, mat, role, bevel=0.0, **kw) -> ObjectSpec:
+        if bevel > 0:
+            kw["bevel_m"] = _r(min(bevel, 0.25 * min(size)))
+        return self.add("box", lx, ly, z, size, mat, role, **kw)
+
+
+def _bevel(b: _Builder) -> float:
+    """The edge bevel of this frame's furniture boxes (``room.bevel_m``), metres."""
+    return _r(b.draw("room", "bevel_m"))
+
+
+def _wall_slot(b: _Builder, W, D, width, depth, open_side: int = -1):
+    """A position against a random wall (never the open side): (x, y, yaw), local -y facing the room."""
     side = int(b.rng.integers(4))
-    if side in (0, 1):  # walls at y = -D/2 (0) and y = +D/2 (1)
-        x = b.u(-W / 2 + width / 2, W / 2 - width / 2) if W > width else 0.0
-        y = (-1 if side == 0 else 1) * (D / 2 - depth / 2 - 0.01)
-        return x, y, 0.0 if side == 1 else 180.0
-    y = b.u(-D / 2 + width / 2, D / 2 - width / 2) if D > width else 0.0
-    x = (-1 if side == 2 else 1) * (W / 2 - depth / 2 - 0.01)
-    return x, y, 90.0 if side == 2 else -90.0
+    if side == open_side:
+        side = (side + 1 + int(b.rng.integers(3))) % 4
+    length = W if side in (0, 1) else D
+    a = b.u(-length / 2 + width / 2, length / 2 - width / 2) if length > width else 0.0
+    return _wall_point(side, a, depth / 2 + 0.01, W, D)
+
+
+def _wall_point(side: int, a: float, off: float, W: float, D: float):
+    """(x, y, yaw) of the point ``off`` metres into the room from the inner face of wall ``side``
+    (0: y = -D/2, 1: y = +D/2, 2: x = -W/2, 3: x = +W/2) at ``a`` along it (x for 0/1, y for 2/3);
+    a composition there with that yaw has its back (+y) to the wall."""
+    if side in (0, 1):
+        return a, (-1 if side == 0 else 1) * (D / 2 - off), 180.0 if side == 0 else 0.0
+    return (-1 if side == 2 else 1) * (W / 2 - off), a, 90.0 if side == 2 else -90.0
+
+
+def _split_rect(lo_a, hi_a, lo_z, hi_z, holes):
+    """Rectangles (a0, a1, z0, z1) that tile [lo_a, hi_a] x [lo_z, hi_z] minus the ``holes``
+    (a0, a1, z0, z1), which must not overlap along a: full-height strips between the holes, and
+    the strips below and above each hole."""
+    rects, cur = [], lo_a
+    for a0, a1, z0, z1 in sorted(holes):
+        if a0 > cur + 1e-6:
+            rects.append((cur, a0, lo_z, hi_z))
+        if z0 > lo_z + 1e-6:
+            rects.append((a0, a1, lo_z, z0))
+        if z1 < hi_z - 1e-6:
+            rects.append((a0, a1, z1, hi_z))
+        cur = a1
+    if hi_a > cur + 1e-6:
+        rects.append((cur, hi_a, lo_z, hi_z))
+    return rects
+
+
+class _Shell:
+    """The sampled room shell: extents (metres), the open side (-1 = none) and the windows
+    (side, centre along the wall, width, sill z, top z)."""
+
+    def __init__(self, W, D, H, t, open_side, windows):
+        self.W, self.D, self.H, self.t, self.open_side, self.windows = W, D, H, t, open_side, windows
+
+    def sides(self) -> list[int]:
+        return [k for k in range(4) if k != self.open_side]
+
+    def length(self, side: int) -> float:
+        return self.W if side in (0, 1) else self.D
 
 
 def _room(b: _Builder):
-    W, D, H = _room_shell(b)
-    foot = _Footprints(b.rng)
-    tops = _room_furniture(b, W, D, foot)
-    _room_wall_items(b, W, D, H)
-    _room_clutter(b, W, D, foot, tops)
-    lights = _room_lights(b, W, D, H)
+    return _indoor(b, _room_contents)
 
-    targets = [o.location_m for o in b.objects if o.group != "room"]
+
+_SHELL_GROUPS = ("room", "exterior")
+_NOT_TARGETS = ("ceiling_lamp", "lamp_cord", "skirting", "rug", "curtain")
+
+
+def _indoor(b: _Builder, contents):
+    """Every indoor layout: the shell (walls with windows and the exterior behind them), the
+    layout's ``contents(b, shell, foot) -> None``, decoration and lights; returns the generator
+    triple (pose sampler, world, lights)."""
+    shell = _room_shell(b)
+    W, D, H = shell.W, shell.D, shell.H
+    foot = _Footprints(b.rng)
+    contents(b, shell, foot)
+    _room_decor(b, shell, foot)
+    lights = _room_lights(b, shell)
+
+    targets = [o.location_m for o in b.objects if o.group not in _SHELL_GROUPS and o.role not in _NOT_TARGETS]
 
     def pose(rng: np.random.Generator):
         margin = 0.3
@@ -370,8 +454,16 @@ def _room(b: _Builder):
     return pose, _world(b), lights
 
 
-def _room_shell(b: _Builder):
-    """Floor, ceiling and walls (one side open with ``open_side_probability``); returns W, D, H."""
+def _room_contents(b: _Builder, shell: _Shell, foot: _Footprints) -> None:
+    """The ``room`` layout's furniture, wall mirrors and clutter."""
+    tops = _room_furniture(b, shell, foot)
+    _room_wall_items(b, shell)
+    _room_clutter(b, shell.W, shell.D, foot, tops)
+
+
+def _room_shell(b: _Builder) -> _Shell:
+    """Floor, ceiling and walls (one side open with ``open_side_probability``), windows cut into
+    the walls, and the exterior seen through them."""
     W, D, H = b.draw("room", "width_m"), b.draw("room", "depth_m"), b.draw("room", "height_m")
     t = b.draw("room", "wall_thickness_m")
     g = "room"
@@ -385,23 +477,365 @@ def _room_shell(b: _Builder):
         "ceiling",
     )
     wall_mat = b.material("room", "wall_material")
-    walls = [
-        ((0, -D / 2 - t / 2, H / 2), (W + 2 * t, t, H)),
-        ((0, D / 2 + t / 2, H / 2), (W + 2 * t, t, H)),
-        ((-W / 2 - t / 2, 0, H / 2), (t, D, H)),
-        ((W / 2 + t / 2, 0, H / 2), (t, D, H)),
-    ]
     # An open side (patio door, glass front) lets sunlight and sky in.
     open_side = int(b.rng.integers(4)) if b.rng.uniform() < b.draw("room", "open_side_probability") else -1
-    for k, (loc, size) in enumerate(walls):
-        if k != open_side:
-            b.add("box", loc, size, wall_mat, g, "wall")
-    return W, D, H
+    shell = _Shell(W, D, H, t, open_side, [])
+    _sample_windows(b, shell)
+    for side in shell.sides():
+        holes = [(a - w / 2, a + w / 2, z0, z1) for s, a, w, z0, z1 in shell.windows if s == side]
+        _wall(b, shell, side, holes, wall_mat)
+    for window in shell.windows:
+        _window(b, shell, *window)
+    _exterior(b, shell)
+    return shell
 
 
-def _room_furniture(b: _Builder, W, D, foot: _Footprints):
-    """Tables, chairs, cabinets, sofas, shelves and floor lamps; returns the table tops
-    (x, y, z, w, d, yaw) that clutter may be put on."""
+def _sample_windows(b: _Builder, shell: _Shell) -> None:
+    """Window openings on the closed walls, 0.25 m from the corners and 0.3 m apart."""
+    sides = shell.sides()
+    for _ in range(b.draw("room", "windows")):
+        w, h = b.u(0.6, 2.0), b.u(0.6, 1.5)
+        side = int(sides[int(b.rng.integers(len(sides)))])
+        half = shell.length(side) / 2 - 0.25 - w / 2
+        if half <= 0:
+            continue
+        a = b.u(-half, half)
+        zc = b.u(0.9 + h / 2, max(0.9 + h / 2, shell.H - h / 2 - 0.1))
+        if any(s == side and abs(a - a2) < (w + w2) / 2 + 0.3 for s, a2, w2, _, _ in shell.windows):
+            continue
+        shell.windows.append((side, a, w, zc - h / 2, min(zc + h / 2, shell.H - 0.05)))
+
+
+def _wall(b: _Builder, shell: _Shell, side: int, holes, mat: int) -> None:
+    """Wall ``side`` as boxes around its window ``holes`` (a0, a1, z0, z1); the pieces share one
+    texture placement, so the wall's pattern runs on across them."""
+    W, D, H, t = shell.W, shell.D, shell.H, shell.t
+    along_y = side in (2, 3)  # walls 2/3 run along y, between the walls 0/1
+    half = D / 2 if along_y else W / 2 + t
+    off = _v(b.texture_rng.uniform(0.0, 100.0, size=2))
+    normal = (-1 if side in (0, 2) else 1) * ((W if along_y else D) / 2 + t / 2)
+    for a0, a1, z0, z1 in _split_rect(-half, half, 0.0, H, holes):
+        a, z = (a0 + a1) / 2, (z0 + z1) / 2
+        loc = (normal, a, z) if along_y else (a, normal, z)
+        size = (t, a1 - a0, z1 - z0) if along_y else (a1 - a0, t, z1 - z0)
+        b.add("box", loc, size, mat, "room", "wall", uv_offset_m=_v((off[0] + a, off[1] + z - H / 2)))
+
+
+def _window(b: _Builder, shell: _Shell, side, a, w, z0, z1) -> None:
+    """A window in its wall opening: frame, glass pane (in the wall's mid plane), optional
+    mullion, an inner sill and, with ``curtain_probability``, two curtains."""
+    t = shell.t
+    f = _Frame(b, *_wall_point(side, a, -t / 2, shell.W, shell.D), b.group("window"))
+    h, fw, fd = z1 - z0, b.u(0.04, 0.07), min(t, b.u(0.06, 0.1))
+    frame = b.material("room", "window_frame_material")
+    bev = _bevel(b)
+    for z in (z0 + fw / 2, z1 - fw / 2):
+        f.box(0, 0, z, (w, fd, fw), frame, "window_frame", bev)
+    for sx in (-1, 1):
+        f.box(sx * (w / 2 - fw / 2), 0, (z0 + z1) / 2, (fw, fd, h - 2 * fw), frame, "window_frame", bev)
+    if w > 1.2:  # two casements
+        f.box(0, 0, (z0 + z1) / 2, (fw * 0.8, fd, h - 2 * fw), frame, "window_frame", bev)
+    f.box(
+        0, 0, (z0 + z1) / 2, (w - 2 * fw, 0.012, h - 2 * fw), b.material("room", "window_material"), "window"
+    )
+    sill_d = b.u(0.04, 0.2)
+    f.box(0, -t / 2 - sill_d / 2, z0 - 0.015, (w + 0.1, sill_d, 0.03), frame, "window_sill", bev)
+    if b.rng.uniform() < b.draw("room", "curtain_probability"):
+        mat = b.material("room", "curtain_material")
+        top = min(z1 + 0.15, shell.H - 0.02)
+        bottom = 0.02 if b.rng.uniform() < 0.6 else max(0.02, z0 - 0.1)
+        for sx in (-1, 1):
+            cw = b.u(0.25, 0.5) * w
+            f.box(
+                sx * (w / 2 + 0.1 - cw / 2),
+                -t / 2 - 0.08,
+                (top + bottom) / 2,
+                (cw, 0.03, top - bottom),
+                mat,
+                "curtain",
+                displacement_m=_r(b.u(0.02, 0.04)),
+                displacement_seed=int(b.rng.integers(0, 2**31 - 1)),
+            )
+
+
+def _exterior(b: _Builder, shell: _Shell) -> None:
+    """What the windows look out on: the ground around the room and, per wall with windows and
+    with ``exterior_probability``, a facade across the street (else the sky shows)."""
+    sides = sorted({w[0] for w in shell.windows})
+    if not sides and shell.open_side < 0:
+        return
+    W, D, t = shell.W, shell.D, shell.t
+    ground = b.material("room", "ground_material")
+    b.add("box", (0, 0, -t - 0.11), (W + 200.0, D + 200.0, 0.2), ground, "exterior", "ground")
+    for side in sides:
+        if b.rng.uniform() >= b.draw("room", "exterior_probability"):
+            continue
+        dist = b.draw("room", "exterior_distance_m")
+        depth, height = b.u(4.0, 12.0), b.u(6.0, 30.0)
+        width = shell.length(side) + 4.0 * dist
+        x, y, yaw = _wall_point(side, 0.0, -(t + dist + depth / 2), W, D)
+        b.add(
+            "box",
+            (x, y, height / 2 - t - 0.01),
+            (width, depth, height),
+            b.material("room", "exterior_material"),
+            "exterior",
+            "facade",
+            (0.0, 0.0, yaw),
+        )
+
+
+def _room_decor(b: _Builder, shell: _Shell, foot: _Footprints) -> None:
+    """Skirting boards, framed pictures, rugs and potted plants (``[room]`` decoration keys)."""
+    W, D, H = shell.W, shell.D, shell.H
+    if b.rng.uniform() < b.draw("room", "skirting_probability"):
+        mat, sh, sd = b.material("room", "skirting_material"), b.draw("room", "skirting_height_m"), 0.015
+        for side in shell.sides():
+            f = _Frame(b, *_wall_point(side, 0.0, sd / 2, W, D), "room")
+            f.box(0, 0, sh / 2, (shell.length(side), sd, sh), mat, "skirting", 0.003)
+    for _ in range(b.draw("room", "pictures")):
+        w, h = b.u(0.25, 1.2), b.u(0.25, 0.9)
+        side = int(b.rng.choice(shell.sides()))
+        half = shell.length(side) / 2 - w / 2 - 0.1
+        a = b.u(-half, half) if half > 0 else 0.0
+        if any(s == side and abs(a - a2) < (w + w2) / 2 + 0.05 for s, a2, w2, _, _ in shell.windows):
+            continue
+        fd, fw = b.u(0.015, 0.04), b.u(0.015, 0.07)
+        f = _Frame(b, *_wall_point(side, a, fd / 2, W, D), b.group("picture"))
+        z = b.u(min(1.0 + h / 2, H - h / 2 - 0.1), max(min(1.0 + h / 2, H - h / 2 - 0.1), H - h / 2 - 0.3))
+        f.box(0, 0, z, (w, fd, h), b.material("room", "window_frame_material"), "picture_frame", _bevel(b))
+        art = (w - 2 * fw, 0.004, h - 2 * fw)
+        f.box(0, -fd / 2 - 0.001, z, art, b.material("room", "picture_material"), "picture")
+    for _ in range(b.draw("room", "rugs")):
+        w, d, th = b.u(1.0, min(3.0, W * 0.7)), b.u(0.7, min(2.2, D * 0.7)), b.u(0.006, 0.015)
+        x, y = b.u(-W / 2 + w / 2, W / 2 - w / 2), b.u(-D / 2 + d / 2, D / 2 - d / 2)
+        yaw = float(b.rng.choice([0.0, 90.0])) + b.u(-8.0, 8.0)
+        b.add(
+            "box",
+            (x, y, th / 2),
+            (w, d, th),
+            b.material("room", "rug_material"),
+            b.group("rug"),
+            "rug",
+            (0.0, 0.0, yaw),
+            bevel_m=_r(th * 0.4),
+        )
+    for _ in range(b.draw("room", "plants")):
+        _plant(b, shell, foot)
+
+
+def _plant(b: _Builder, shell: _Shell, foot: _Footprints) -> None:
+    """A pot on the floor with a stem and one to three displaced foliage blobs."""
+    r = b.u(0.1, 0.25)
+    p = foot.place(r * 1.6, (-shell.W / 2, shell.W / 2), (-shell.D / 2, shell.D / 2))
+    if not p:
+        return
+    g = b.group("plant")
+    ph = b.u(0.2, 0.5)
+    b.add(
+        "cylinder",
+        (p[0], p[1], ph / 2),
+        (2 * r, 2 * r, ph),
+        b.material("room", "pot_material"),
+        g,
+        "pot",
+        bevel_m=0.004,
+    )
+    leaves = b.material("room", "plant_material")
+    stem_h = b.u(0.05, 0.9)
+    b.add("cylinder", (p[0], p[1], ph + stem_h / 2), (0.02, 0.02, stem_h), leaves, g, "stem")
+    for _ in range(int(b.rng.integers(1, 4))):
+        s = r * b.u(1.3, 2.6)
+        lx, ly = b.u(-r, r) * 0.6, b.u(-r, r) * 0.6
+        b.add(
+            "blob",
+            (p[0] + lx, p[1] + ly, ph + stem_h + s * b.u(0.1, 0.4)),
+            (s, s * b.u(0.7, 1.0), s * b.u(0.6, 1.1)),
+            leaves,
+            g,
+            "foliage",
+            (0.0, 0.0, b.u(0, 360)),
+            subdivision=1,
+            displacement_m=_r(s * b.u(0.08, 0.18)),
+            displacement_seed=int(b.rng.integers(0, 2**31 - 1)),
+        )
+
+
+def _room_lights(b: _Builder, shell: _Shell) -> list[LightSpec]:
+    """The sun (maybe) and the ceiling lights, each with a fixture (flush disc, square panel or
+    pendant shade on a cord) with ``lamp_fixture_probability``; the light sits just below it."""
+    W, D, H = shell.W, shell.D, shell.H
+    lights = _sun(b)
+    for i in range(b.draw("room", "ceiling_lights")):
+        x, y, z = b.u(-W / 3, W / 3), b.u(-D / 3, D / 3), H - 0.02
+        size = b.u(0.3, 0.8)
+        if b.rng.uniform() < b.draw("room", "lamp_fixture_probability"):
+            g, mat = b.group("ceiling_lamp"), b.material("room", "lamp_fixture_material")
+            kind = int(b.rng.integers(3))
+            if kind == 0:  # flush disc
+                b.add(
+                    "cylinder",
+                    (x, y, H - 0.03),
+                    (size + 0.1, size + 0.1, 0.06),
+                    mat,
+                    g,
+                    "ceiling_lamp",
+                    bevel_m=0.01,
+                )
+                z = H - 0.08
+            elif kind == 1:  # square panel
+                b.add(
+                    "box",
+                    (x, y, H - 0.02),
+                    (size + 0.05, size + 0.05, 0.04),
+                    mat,
+                    g,
+                    "ceiling_lamp",
+                    bevel_m=0.005,
+                )
+                z = H - 0.06
+            else:  # pendant: cord and a shade
+                drop, sd, sh = b.u(0.2, max(0.25, H - 2.3)), b.u(0.2, 0.5), b.u(0.12, 0.3)
+                b.add("cylinder", (x, y, H - drop / 2), (0.008, 0.008, drop), mat, g, "lamp_cord")
+                shape = "cone" if b.rng.uniform() < 0.5 else "cylinder"
+                b.add(shape, (x, y, H - drop - sh / 2), (sd, sd, sh), mat, g, "ceiling_lamp")
+                z, size = H - drop - sh - 0.04, 0.8 * sd
+        lights.append(
+            LightSpec(
+                kind="area",
+                name=f"ceiling_light_{i}",
+                location_m=_v((x, y, z)),
+                rotation_deg=(0.0, 0.0, 0.0),
+                strength=_r(b.draw("room", "light_power_w")),
+                color=(1.0, 0.95, 0.88),
+                size_m=_r(size),
+                nir_strength=_r(b.draw("room", "light_nir_intensity")),
+            )
+        )
+    return lights
+
+
+# --------------------------------------------------------------------------- furniture with parts
+
+
+def _fronts(b: _Builder, f: _Frame, w, h, z0, front_y, mat, handle_mat, kind: str) -> None:
+    """Doors or drawers covering the front of a carcass (width ``w``, height ``h`` from ``z0``;
+    front face at local y = ``front_y``), each with a handle: bar pulls or knobs. ``kind``:
+    ``doors`` (1 or 2 leaves), ``drawers`` (2-5 rows) or ``mixed`` (a drawer above doors)."""
+    gap, ft, bev = 0.003, 0.018, _bevel(b)
+    y = front_y - ft / 2
+    hy = front_y - ft - 0.011
+    knob = b.rng.uniform() < 0.25
+    hl = b.u(0.08, min(0.3, 0.6 * w))
+    rows = []  # (z bottom, height, is drawer)
+    if kind == "drawers":
+        n = int(b.rng.integers(2, 6))
+        rows = [(z0 + k * h / n, h / n, True) for k in range(n)]
+    elif kind == "mixed" and h > 0.5:
+        dh = b.u(0.14, 0.22)
+        rows = [(z0, h - dh, False), (z0 + h - dh, dh, True)]
+    else:
+        rows = [(z0, h, False)]
+    for zb, rh, drawer in rows:
+        leaves = 1 if drawer or w < 0.55 else 2
+        lw = w / leaves
+        for k in range(leaves):
+            lx = -w / 2 + lw * (k + 0.5)
+            f.box(lx, y, zb + rh / 2, (lw - gap, ft, rh - gap), mat, "drawer" if drawer else "door", bev)
+            if drawer:
+                hx, hz, hs = lx, zb + rh * (0.5 if rh < 0.3 else 0.8), (min(hl, lw * 0.6), 0.022, 0.012)
+            else:  # a vertical pull at the opening edge, near the top (base) or bottom (wall units)
+                hs = (0.012, 0.022, min(hl, rh * 0.6))
+                hx = lx + (1 if k == 0 else -1) * (lw / 2 - 0.05)
+                hz = (
+                    zb + rh / 2
+                    if rh < 0.3
+                    else zb + rh - 0.1 - hs[2] / 2
+                    if zb < 1.0
+                    else zb + 0.1 + hs[2] / 2
+                )
+            if knob:
+                f.add("cylinder", hx, hy, hz, (0.025, 0.025, 0.022), handle_mat, "handle", (90.0, 0.0, 0.0))
+            else:
+                f.box(hx, hy, hz, hs, handle_mat, "handle", 0.002)
+
+
+def _cabinet(b: _Builder, f: _Frame, w, d, h, mat, handle_mat, kind: str, z0: float = 0.0) -> None:
+    """A closed cabinet: bevelled body (its back at local y = +d/2) with fronts (see _fronts)."""
+    body_d = d - 0.018
+    f.box(0, d / 2 - body_d / 2, z0 + h / 2, (w, body_d, h), mat, "cabinet", _bevel(b))
+    _fronts(b, f, w - 0.006, h - 0.006, z0 + 0.003, d / 2 - body_d, mat, handle_mat, kind)
+
+
+def _shelf_fill(b: _Builder, f: _Frame, x0, x1, z, gap, d, books, item_mat, shapes) -> None:
+    """Books (spines of varied height, thickness and colour from the ``books`` materials), storage
+    boxes and the odd ornament (``item_mat``) along one shelf board from local x0 to x1, standing on ``z``."""
+    x = x0 + b.u(0.0, 0.1)
+    end = x0 + (x1 - x0) * b.u(0.3, 0.95)
+    while x < end - 0.02:
+        r = b.rng.uniform()
+        if r < 0.78:  # a run of books
+            for _ in range(int(b.rng.integers(3, 12))):
+                th = b.u(0.02, 0.06)
+                if x + th > x1:
+                    break
+                bh, bd = min(gap * b.u(0.55, 0.95), 0.4), d * b.u(0.6, 0.95)
+                mat = books[int(b.rng.integers(len(books)))]
+                f.box(x + th / 2, d / 2 - bd / 2 - 0.01, z + bh / 2, (th, bd, bh), mat, "book", 0.0015)
+                x += th + b.u(0.0, 0.003)
+        elif r < 0.92:  # a storage box / binder box
+            bw, bh, bd = b.u(0.12, 0.35), gap * b.u(0.5, 0.9), d * b.u(0.7, 0.95)
+            if x + bw <= x1:
+                f.box(
+                    x + bw / 2,
+                    d / 2 - bd / 2 - 0.01,
+                    z + bh / 2,
+                    (bw, bd, bh),
+                    item_mat,
+                    "storage_box",
+                    0.004,
+                )
+            x += bw + b.u(0.01, 0.05)
+        else:  # an ornament
+            size = min(b.u(0.06, 0.2), gap * 0.9, d * 0.9)
+            if x + size <= x1:
+                b.primitive(
+                    f.at(x + size / 2, 0.0, 0),
+                    size,
+                    item_mat,
+                    f.g,
+                    "shelf_item",
+                    on_surface_z=z,
+                    shapes=shapes,
+                )
+            x += size + b.u(0.02, 0.1)
+        x += b.u(0.0, 0.15) if b.rng.uniform() < 0.3 else 0.0
+
+
+def _shelf(b: _Builder, shell: _Shell, mat, book_section: tuple[str, str], item_mat, shapes) -> None:
+    """A bookcase against a wall: sides, top, optional back, boards filled with books and boxes
+    (``book_section``: the (section, key) of the book material class, 2-5 instances per shelf)."""
+    w, d, h = b.u(0.6, 1.6), b.u(0.25, 0.45), b.u(1.0, min(2.2, shell.H - 0.1))
+    f = _Frame(b, *_wall_slot(b, shell.W, shell.D, w, d, shell.open_side), b.group("shelf"))
+    t, bev = 0.02, _bevel(b)
+    for sx in (-1, 1):
+        f.box(sx * (w / 2 - t / 2), 0, h / 2, (t, d, h), mat, "shelf_side", bev)
+    if b.rng.uniform() < 0.5:
+        f.box(0, d / 2 - 0.004, h / 2, (w - 2 * t, 0.008, h), mat, "shelf_back")
+    books = [b.material(*book_section) for _ in range(int(b.rng.integers(2, 6)))]
+    boards = int(b.rng.integers(3, 6))
+    step = (h - t) / (boards - 1)
+    for k in range(boards):
+        z = t / 2 + k * step
+        f.box(0, 0, z, (w - 2 * t, d, t), mat, "shelf_board", bev)
+        if k < boards - 1:
+            _shelf_fill(b, f, -w / 2 + t, w / 2 - t, z + t / 2, step - t, d, books, item_mat, shapes)
+
+
+def _room_furniture(b: _Builder, shell: _Shell, foot: _Footprints):
+    """Tables, chairs, cabinets, sofas, beds, desks, shelves and floor lamps; returns the table
+    and desk tops (x, y, z, w, d, yaw) that clutter may be put on."""
+    W, D = shell.W, shell.D
     xlim, ylim = (-W / 2, W / 2), (-D / 2, D / 2)
     tops: list[tuple[float, float, float, float, float, float]] = []  # x, y, z, w, d, yaw
     for _ in range(b.draw("room", "tables")):
@@ -424,80 +858,238 @@ def _room_furniture(b: _Builder, W, D, foot: _Footprints):
             )
     for _ in range(b.draw("room", "cabinets")):
         w, d, h = b.u(0.4, 1.4), b.u(0.35, 0.6), b.u(0.5, 2.0)
-        x, y, yaw = _wall_slot(b, W, D, w, d)
+        x, y, yaw = _wall_slot(b, W, D, w, d, shell.open_side)
         foot.discs.append((x, y, max(w, d) / 2))
-        b.add(
-            "box",
-            (x, y, h / 2),
-            (w, d, h),
-            b.material("room", "furniture_material"),
-            b.group("cabinet"),
-            "cabinet",
-            (0, 0, yaw),
-            bevel_m=_r(b.u(0.005, 0.03)),
-        )
+        kind = str(b.rng.choice(["doors", "drawers", "mixed"]))
+        mat, handle = b.material("room", "furniture_material"), b.material("room", "handle_material")
+        _cabinet(b, _Frame(b, x, y, yaw, b.group("cabinet")), w, d, h, mat, handle, kind)
     for _ in range(b.draw("room", "sofas")):
-        _sofa(b, W, D, foot)
+        _sofa(b, shell, foot)
+    for _ in range(b.draw("room", "beds")):
+        _bed(b, shell, foot)
+    for _ in range(b.draw("room", "desks")):
+        w, d = b.u(1.0, 1.6), b.u(0.55, 0.75)
+        x, y, yaw = _wall_slot(b, W, D, w, d, shell.open_side)
+        foot.discs.append((x, y, max(w, d) / 2))
+        f = _Frame(b, x, y, yaw, b.group("desk"))
+        mats = {
+            "top": b.material("room", "furniture_material"),
+            "leg": b.material("room", "leg_material"),
+            "screen": b.material("room", "screen_material"),
+            "device": b.material("room", "device_material"),
+        }
+        z = _desk(b, f, w, d, mats, int(b.rng.integers(1, 3)))
+        tops.append((x, y, z, w * 0.9, d * 0.5, yaw))
+        if b.rng.uniform() < 0.7:
+            cx, cy, _ = f.at(b.u(-0.2, 0.2), -d / 2 - 0.3, 0.0)
+            _chair(b, cx, cy, yaw + b.u(-25, 25), mats["top"], mats["leg"])
     for _ in range(b.draw("room", "shelves")):
-        _shelf(b, W, D)
+        mat = b.material("room", "shelf_material")
+        _shelf(
+            b,
+            shell,
+            mat,
+            ("room", "book_material"),
+            b.material("room", "clutter_material"),
+            b.recipe.get("room", "clutter_shapes"),
+        )
     for _ in range(b.draw("room", "lamps")):
         p = foot.place(0.2, xlim, ylim)
         if p:
-            lg = b.group("lamp")
-            h = b.u(1.3, 1.8)
-            b.add(
-                "cylinder",
-                (p[0], p[1], 0.01),
-                (0.3, 0.3, 0.02),
-                b.material("room", "leg_material"),
-                lg,
-                "lamp_base",
-            )
-            b.add(
-                "cylinder",
-                (p[0], p[1], h / 2),
-                (0.024, 0.024, h),
-                b.material("room", "leg_material"),
-                lg,
-                "pole",
-            )
-            b.add(
-                "cone",
-                (p[0], p[1], h + 0.1),
-                (0.35, 0.35, 0.25),
-                b.material("room", "furniture_material"),
-                lg,
-                "lamp_shade",
+            _floor_lamp(
+                b, p[0], p[1], b.material("room", "leg_material"), b.material("room", "furniture_material")
             )
     return tops
 
 
-def _room_wall_items(b: _Builder, W, D, H):
-    """Wall mirrors and window panes."""
+def _floor_lamp(b: _Builder, x, y, pole_mat, shade_mat) -> None:
+    lg = b.group("lamp")
+    h = b.u(1.3, 1.8)
+    b.add("cylinder", (x, y, 0.01), (0.3, 0.3, 0.02), pole_mat, lg, "lamp_base", bevel_m=0.004)
+    b.add("cylinder", (x, y, h / 2), (0.024, 0.024, h), pole_mat, lg, "pole")
+    b.add("cone", (x, y, h + 0.1), (0.35, 0.35, 0.25), shade_mat, lg, "lamp_shade")
+
+
+def _room_wall_items(b: _Builder, shell: _Shell):
+    """Wall mirrors (windows are cut into the walls by the shell)."""
     for _ in range(b.draw("room", "mirrors")):
         w, h = b.u(0.4, 1.5), b.u(0.5, 1.8)
-        x, y, yaw = _wall_slot(b, W, D, w, 0.02)
+        x, y, yaw = _wall_slot(b, shell.W, shell.D, w, 0.02, shell.open_side)
         b.add(
             "box",
-            (x, y, b.u(h / 2 + 0.1, max(h / 2 + 0.1, H - h / 2 - 0.1))),
+            (x, y, b.u(h / 2 + 0.1, max(h / 2 + 0.1, shell.H - h / 2 - 0.1))),
             (w, 0.02, h),
             b.material("room", "mirror_material"),
             b.group("mirror"),
             "mirror",
             (0, 0, yaw),
         )
-    for _ in range(b.draw("room", "windows")):
-        w, h = b.u(0.6, 2.0), b.u(0.6, 1.5)
-        x, y, yaw = _wall_slot(b, W, D, w, 0.012)
-        b.add(
+
+
+def _sofa(b: _Builder, shell: _Shell, foot: _Footprints):
+    """A sofa against a wall: base, arms and back frame, seat and back cushions (bevelled and
+    subdivided, the back cushions leaning), in one upholstery material."""
+    w, d = b.u(1.4, 2.2), b.u(0.8, 0.95)
+    x, y, yaw = _wall_slot(b, shell.W, shell.D, w, d, shell.open_side)
+    foot.discs.append((x, y, max(w, d) / 2))
+    f = _Frame(b, x, y, yaw, b.group("sofa"))
+    mat = b.material("room", "upholstery_material")
+    seat_h, arm_w, back_d = b.u(0.38, 0.46), b.u(0.12, 0.25), b.u(0.15, 0.22)
+    cush_t = b.u(0.1, 0.16)
+    soft = {"bevel_m": _r(b.u(0.02, 0.04)), "subdivision": 1}
+    base_h = seat_h - cush_t
+    inner = w - 2 * arm_w
+    f.add("box", 0, -back_d / 2, base_h / 2, (inner, d - back_d, base_h), mat, "sofa_base", bevel_m=0.01)
+    back_h = b.u(0.7, 0.9)
+    f.add("box", 0, d / 2 - back_d / 2, back_h / 2, (w, back_d, back_h), mat, "sofa_back", **soft)
+    arm_h = seat_h + b.u(0.12, 0.25)
+    for sx in (-1, 1):
+        f.add(
             "box",
-            (x, y, b.u(0.9 + h / 2, max(0.9 + h / 2, H - h / 2 - 0.05))),
-            (w, 0.012, h),
-            b.material("room", "window_material"),
-            b.group("window"),
-            "window",
-            (0, 0, yaw),
+            sx * (w / 2 - arm_w / 2),
+            -back_d / 2,
+            arm_h / 2,
+            (arm_w, d - back_d, arm_h),
+            mat,
+            "sofa_arm",
+            **soft,
         )
+    n = 2 if inner < 1.5 else 3
+    cw = inner / n
+    for k in range(n):
+        lx = -inner / 2 + cw * (k + 0.5)
+        f.add(
+            "box",
+            lx,
+            -back_d / 2 - 0.01,
+            base_h + cush_t / 2,
+            (cw - 0.01, d - back_d - 0.02, cush_t),
+            mat,
+            "cushion",
+            **soft,
+        )
+        bh = min(back_h - seat_h + 0.05, b.u(0.35, 0.5))
+        f.add(
+            "box",
+            lx,
+            d / 2 - back_d - 0.06,
+            seat_h + bh / 2 - 0.02,
+            (cw - 0.02, 0.12, bh),
+            mat,
+            "back_cushion",
+            rot=(b.u(-14.0, -6.0), 0.0, 0.0),
+            **soft,
+        )
+
+
+def _bed(b: _Builder, shell: _Shell, foot: _Footprints):
+    """A bed, head against a wall: frame, headboard, mattress, duvet (displaced) and pillows."""
+    w, length = float(b.rng.choice([0.9, 1.4, 1.6, 1.8])) + b.u(0.0, 0.05), b.u(1.95, 2.1)
+    x, y, yaw = _wall_slot(b, shell.W, shell.D, w + 0.1, length + 0.05, shell.open_side)
+    foot.discs.append((x, y, max(w, length) / 2 + 0.1))
+    f = _Frame(b, x, y, yaw, b.group("bed"))
+    frame, linen = b.material("room", "furniture_material"), b.material("room", "upholstery_material")
+    fh, mh, bev = b.u(0.2, 0.35), b.u(0.15, 0.25), _bevel(b)
+    f.box(0, 0, fh / 2, (w + 0.06, length, fh), frame, "bed_frame", bev)
+    hb = b.u(0.5, 1.0)
+    f.box(0, length / 2 + 0.03, hb / 2, (w + 0.1, 0.06, hb), frame, "headboard", bev)
+    f.add("box", 0, 0, fh + mh / 2, (w, length - 0.04, mh), linen, "mattress", bevel_m=0.03, subdivision=1)
+    cover = length * b.u(0.55, 0.8)
+    f.add(
+        "box",
+        0,
+        -length / 2 + cover / 2 - 0.02,
+        fh + mh + 0.03,
+        (w + 0.06, cover, 0.06),
+        linen,
+        "duvet",
+        bevel_m=0.02,
+        displacement_m=_r(b.u(0.01, 0.025)),
+        displacement_seed=int(b.rng.integers(0, 2**31 - 1)),
+    )
+    pillow = b.material("room", "upholstery_material")
+    n = 1 if w < 1.2 else 2
+    for k in range(n):
+        pw = w / n - 0.1
+        f.add(
+            "box",
+            -w / 2 + (k + 0.5) * w / n,
+            length / 2 - 0.3,
+            fh + mh + 0.06,
+            (pw, 0.4, 0.12),
+            pillow,
+            "pillow",
+            bevel_m=0.04,
+            subdivision=1,
+        )
+
+
+def _desk(b: _Builder, f: _Frame, w, d, mats: dict, monitors: int, top_z: float | None = None) -> float:
+    """A desk (bevelled top on 4 legs or 2 panel sides) with ``monitors`` monitors (housing,
+    glossy screen, neck and foot), a keyboard and a mouse; returns the top's height, metres.
+    ``mats``: material ids ``top``, ``leg``, ``screen``, ``device``."""
+    z = top_z if top_z is not None else b.u(0.71, 0.76)
+    th, bev = b.u(0.02, 0.035), _bevel(b)
+    f.box(0, 0, z - th / 2, (w, d, th), mats["top"], "desk_top", bev)
+    if b.rng.uniform() < 0.5:
+        _four_legs(
+            b, f.x, f.y, f.yaw, w / 2 - 0.05, d / 2 - 0.05, b.u(0.012, 0.025), z - th, mats["leg"], f.g
+        )
+    else:
+        for sx in (-1, 1):
+            f.box(
+                sx * (w / 2 - 0.0125),
+                0,
+                (z - th) / 2,
+                (0.025, d - 0.04, z - th),
+                mats["top"],
+                "desk_side",
+                bev,
+            )
+    mw = b.u(0.45, 0.7)
+    mh, span = mw * b.u(0.56, 0.62), mw * monitors + 0.02 * (monitors - 1)
+    neck = b.u(0.08, 0.2)
+    for k in range(monitors):
+        lx = -span / 2 + mw / 2 + k * (mw + 0.02)
+        my = d / 2 - b.u(0.15, 0.25)
+        mz = z + neck + mh / 2
+        f.box(lx, my, mz, (mw, 0.025, mh), mats["device"], "monitor", 0.004)
+        f.box(lx, my - 0.0135, mz, (mw - 0.02, 0.002, mh - 0.02), mats["screen"], "screen")
+        f.box(
+            lx,
+            my + 0.025,
+            z + (neck + mh / 2) / 2,
+            (0.05, 0.025, neck + mh / 2),
+            mats["device"],
+            "monitor_neck",
+            0.004,
+        )
+        f.box(lx, my + 0.01, z + 0.006, (0.22, 0.18, 0.012), mats["device"], "monitor_foot", 0.004)
+    kw = b.u(0.35, 0.45)
+    ky = -d / 2 + b.u(0.12, 0.22)
+    f.box(
+        b.u(-0.1, 0.1),
+        ky,
+        z + 0.012,
+        (kw, 0.13, 0.024),
+        mats["device"],
+        "keyboard",
+        0.003,
+        rot=(b.u(2.0, 5.0), 0.0, b.u(-6.0, 6.0)),
+    )
+    f.add(
+        "box",
+        kw / 2 + 0.15,
+        ky,
+        z + 0.016,
+        (0.062, 0.105, 0.032),
+        mats["device"],
+        "mouse",
+        rot=(0.0, 0.0, b.u(-15.0, 15.0)),
+        bevel_m=0.012,
+        subdivision=1,
+    )
+    return z
 
 
 def _room_clutter(b: _Builder, W, D, foot: _Footprints, tops):
@@ -509,6 +1101,7 @@ def _room_clutter(b: _Builder, W, D, foot: _Footprints, tops):
         mat = b.material("room", "clutter_material")
         if tops and b.rng.uniform() < 0.5:
             x, y, z, w, d, yaw = tops[int(b.rng.integers(len(tops)))]
+            size = min(size, 0.9 * w, 0.9 * d)  # desk tops leave a strip in front of the monitors
             lx, ly = b.u(-w / 2 + size / 2, w / 2 - size / 2), b.u(-d / 2 + size / 2, d / 2 - size / 2)
             c, s = math.cos(math.radians(yaw)), math.sin(math.radians(yaw))
             b.primitive(
@@ -538,106 +1131,459 @@ def _room_clutter(b: _Builder, W, D, foot: _Footprints, tops):
                 )
 
 
-def _room_lights(b: _Builder, W, D, H) -> list[LightSpec]:
-    """The sun (maybe) and the ceiling lights."""
-    lights = _sun(b)
-    n = b.draw("room", "ceiling_lights")
-    for i in range(n):
-        lights.append(
-            LightSpec(
-                kind="area",
-                name=f"ceiling_light_{i}",
-                location_m=_v((b.u(-W / 3, W / 3), b.u(-D / 3, D / 3), H - 0.02)),
-                rotation_deg=(0.0, 0.0, 0.0),
-                strength=_r(b.draw("room", "light_power_w")),
-                color=(1.0, 0.95, 0.88),
-                size_m=_r(b.u(0.3, 0.8)),
-                nir_strength=_r(b.draw("room", "light_nir_intensity")),
-            )
+def _office_chair(b: _Builder, x, y, yaw, seat_mat, chrome_mat) -> None:
+    """An office chair facing local +y: five-star base with casters, a polished gas-lift column,
+    seat and back (bevelled, subdivided) on a back bar."""
+    f = _Frame(b, x, y, yaw, b.group("office_chair"))
+    spoke = b.u(0.28, 0.34)
+    for k in range(5):
+        a = math.radians(72.0 * k + b.u(-3, 3))
+        f.add(
+            "box",
+            math.cos(a) * spoke / 2,
+            math.sin(a) * spoke / 2,
+            0.07,
+            (spoke, 0.04, 0.03),
+            chrome_mat,
+            "chair_base",
+            rot=(0.0, 0.0, math.degrees(a)),
+            bevel_m=0.006,
         )
-
-    return lights
-
-
-def _sofa(b: _Builder, W, D, foot: _Footprints):
-    g = b.group("sofa")
-    w, d = b.u(1.4, 2.2), b.u(0.8, 0.95)
-    x, y, yaw = _wall_slot(b, W, D, w, d)
-    foot.discs.append((x, y, max(w, d) / 2))
-    mat = b.material("room", "furniture_material")
-    c, s = math.cos(math.radians(yaw)), math.sin(math.radians(yaw))
-
-    def at(lx, ly, z):  # local -y faces the room, +y is the wall
-        return (x + c * lx - s * ly, y + s * lx + c * ly, z)
-
-    seat_h, arm_w, back_d = b.u(0.38, 0.46), b.u(0.15, 0.25), b.u(0.18, 0.25)
-    soft = {"bevel_m": _r(b.u(0.02, 0.05)), "subdivision": 1}
-    b.add(
+        f.add(
+            "sphere", math.cos(a) * spoke, math.sin(a) * spoke, 0.027, (0.05, 0.05, 0.05), seat_mat, "caster"
+        )
+    seat_z = b.u(0.44, 0.52)
+    f.add(
+        "cylinder",
+        0,
+        0,
+        (0.085 + seat_z - 0.05) / 2,
+        (0.05, 0.05, seat_z - 0.135),
+        chrome_mat,
+        "chair_column",
+    )
+    sw = b.u(0.44, 0.52)
+    soft = {"bevel_m": _r(b.u(0.015, 0.03)), "subdivision": 1}
+    f.add("box", 0, 0, seat_z, (sw, sw * b.u(0.9, 1.0), 0.08), seat_mat, "seat", **soft)
+    bh = b.u(0.4, 0.65)
+    f.add(
         "box",
-        at(0, -back_d / 2, seat_h / 2),
-        (w - 2 * arm_w, d - back_d, seat_h),
-        mat,
-        g,
-        "sofa_seat",
-        (0, 0, yaw),
+        0,
+        -sw / 2 - 0.05,
+        seat_z + 0.12 + bh / 2,
+        (sw * 0.95, 0.06, bh),
+        seat_mat,
+        "chair_back",
+        rot=(b.u(-12.0, -4.0), 0.0, 0.0),
         **soft,
     )
-    back_h = b.u(0.75, 0.95)
-    b.add(
-        "box",
-        at(0, d / 2 - back_d / 2, back_h / 2),
-        (w, back_d, back_h),
-        mat,
-        g,
-        "sofa_back",
-        (0, 0, yaw),
-        **soft,
-    )
-    arm_h = seat_h + b.u(0.15, 0.25)
+    f.box(0, -sw / 2 - 0.02, seat_z + 0.06, (0.05, 0.1, 0.02), chrome_mat, "chair_back_bar", 0.004)
+
+
+def _glass_partition(b: _Builder, shell: _Shell, foot: _Footprints, mats: dict) -> None:
+    """A glass partition or glass door panel across part of the room: a clear pane in a thin metal
+    frame (posts are 40 mm), full height or waist-high-plus; a door leaf gets a long pull bar."""
+    W, D, H = shell.W, shell.D, shell.H
+    along_x = b.rng.uniform() < 0.5
+    span = W if along_x else D
+    length = b.u(1.0, min(3.5, span * 0.8))
+    full = b.rng.uniform() < 0.6
+    h = H if full else b.u(1.2, min(2.2, H))
+    a = b.u(-span / 2 + length / 2, span / 2 - length / 2)
+    c = b.u(-(D if along_x else W) / 2 + 0.8, (D if along_x else W) / 2 - 0.8)
+    x, y = (a, c) if along_x else (c, a)
+    f = _Frame(b, x, y, 0.0 if along_x else 90.0, b.group("partition"))
+    fw = 0.04
     for sx in (-1, 1):
+        f.box(sx * (length / 2 - fw / 2), 0, h / 2, (fw, 0.05, h), mats["frame"], "partition_post", 0.002)
+    for z in (fw / 2, h - fw / 2):
+        f.box(0, 0, z, (length - 2 * fw, 0.05, fw), mats["frame"], "partition_rail", 0.002)
+    f.box(0, 0, h / 2, (length - 2 * fw, 0.01, h - 2 * fw), mats["glass"], "glass_partition")
+    if b.rng.uniform() < 0.4:  # a glass door leaf: a pull bar on both faces
+        for sy in (-1, 1):
+            f.add(
+                "cylinder",
+                length / 2 - 0.15,
+                sy * 0.04,
+                min(1.05, h / 2),
+                (0.025, 0.025, min(0.8, h * 0.5)),
+                mats["handle"],
+                "door_handle",
+            )
+    for k in range(int(length / 0.4) + 1):
+        px, py, _ = f.at(-length / 2 + k * 0.4, 0.0, 0.0)
+        foot.discs.append((px, py, 0.25))
+
+
+def _office(b: _Builder):
+    return _indoor(b, _office_contents)
+
+
+def _office_contents(b: _Builder, shell: _Shell, foot: _Footprints) -> None:
+    """Glass partitions, desks with monitors, keyboards and office chairs, filing cabinets,
+    bookcases and clutter (``[office]``)."""
+    W, D = shell.W, shell.D
+    xlim, ylim = (-W / 2, W / 2), (-D / 2, D / 2)
+    for _ in range(b.draw("office", "partitions")):
+        mats = {k: b.material("office", f"{k}_material") for k in ("glass", "frame", "handle")}
+        _glass_partition(b, shell, foot, mats)
+    tops = []
+    for _ in range(b.draw("office", "desks")):
+        w, d = b.u(1.2, 1.8), b.u(0.65, 0.8)
+        if b.rng.uniform() < 0.5:
+            x, y, yaw = _wall_slot(b, W, D, w, d, shell.open_side)
+            foot.discs.append((x, y, max(w, d) / 2))
+        else:
+            p = foot.place(max(w, d) / 2 + 0.3, xlim, ylim)
+            if not p:
+                continue
+            (x, y), yaw = p, float(b.rng.choice([0.0, 90.0, 180.0, 270.0])) + b.u(-5, 5)
+        f = _Frame(b, x, y, yaw, b.group("desk"))
+        mats = {
+            "top": b.material("office", "desk_material"),
+            "leg": b.material("office", "leg_material"),
+            "screen": b.material("office", "screen_material"),
+            "device": b.material("office", "device_material"),
+        }
+        z = _desk(b, f, w, d, mats, b.draw("office", "monitors_per_desk"))
+        tops.append((x, y, z, w * 0.9, d * 0.4, yaw))
+        if b.rng.uniform() < b.draw("office", "office_chairs"):
+            cx, cy, _ = f.at(b.u(-0.25, 0.25), -d / 2 - b.u(0.25, 0.45), 0.0)
+            _office_chair(
+                b,
+                cx,
+                cy,
+                yaw + b.u(-30, 30),
+                b.material("office", "chair_material"),
+                b.material("office", "chrome_material"),
+            )
+    for _ in range(b.draw("office", "cabinets")):
+        w, d, h = b.u(0.4, 0.9), b.u(0.45, 0.65), b.u(0.55, 1.4)
+        x, y, yaw = _wall_slot(b, W, D, w, d, shell.open_side)
+        foot.discs.append((x, y, max(w, d) / 2))
+        f = _Frame(b, x, y, yaw, b.group("cabinet"))
+        _cabinet(
+            b,
+            f,
+            w,
+            d,
+            h,
+            b.material("office", "desk_material"),
+            b.material("office", "handle_material"),
+            "drawers" if b.rng.uniform() < 0.7 else "doors",
+        )
+    for _ in range(b.draw("office", "shelves")):
+        _shelf(
+            b,
+            shell,
+            b.material("office", "shelf_material"),
+            ("office", "book_material"),
+            b.material("office", "clutter_material"),
+            b.recipe.get("office", "clutter_shapes"),
+        )
+    _surface_clutter(b, "office", shell, foot, tops)
+
+
+def _surface_clutter(b: _Builder, section: str, shell: _Shell, foot: _Footprints, tops) -> None:
+    """``section.clutter`` loose objects, on the ``tops`` (x, y, z, w, d, yaw) or the floor."""
+    xlim, ylim = (-shell.W / 2, shell.W / 2), (-shell.D / 2, shell.D / 2)
+    shapes = b.recipe.get(section, "clutter_shapes")
+    for _ in range(b.draw(section, "clutter")):
+        size = b.draw(section, "clutter_size_m")
+        mat = b.material(section, "clutter_material")
+        if tops and b.rng.uniform() < 0.75:
+            x, y, z, w, d, yaw = tops[int(b.rng.integers(len(tops)))]
+            s = min(size, 0.9 * w, 0.9 * d)
+            f = _Frame(b, x, y, yaw, "")
+            loc = f.at(b.u(-w / 2 + s / 2, w / 2 - s / 2), b.u(-d / 2 + s / 2, d / 2 - s / 2), 0.0)
+            b.primitive(loc, s, mat, b.group("clutter"), "clutter", on_surface_z=z, shapes=shapes)
+        else:
+            p = foot.place(size * 0.75, xlim, ylim)
+            if p:
+                b.primitive(
+                    (p[0], p[1], 0), size, mat, b.group("clutter"), "clutter", on_surface_z=0.0, shapes=shapes
+                )
+
+
+def _kitchen(b: _Builder):
+    return _indoor(b, _kitchen_contents)
+
+
+def _kitchen_contents(b: _Builder, shell: _Shell, foot: _Footprints) -> None:
+    """One or two counter runs (L-shape) with base units, sink, oven, dishwasher, fridge, glossy
+    worktop, tiled backsplash and wall cabinets; dining tables with chairs; clutter (``[kitchen]``)."""
+    k = "kitchen"
+    mats = {
+        name: b.material(k, f"{name}_material")
+        for name in ("cabinet", "handle", "worktop", "backsplash", "appliance", "sink", "glass", "clutter")
+    }
+    depth, height = b.draw(k, "counter_depth_m"), b.draw(k, "counter_height_m")
+    sides = shell.sides()
+    first = int(sides[int(b.rng.integers(len(sides)))])
+    runs = [(first, False)]
+    if b.draw(k, "counter_walls") == 2:
+        nxt = {0: 3, 3: 1, 1: 2, 2: 0}[first]  # the wall at the run's +a end corner
+        if nxt != shell.open_side:
+            runs.append((nxt, True))
+    tops = []
+    for n, (side, after_corner) in enumerate(runs):
+        length = shell.length(side)
+        lo, hi = -length / 2 + 0.02, length / 2 - 0.02
+        if after_corner:  # the second run starts where the first run's depth ends
+            first_sign = {3: -1, 1: 1, 2: -1, 0: 1}[side]
+            lo, hi = (lo + depth, hi) if first_sign < 0 else (lo, hi - depth)
+        tops += _counter_run(b, shell, foot, side, lo, hi, depth, height, mats, first=n == 0)
+    for _ in range(b.draw(k, "tables")):
+        p = foot.place(0.8, (-shell.W / 2, shell.W / 2), (-shell.D / 2, shell.D / 2))
+        if p:
+            tm, lm = b.material(k, "table_material"), b.material(k, "leg_material")
+            yaw = b.u(0, 180)
+            z, w, d = _table(b, p[0], p[1], yaw, tm, lm)
+            tops.append((p[0], p[1], z, w, d, yaw))
+            f = _Frame(b, p[0], p[1], yaw, "")
+            for sy in (-1, 1):
+                if b.rng.uniform() < 0.8:
+                    cx, cy, _ = f.at(b.u(-w / 4, w / 4), sy * (d / 2 + 0.2), 0.0)
+                    _chair(b, cx, cy, yaw + (90.0 - 90.0 * sy) + b.u(-10, 10), tm, lm)
+    _surface_clutter(b, k, shell, foot, tops)
+
+
+def _counter_run(b: _Builder, shell, foot, side, lo, hi, depth, height, mats, first: bool):
+    """Base units along wall ``side`` from ``lo`` to ``hi`` (along the wall), under one worktop;
+    the first run holds the fridge (at its low end), sink, dishwasher and oven. Returns the
+    worktop pieces as clutter surfaces (x, y, z, w, d, yaw)."""
+    k = "kitchen"
+    modules = []  # (kind, width)
+    a = lo
+    if first and b.rng.uniform() < b.draw(k, "fridge_probability"):
+        modules.append(("fridge", b.u(0.6, 0.75)))
+    specials = ["sink", "dishwasher", "oven"] if first else []
+    b.rng.shuffle(specials)
+    while True:
+        kind = specials.pop() if specials and b.rng.uniform() < 0.6 else "unit"
+        w = {"sink": 0.8, "dishwasher": 0.6, "oven": 0.6}.get(
+            kind, float(b.rng.choice([0.3, 0.4, 0.5, 0.6, 0.8]))
+        )
+        if a + sum(m[1] for m in modules) + w > hi:
+            break
+        modules.append((kind, w))
+    wt = b.u(0.02, 0.04)
+    plinth, bev = 0.1, _bevel(b)
+    top_z = height - wt
+    tops, holes = [], []
+    for kind, w in modules:
+        ca = a + w / 2
+        f = _Frame(b, *_wall_point(side, ca, depth / 2, shell.W, shell.D), b.group(kind))
+        foot.discs.append((f.x, f.y, depth / 2))
+        if kind == "fridge":
+            fh = min(b.u(1.75, 2.05), shell.H - 0.05)
+            f.box(0, 0.01, fh / 2, (w, depth - 0.02, fh), mats["appliance"], "fridge", bev)
+            split = fh * b.u(0.3, 0.4)
+            for z0, z1 in ((0.0, split), (split, fh)):
+                f.box(
+                    0,
+                    -depth / 2 + 0.01,
+                    (z0 + z1) / 2 + 0.002,
+                    (w - 0.006, 0.02, z1 - z0 - 0.006),
+                    mats["appliance"],
+                    "fridge_door",
+                    bev,
+                )
+                f.box(
+                    w / 2 - 0.06,
+                    -depth / 2 - 0.015,
+                    z0 + (z1 - z0) * 0.5,
+                    (0.02, 0.03, min(0.6, (z1 - z0) * 0.6)),
+                    mats["handle"],
+                    "handle",
+                    0.003,
+                )
+            a += w
+            continue
+        body_h = top_z - plinth
+        f.box(0, 0.01, plinth / 2, (w, depth - 0.1, plinth), mats["cabinet"], "plinth")
+        carcass_h = body_h - (0.25 if kind == "sink" else 0.0)  # room for the basin under the hole
+        f.box(0, 0.01, plinth + carcass_h / 2, (w, depth - 0.02, carcass_h), mats["cabinet"], "cabinet", bev)
+        front_y = -depth / 2 + 0.02  # the carcass's front face
+        if kind in ("oven", "dishwasher"):
+            f.box(
+                0,
+                front_y - 0.01,
+                plinth + body_h / 2,
+                (w - 0.006, 0.02, body_h - 0.006),
+                mats["appliance"],
+                kind,
+                0.003,
+            )
+            f.box(
+                0,
+                front_y - 0.0325,
+                plinth + body_h - 0.08,
+                (w * 0.8, 0.025, 0.02),
+                mats["handle"],
+                "handle",
+                0.003,
+            )
+            if kind == "oven":
+                f.box(
+                    0,
+                    front_y - 0.021,
+                    plinth + body_h * 0.45,
+                    (w * 0.7, 0.002, body_h * 0.4),
+                    mats["glass"],
+                    "oven_window",
+                )
+                hob = f.at(0, 0, height + 0.003)
+                b.add(
+                    "box",
+                    hob,
+                    (w - 0.04, depth - 0.12, 0.006),
+                    mats["appliance"],
+                    f.g,
+                    "hob",
+                    (0, 0, f.yaw),
+                    bevel_m=0.002,
+                )
+        else:
+            fronts = "drawers" if b.rng.uniform() < 0.35 and kind == "unit" else "mixed"
+            _fronts(
+                b,
+                f,
+                w - 0.006,
+                body_h - 0.006,
+                plinth + 0.003,
+                front_y,
+                mats["cabinet"],
+                mats["handle"],
+                fronts if kind == "unit" else "doors",
+            )
+        if kind == "sink":
+            holes.append((ca - w / 2 + 0.1, ca + w / 2 - 0.1))
+            _sink(b, f, w - 0.2, depth, top_z, mats)
+        a += w
+    end = a
+    start = lo + (modules[0][1] if modules and modules[0][0] == "fridge" else 0.0)
+    if end - start > 0.05:
+        tops += _worktop(b, shell, side, start, end, depth, height, wt, holes, mats)
+    return tops
+
+
+def _worktop(b: _Builder, shell, side, start, end, depth, height, wt, sinks, mats):
+    """The worktop from ``start`` to ``end`` along wall ``side`` (pieces around the sink holes,
+    one texture placement so that the stone's veins run on), the tiled backsplash above it
+    (around the windows) and the wall cabinets; returns the worktop pieces as clutter surfaces."""
+    g = b.group("worktop")
+    sign = 1.0 if side in (1, 2) else -1.0  # local x of a piece runs along +a (1, 2) or -a (0, 3)
+    off = _v(b.texture_rng.uniform(0.0, 100.0, size=2))
+    holes = [(a0, a1, 0.1, depth - 0.08) for a0, a1 in sinks]
+    tops = []
+    for a0, a1, c0, c1 in _split_rect(start, end, 0.0, depth + 0.02, holes):
+        a, c = (a0 + a1) / 2, (c0 + c1) / 2
+        x, y, yaw = _wall_point(side, a, c, shell.W, shell.D)
         b.add(
             "box",
-            at(sx * (w / 2 - arm_w / 2), -back_d / 2, arm_h / 2),
-            (arm_w, d - back_d, arm_h),
-            mat,
+            (x, y, height - wt / 2),
+            (a1 - a0, c1 - c0, wt),
+            mats["worktop"],
             g,
-            "sofa_arm",
+            "worktop",
             (0, 0, yaw),
-            **soft,
+            bevel_m=_r(min(0.004, wt / 4)),
+            uv_offset_m=_v((off[0] + sign * a, off[1] - c)),
         )
+        if a1 - a0 > 0.2 and c1 - c0 > 0.2:
+            tops.append((x, y, height, a1 - a0, c1 - c0, yaw))
+    windows = [(a - w / 2, a + w / 2, z0, z1) for s, a, w, z0, z1 in shell.windows if s == side]
+    wall_z0 = height + b.u(0.5, 0.65)
+    bs_top = wall_z0 if b.rng.uniform() < b.draw("kitchen", "wall_cabinet_probability") else -1.0
+    bs_h = (bs_top if bs_top > 0 else height + b.u(0.1, 0.65)) - height
+    bs = [(max(a0, start), min(a1, end), z0, z1) for a0, a1, z0, z1 in windows if a1 > start and a0 < end]
+    for a0, a1, z0, z1 in _split_rect(start, end, height, height + bs_h, bs):
+        x, y, yaw = _wall_point(side, (a0 + a1) / 2, 0.005, shell.W, shell.D)
+        b.add(
+            "box",
+            (x, y, (z0 + z1) / 2),
+            (a1 - a0, 0.01, z1 - z0),
+            mats["backsplash"],
+            g,
+            "backsplash",
+            (0, 0, yaw),
+        )
+    if bs_top > 0:
+        _wall_units(b, shell, side, start, end, wall_z0, windows, mats)
+    return tops
 
 
-def _shelf(b: _Builder, W, D):
-    g = b.group("shelf")
-    w, d, h = b.u(0.6, 1.6), b.u(0.25, 0.45), b.u(1.0, 2.2)
-    x, y, yaw = _wall_slot(b, W, D, w, d)
-    mat = b.material("room", "shelf_material")
-    c, s = math.cos(math.radians(yaw)), math.sin(math.radians(yaw))
-    t = 0.02
-
-    def at(lx, ly, z):
-        return (x + c * lx - s * ly, y + s * lx + c * ly, z)
-
+def _sink(b: _Builder, f: _Frame, sw, depth, top_z, mats) -> None:
+    """A metal basin under the worktop's hole (bottom and four sides, 0.15-0.22 m deep) and a tap
+    (thin polished column and spout) behind it, in the sink module's frame ``f``."""
+    bd = b.u(0.15, 0.22)
+    y0, y1 = -depth / 2 + 0.08, depth / 2 - 0.1  # the hole across the module (front, back)
+    sd, t = y1 - y0, 0.008
+    yc = (y0 + y1) / 2
+    m = mats["sink"]
+    f.box(0, yc, top_z - bd - t / 2, (sw, sd, t), m, "sink")
     for sx in (-1, 1):
-        b.add("box", at(sx * (w / 2 - t / 2), 0, h / 2), (t, d, h), mat, g, "shelf_side", (0, 0, yaw))
-    boards = int(b.rng.integers(3, 6))
-    for k in range(boards):
-        z = 0.05 + k * (h - 0.07) / (boards - 1)
-        b.add("box", at(0, 0, z), (w - 2 * t, d, t), mat, g, "shelf_board", (0, 0, yaw))
-        if k < boards - 1:
-            gap = (h - 0.07) / (boards - 1) - t
-            for _ in range(int(b.rng.integers(0, 4))):
-                size = min(b.draw("room", "clutter_size_m"), gap * 0.9, d * 0.9)
-                lx = b.u(-w / 2 + t + size / 2, w / 2 - t - size / 2) if w - 2 * t > size else 0.0
-                b.primitive(
-                    at(lx, b.u(-0.05, 0.05), 0),
-                    size,
-                    b.material("room", "clutter_material"),
-                    g,
-                    "shelf_item",
-                    on_surface_z=z + t / 2,
-                    shapes=b.recipe.get("room", "clutter_shapes"),
-                )
+        f.box(sx * (sw / 2 - t / 2), yc, top_z - bd / 2, (t, sd, bd), m, "sink")
+    for sy, yy in ((-1, y0), (1, y1)):
+        f.box(0, yy - sy * t / 2, top_z - bd / 2, (sw - 2 * t, t, bd), m, "sink")
+    th, spout = b.u(0.22, 0.35), b.u(0.14, 0.22)
+    height = top_z + 0.03
+    ty = depth / 2 - 0.05
+    f.add("cylinder", 0, ty, height + th / 2, (0.025, 0.025, th), mats["handle"], "tap")
+    f.add(
+        "cylinder",
+        0,
+        ty - spout / 2,
+        height + th - 0.012,
+        (0.02, 0.02, spout),
+        mats["handle"],
+        "tap_spout",
+        rot=(90.0, 0.0, 0.0),
+    )
+
+
+def _wall_units(b: _Builder, shell, side, start, end, z0, windows, mats) -> None:
+    """Wall cabinets from ``z0`` (0.55-0.75 m high, 0.3-0.36 m deep) along the run, none over a
+    window; with ``glass_door_probability`` one has a glass door, a board and cups inside."""
+    h = min(b.u(0.55, 0.75), shell.H - 0.05 - z0)
+    if h < 0.3:
+        return
+    d, a, t = b.u(0.3, 0.36), start, 0.018
+    while a < end - 0.3:
+        w = min(float(b.rng.choice([0.4, 0.5, 0.6, 0.8])), end - a)
+        if any(
+            a < a1 + 0.05 and a + w > a0 - 0.05 and z0 < wz1 and z0 + h > wz0 for a0, a1, wz0, wz1 in windows
+        ):
+            a += w
+            continue
+        f = _Frame(b, *_wall_point(side, a + w / 2, d / 2, shell.W, shell.D), b.group("wall_cabinet"))
+        if b.rng.uniform() < b.draw("kitchen", "glass_door_probability"):
+            f.box(0, d / 2 - 0.005, z0 + h / 2, (w, 0.01, h), mats["cabinet"], "cabinet_back")
+            for sx in (-1, 1):
+                f.box(sx * (w / 2 - t / 2), 0.009, z0 + h / 2, (t, d - t, h), mats["cabinet"], "cabinet_side")
+            for z in (z0 + t / 2, z0 + h / 2, z0 + h - t / 2):
+                f.box(0, 0.009, z, (w - 2 * t, d - t, t), mats["cabinet"], "shelf_board")
+            for zb in (z0 + t, z0 + h / 2 + t / 2):
+                for _ in range(int(b.rng.integers(1, 4))):
+                    s = b.u(0.07, min(0.14, h / 2 - 0.04))
+                    lx = b.u(-w / 2 + t + s / 2, w / 2 - t - s / 2) if w - 2 * t > s else 0.0
+                    b.primitive(
+                        f.at(lx, b.u(-0.03, 0.03), 0),
+                        s,
+                        mats["clutter"],
+                        f.g,
+                        "shelf_item",
+                        on_surface_z=zb,
+                        shapes=Dist("const", ("cylinder",), 0, 0),
+                    )
+            f.box(0, -d / 2 + 0.003, z0 + h / 2, (w - 0.006, 0.006, h - 0.006), mats["glass"], "glass_door")
+            f.box(
+                w / 2 - 0.04, -d / 2 - 0.011, z0 + 0.1, (0.012, 0.022, 0.1), mats["handle"], "handle", 0.002
+            )
+        else:
+            _cabinet(b, f, w, d, h, mats["cabinet"], mats["handle"], "doors", z0=z0)
+        a += w
 
 
 def _street(b: _Builder):
