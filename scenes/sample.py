@@ -100,6 +100,7 @@ class _Builder:
         self.materials: list[MaterialSpec] = []
         self.objects: list[ObjectSpec] = []
         self._groups: dict[str, int] = {}
+        self._pools: dict[tuple[str, str], list[int]] = {}
 
     def draw(self, section: str, key: str):
         return self.recipe.draw(section, key, self.rng)
@@ -140,6 +141,16 @@ class _Builder:
             )
         )
         return mid
+
+    def shared(self, section: str, key: str, n: int = 1) -> int:
+        """A material from this scene's pool of ``n`` instances of ``section.key`` (sampled at the
+        first call; later calls pick one of them): parts that are alike in one home (handles,
+        window frames, book covers) share materials, which keeps the frame's material count,
+        Blender build and bake time down."""
+        pool = self._pools.get((section, key))
+        if pool is None:
+            pool = self._pools[(section, key)] = [self.material(section, key) for _ in range(n)]
+        return pool[int(self.rng.integers(len(pool)))] if len(pool) > 1 else pool[0]
 
     def group(self, kind: str) -> str:
         n = self._groups.get(kind, 0) + 1
@@ -527,7 +538,7 @@ def _window(b: _Builder, shell: _Shell, side, a, w, z0, z1) -> None:
     t = shell.t
     f = _Frame(b, *_wall_point(side, a, -t / 2, shell.W, shell.D), b.group("window"))
     h, fw, fd = z1 - z0, b.u(0.04, 0.07), min(t, b.u(0.06, 0.1))
-    frame = b.material("room", "window_frame_material")
+    frame = b.shared("room", "window_frame_material")
     bev = _bevel(b)
     for z in (z0 + fw / 2, z1 - fw / 2):
         f.box(0, 0, z, (w, fd, fw), frame, "window_frame", bev)
@@ -541,7 +552,7 @@ def _window(b: _Builder, shell: _Shell, side, a, w, z0, z1) -> None:
     sill_d = b.u(0.04, 0.2)
     f.box(0, -t / 2 - sill_d / 2, z0 - 0.015, (w + 0.1, sill_d, 0.03), frame, "window_sill", bev)
     if b.rng.uniform() < b.draw("room", "curtain_probability"):
-        mat = b.material("room", "curtain_material")
+        mat = b.shared("room", "curtain_material")
         top = min(z1 + 0.15, shell.H - 0.02)
         bottom = 0.02 if b.rng.uniform() < 0.6 else max(0.02, z0 - 0.1)
         for sx in (-1, 1):
@@ -578,7 +589,7 @@ def _exterior(b: _Builder, shell: _Shell) -> None:
             "box",
             (x, y, height / 2 - t - 0.01),
             (width, depth, height),
-            b.material("room", "exterior_material"),
+            b.shared("room", "exterior_material", 2),
             "exterior",
             "facade",
             (0.0, 0.0, yaw),
@@ -603,9 +614,9 @@ def _room_decor(b: _Builder, shell: _Shell, foot: _Footprints) -> None:
         fd, fw = b.u(0.015, 0.04), b.u(0.015, 0.07)
         f = _Frame(b, *_wall_point(side, a, fd / 2, W, D), b.group("picture"))
         z = b.u(min(1.0 + h / 2, H - h / 2 - 0.1), max(min(1.0 + h / 2, H - h / 2 - 0.1), H - h / 2 - 0.3))
-        f.box(0, 0, z, (w, fd, h), b.material("room", "window_frame_material"), "picture_frame", _bevel(b))
+        f.box(0, 0, z, (w, fd, h), b.shared("room", "window_frame_material", 2), "picture_frame", _bevel(b))
         art = (w - 2 * fw, 0.004, h - 2 * fw)
-        f.box(0, -fd / 2 - 0.001, z, art, b.material("room", "picture_material"), "picture")
+        f.box(0, -fd / 2 - 0.001, z, art, b.shared("room", "picture_material", 3), "picture")
     for _ in range(b.draw("room", "rugs")):
         w, d, th = b.u(1.0, min(3.0, W * 0.7)), b.u(0.7, min(2.2, D * 0.7)), b.u(0.006, 0.015)
         x, y = b.u(-W / 2 + w / 2, W / 2 - w / 2), b.u(-D / 2 + d / 2, D / 2 - d / 2)
@@ -614,7 +625,7 @@ def _room_decor(b: _Builder, shell: _Shell, foot: _Footprints) -> None:
             "box",
             (x, y, th / 2),
             (w, d, th),
-            b.material("room", "rug_material"),
+            b.shared("room", "rug_material"),
             b.group("rug"),
             "rug",
             (0.0, 0.0, yaw),
@@ -636,12 +647,12 @@ def _plant(b: _Builder, shell: _Shell, foot: _Footprints) -> None:
         "cylinder",
         (p[0], p[1], ph / 2),
         (2 * r, 2 * r, ph),
-        b.material("room", "pot_material"),
+        b.shared("room", "pot_material", 2),
         g,
         "pot",
         bevel_m=0.004,
     )
-    leaves = b.material("room", "plant_material")
+    leaves = b.shared("room", "plant_material")
     stem_h = b.u(0.05, 0.9)
     b.add("cylinder", (p[0], p[1], ph + stem_h / 2), (0.02, 0.02, stem_h), leaves, g, "stem")
     for _ in range(int(b.rng.integers(1, 4))):
@@ -670,7 +681,7 @@ def _room_lights(b: _Builder, shell: _Shell) -> list[LightSpec]:
         x, y, z = b.u(-W / 3, W / 3), b.u(-D / 3, D / 3), H - 0.02
         size = b.u(0.3, 0.8)
         if b.rng.uniform() < b.draw("room", "lamp_fixture_probability"):
-            g, mat = b.group("ceiling_lamp"), b.material("room", "lamp_fixture_material")
+            g, mat = b.group("ceiling_lamp"), b.shared("room", "lamp_fixture_material")
             kind = int(b.rng.integers(3))
             if kind == 0:  # flush disc
                 b.add(
@@ -779,7 +790,7 @@ def _shelf_fill(b: _Builder, f: _Frame, x0, x1, z, gap, d, books, item_mat, shap
                 th = b.u(0.02, 0.06)
                 if x + th > x1:
                     break
-                bh, bd = min(gap * b.u(0.55, 0.95), 0.4), d * b.u(0.6, 0.95)
+                bh, bd = min(gap * 0.95, b.u(0.15, 0.38)), d * b.u(0.6, 0.95)
                 mat = books[int(b.rng.integers(len(books)))]
                 f.box(x + th / 2, d / 2 - bd / 2 - 0.01, z + bh / 2, (th, bd, bh), mat, "book", 0.0015)
                 x += th + b.u(0.0, 0.003)
@@ -822,7 +833,7 @@ def _shelf(b: _Builder, shell: _Shell, mat, book_section: tuple[str, str], item_
         f.box(sx * (w / 2 - t / 2), 0, h / 2, (t, d, h), mat, "shelf_side", bev)
     if b.rng.uniform() < 0.5:
         f.box(0, d / 2 - 0.004, h / 2, (w - 2 * t, 0.008, h), mat, "shelf_back")
-    books = [b.material(*book_section) for _ in range(int(b.rng.integers(2, 6)))]
+    books = sorted({b.shared(*book_section, n=4) for _ in range(int(b.rng.integers(2, 6)))})
     boards = int(b.rng.integers(3, 6))
     step = (h - t) / (boards - 1)
     for k in range(boards):
@@ -853,15 +864,15 @@ def _room_furniture(b: _Builder, shell: _Shell, foot: _Footprints):
                 p[0],
                 p[1],
                 b.u(0, 360),
-                b.material("room", "furniture_material"),
-                b.material("room", "leg_material"),
+                b.shared("room", "furniture_material", 2),
+                b.shared("room", "leg_material", 2),
             )
     for _ in range(b.draw("room", "cabinets")):
         w, d, h = b.u(0.4, 1.4), b.u(0.35, 0.6), b.u(0.5, 2.0)
         x, y, yaw = _wall_slot(b, W, D, w, d, shell.open_side)
         foot.discs.append((x, y, max(w, d) / 2))
         kind = str(b.rng.choice(["doors", "drawers", "mixed"]))
-        mat, handle = b.material("room", "furniture_material"), b.material("room", "handle_material")
+        mat, handle = b.material("room", "furniture_material"), b.shared("room", "handle_material")
         _cabinet(b, _Frame(b, x, y, yaw, b.group("cabinet")), w, d, h, mat, handle, kind)
     for _ in range(b.draw("room", "sofas")):
         _sofa(b, shell, foot)
@@ -875,8 +886,8 @@ def _room_furniture(b: _Builder, shell: _Shell, foot: _Footprints):
         mats = {
             "top": b.material("room", "furniture_material"),
             "leg": b.material("room", "leg_material"),
-            "screen": b.material("room", "screen_material"),
-            "device": b.material("room", "device_material"),
+            "screen": b.shared("room", "screen_material", 2),
+            "device": b.shared("room", "device_material"),
         }
         z = _desk(b, f, w, d, mats, int(b.rng.integers(1, 3)))
         tops.append((x, y, z, w * 0.9, d * 0.5, yaw))
@@ -1007,7 +1018,7 @@ def _bed(b: _Builder, shell: _Shell, foot: _Footprints):
         displacement_m=_r(b.u(0.01, 0.025)),
         displacement_seed=int(b.rng.integers(0, 2**31 - 1)),
     )
-    pillow = b.material("room", "upholstery_material")
+    pillow = linen
     n = 1 if w < 1.2 else 2
     for k in range(n):
         pw = w / n - 0.1
@@ -1225,7 +1236,7 @@ def _office_contents(b: _Builder, shell: _Shell, foot: _Footprints) -> None:
     W, D = shell.W, shell.D
     xlim, ylim = (-W / 2, W / 2), (-D / 2, D / 2)
     for _ in range(b.draw("office", "partitions")):
-        mats = {k: b.material("office", f"{k}_material") for k in ("glass", "frame", "handle")}
+        mats = {k: b.shared("office", f"{k}_material") for k in ("glass", "frame", "handle")}
         _glass_partition(b, shell, foot, mats)
     tops = []
     for _ in range(b.draw("office", "desks")):
@@ -1240,10 +1251,10 @@ def _office_contents(b: _Builder, shell: _Shell, foot: _Footprints) -> None:
             (x, y), yaw = p, float(b.rng.choice([0.0, 90.0, 180.0, 270.0])) + b.u(-5, 5)
         f = _Frame(b, x, y, yaw, b.group("desk"))
         mats = {
-            "top": b.material("office", "desk_material"),
-            "leg": b.material("office", "leg_material"),
-            "screen": b.material("office", "screen_material"),
-            "device": b.material("office", "device_material"),
+            "top": b.shared("office", "desk_material", 2),
+            "leg": b.shared("office", "leg_material"),
+            "screen": b.shared("office", "screen_material", 3),
+            "device": b.shared("office", "device_material"),
         }
         z = _desk(b, f, w, d, mats, b.draw("office", "monitors_per_desk"))
         tops.append((x, y, z, w * 0.9, d * 0.4, yaw))
@@ -1254,8 +1265,8 @@ def _office_contents(b: _Builder, shell: _Shell, foot: _Footprints) -> None:
                 cx,
                 cy,
                 yaw + b.u(-30, 30),
-                b.material("office", "chair_material"),
-                b.material("office", "chrome_material"),
+                b.shared("office", "chair_material"),
+                b.shared("office", "chrome_material"),
             )
     for _ in range(b.draw("office", "cabinets")):
         w, d, h = b.u(0.4, 0.9), b.u(0.45, 0.65), b.u(0.55, 1.4)
@@ -1268,8 +1279,8 @@ def _office_contents(b: _Builder, shell: _Shell, foot: _Footprints) -> None:
             w,
             d,
             h,
-            b.material("office", "desk_material"),
-            b.material("office", "handle_material"),
+            b.shared("office", "desk_material", 2),
+            b.shared("office", "handle_material"),
             "drawers" if b.rng.uniform() < 0.7 else "doors",
         )
     for _ in range(b.draw("office", "shelves")):

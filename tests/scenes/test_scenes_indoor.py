@@ -1,0 +1,343 @@
+"""Indoor layouts (room, office, kitchen; numpy only): furniture with parts, windows cut into the
+walls with an exterior behind them, decoration, bevel radii from the recipe, and the recipe
+checks of the new keys."""
+
+from __future__ import annotations
+
+import collections
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from scenes.recipe import RecipeError, load_recipe
+from scenes.sample import ray_box_hits, sample
+from scenes.spec import rotation_matrix_deg, spec_to_json
+
+pytestmark = pytest.mark.core
+
+ROOT = Path(__file__).resolve().parents[2]
+SCENES = ROOT / "scenes"
+N = 12
+
+
+def _specs(name: str, n: int = N, seed: int = 4):
+    recipe = load_recipe(SCENES / f"{name}.toml")
+    return [sample(recipe, seed, i) for i in range(n)]
+
+
+def _groups(spec):
+    groups = collections.defaultdict(list)
+    for o in spec.objects:
+        groups[o.group].append(o)
+    return groups
+
+
+def _local(o, parent):
+    """Centre of ``o`` in the box frame of ``parent`` (metres)."""
+    R = np.array(rotation_matrix_deg(parent.rotation_deg))
+    return R.T @ (np.array(o.location_m) - np.array(parent.location_m))
+
+
+def _boxes(objs):
+    c = np.array([o.location_m for o in objs], dtype=np.float64)
+    R = np.array([rotation_matrix_deg(o.rotation_deg) for o in objs], dtype=np.float64)
+    return c, R, np.array([o.size_m for o in objs], dtype=np.float64) / 2
+
+
+@pytest.mark.parametrize("name", ["office", "kitchen"])
+def test_new_recipes_are_deterministic_and_use_their_layout(name):
+    recipe = load_recipe(SCENES / f"{name}.toml")
+    assert recipe.layout == name and recipe.name == name
+    a, b = sample(recipe, 7, 3), sample(load_recipe(SCENES / f"{name}.toml"), 7, 3)
+    assert spec_to_json(a) == spec_to_json(b)
+    assert spec_to_json(sample(recipe, 7, 4)) != spec_to_json(a)
+
+
+def test_cabinet_fronts_carry_their_handles():
+    seen = 0
+    for spec in _specs("indoor_room", 20) + _specs("office", 6):
+        for g, objs in _groups(spec).items():
+            if not g.startswith("cabinet_"):
+                continue
+            (body,) = [o for o in objs if o.role == "cabinet"]
+            fronts = [o for o in objs if o.role in ("door", "drawer")]
+            handles = [o for o in objs if o.role == "handle"]
+            assert fronts and len(handles) == len(fronts), g
+            for h in handles:  # each handle sits on the front face of one door/drawer, inside it
+                on = []
+                for f in fronts:
+                    p = _local(h, f)
+                    inside = abs(p[0]) < f.size_m[0] / 2 and abs(p[2]) < f.size_m[2] / 2
+                    touching = (
+                        abs(-p[1] - (f.size_m[1] + h.size_m[1]) / 2) < 1e-3 if h.shape == "box" else True
+                    )
+                    on.append(inside and touching and p[1] < 0)
+                assert sum(on) == 1, (g, h.name)
+            # fronts cover the body's front, within a few millimetres
+            assert sum(f.size_m[0] * f.size_m[2] for f in fronts) == pytest.approx(
+                body.size_m[0] * body.size_m[2], rel=0.06
+            )
+            seen += 1
+    assert seen >= 10
+
+
+def test_shelves_are_filled_with_books_standing_on_boards():
+    books = colours = 0
+    for spec in _specs("indoor_room", 20):
+        mats = {m.material_id: m for m in spec.materials}
+        for g, objs in _groups(spec).items():
+            if not g.startswith("shelf_"):
+                continue
+            boards = [o for o in objs if o.role == "shelf_board"]
+            tops = sorted(o.location_m[2] + o.size_m[2] / 2 for o in boards)
+            shelf_books = [o for o in objs if o.role == "book"]
+            for o in shelf_books:
+                bottom = o.location_m[2] - o.size_m[2] / 2
+                assert min(abs(bottom - t) for t in tops) < 1e-6, o.name
+                assert 0.015 <= o.size_m[0] <= 0.06 and o.bevel_m > 0
+            books += len(shelf_books)
+            colours += len({mats[o.material_id].base_color for o in shelf_books})
+            assert {mats[o.material_id].pattern for o in shelf_books} <= {"print", "paper", "cardboard"}
+            heights = [o.size_m[2] for o in shelf_books]
+            if len(heights) > 5:
+                assert np.std(heights) > 0.005, "spines of varied height"
+    assert books > 100 and colours > 10
+
+
+def test_furniture_has_its_parts():
+    roles = collections.Counter()
+    for spec in _specs("indoor_room", 30):
+        for g, objs in _groups(spec).items():
+            r = {o.role for o in objs}
+            if g.startswith("sofa_"):
+                assert {"sofa_base", "sofa_back", "sofa_arm", "cushion", "back_cushion"} <= r
+            if g.startswith("bed_"):
+                assert {"bed_frame", "mattress", "duvet", "pillow", "headboard"} <= r
+            if g.startswith("desk_"):
+                assert {"desk_top", "monitor", "screen", "keyboard", "mouse", "monitor_neck"} <= r
+            if g.startswith("plant_"):
+                assert {"pot", "stem", "foliage"} <= r
+            if g.startswith("picture_"):
+                assert r == {"picture_frame", "picture"}
+        roles.update(o.role for o in spec.objects)
+    for role in (
+        "cushion",
+        "mattress",
+        "monitor",
+        "book",
+        "foliage",
+        "rug",
+        "curtain",
+        "skirting",
+        "picture",
+        "ceiling_lamp",
+        "window_frame",
+        "facade",
+        "ground",
+    ):
+        assert roles[role] > 0, role
+
+
+def test_windows_are_holes_in_the_walls_with_an_exterior_behind():
+    hits = 0
+    for spec in _specs("indoor_room", 20) + _specs("office", 10) + _specs("kitchen", 10):
+        walls = [o for o in spec.objects if o.role == "wall"]
+        outside = [o for o in spec.objects if o.group == "exterior"]
+        for pane in (o for o in spec.objects if o.role == "window"):
+            R = np.array(rotation_matrix_deg(pane.rotation_deg))
+            out_dir = R[:, 1]  # the pane's local +y points out of the room
+            c = np.array(pane.location_m)
+            # no wall piece covers the opening, from either side of the pane
+            for d in (out_dir, -out_dir):
+                t = ray_box_hits(c + d * 0.02, d[None, :], _boxes(walls))[0]
+                assert t > 0.3, (spec.index, pane.name, t)
+            if outside:
+                t = ray_box_hits(c + out_dir * 0.02, (out_dir + [0, 0, -0.05])[None, :], _boxes(outside))[0]
+                assert np.isfinite(t) and t < 250.0
+                hits += 1
+        # the wall pieces and the openings tile each wall: piece areas + opening areas = wall area
+        groups = _groups(spec)
+        for (axis, coord), pieces in _by_plane(walls).items():
+            along = 1 - axis
+            lo = min(o.location_m[along] - o.size_m[along] / 2 for o in pieces)
+            hi = max(o.location_m[along] + o.size_m[along] / 2 for o in pieces)
+            H = max(o.location_m[2] + o.size_m[2] / 2 for o in pieces)
+            area = sum(o.size_m[along] * o.size_m[2] for o in pieces)
+            for pane in spec.objects:
+                if pane.role == "window" and abs(pane.location_m[axis] - coord) < 1e-6:
+                    bars = [o for o in groups[pane.group] if o.role == "window_frame"]
+                    w = max(o.size_m[0] for o in bars)
+                    fw = next(o.size_m[2] for o in bars if o.size_m[0] == w)
+                    area += w * (max(o.size_m[2] for o in bars) + 2 * fw)
+            assert area == pytest.approx((hi - lo) * H, rel=1e-6), (spec.index, axis, coord)
+    assert hits > 10
+
+
+def _by_plane(walls):
+    """Wall pieces by (normal axis, coordinate): the thin horizontal extent is the normal."""
+    planes = collections.defaultdict(list)
+    for o in walls:
+        axis = 0 if o.size_m[0] < o.size_m[1] else 1
+        planes[(axis, round(o.location_m[axis], 6))].append(o)
+    return planes
+
+
+def test_office_hard_cases():
+    chrome = glass = screens = dark = 0
+    for spec in _specs("office", 15):
+        mats = {m.material_id: m for m in spec.materials}
+        for o in spec.objects:
+            m = mats[o.material_id]
+            if o.role == "chair_column":
+                chrome += m.metallic == 1.0 and m.roughness <= 0.05
+                assert o.size_m[0] <= 0.05 and o.size_m[2] > 5 * o.size_m[0]
+            if o.role == "glass_partition":
+                glass += m.transmission == 1.0
+            if o.role == "screen":
+                screens += m.nir_reflectance < 0.1 and m.roughness <= 0.12 and m.pattern == "print"
+            if o.role in ("keyboard", "caster"):
+                dark += m.nir_reflectance < 0.05
+    assert chrome > 5 and glass > 3 and screens > 5 and dark > 5
+
+
+def test_kitchen_counters_sink_and_appliances():
+    sinks = glass_doors = 0
+    for spec in _specs("kitchen", 15):
+        mats = {m.material_id: m for m in spec.materials}
+        roles = collections.Counter(o.role for o in spec.objects)
+        assert roles["worktop"] >= 1 and roles["handle"] >= 2 and roles["backsplash"] >= 1
+        for o in spec.objects:
+            m = mats[o.material_id]
+            if o.role in ("oven", "dishwasher", "fridge", "hob"):
+                assert m.nir_reflectance <= 0.05 and m.roughness <= 0.15, o.name
+            if o.role == "worktop":
+                assert m.roughness <= 0.15 and m.pattern in ("marble", "concrete")
+            if o.role == "backsplash":
+                assert m.pattern in ("tiles", "marble")
+            glass_doors += o.role == "glass_door" and m.transmission == 1.0
+        worktops = [o for o in spec.objects if o.role == "worktop"]
+        for g, objs in _groups(spec).items():
+            if not g.startswith("sink_"):
+                continue
+            sinks += 1
+            basin = [o for o in objs if o.role == "sink"]
+            assert len(basin) == 5 and mats[basin[0].material_id].metallic == 1.0
+            bottom = min(basin, key=lambda o: o.location_m[2])
+            top_z = max(o.location_m[2] + o.size_m[2] / 2 for o in worktops)
+            # looking straight down into the basin: no worktop piece above its bottom's centre
+            t = ray_box_hits(
+                np.array([*bottom.location_m[:2], top_z + 0.5]), np.array([[0, 0, -1.0]]), _boxes(worktops)
+            )[0]
+            assert np.isinf(t), g
+            assert any(o.role == "tap" for o in objs) and any(o.role == "tap_spout" for o in objs)
+    assert sinks >= 10 and glass_doors > 0
+
+
+def test_bevel_radius_comes_from_the_recipe(tmp_path):
+    text = (SCENES / "indoor_room.toml").read_text()
+    old = "bevel_m = {uniform = [0.002, 0.01]}"
+    assert old in text
+    path = tmp_path / "r.toml"
+    path.write_text(text.replace(old, "bevel_m = 0.007"))
+    roles = ("door", "drawer", "desk_top", "shelf_board", "bed_frame", "window_frame", "picture_frame")
+    seen = 0
+    for i in range(10):
+        for o in sample(path, 3, i).objects:
+            if o.role in roles:
+                assert o.bevel_m == pytest.approx(min(0.007, 0.25 * min(o.size_m)), abs=1e-9), o.name
+                seen += 1
+    assert seen > 20
+    path.write_text(text.replace(old, "bevel_m = 0.0"))
+    assert all(o.bevel_m == 0 for o in sample(path, 3, 0).objects if o.role in roles)
+
+
+def test_unset_material_keys_fall_back_to_their_same_as_key(tmp_path):
+    text = (SCENES / "indoor_room.toml").read_text()
+    path = tmp_path / "r.toml"
+    line = 'window_frame_material = {choice = ["paint", "wood", "metal"], weights = [0.5, 0.3, 0.2]}\n'
+    assert line in text
+    path.write_text(text.replace(line, ""))
+    r = load_recipe(path)
+    assert r.get("room", "window_frame_material") == r.get("room", "wall_material")
+
+
+@pytest.mark.parametrize(
+    "recipe,old,new,key,words",
+    [
+        (
+            "indoor_room",
+            "curtain_probability = 0.5",
+            "curtain_probability = 1.5",
+            "room.curtain_probability",
+            "out of range",
+        ),
+        ("indoor_room", "beds = {int = [0, 1]}", "beds = 9", "room.beds", "out of range"),
+        (
+            "indoor_room",
+            'book_material = {choice = ["book", "paper"], weights = [0.8, 0.2]}',
+            'book_material = "comic"',
+            "room.book_material",
+            "unknown material class 'comic'",
+        ),
+        (
+            "indoor_room",
+            "bevel_m = {uniform = [0.002, 0.01]}",
+            "bevel_m = 0.2",
+            "room.bevel_m",
+            "out of range",
+        ),
+        (
+            "office",
+            "monitors_per_desk = {int = [1, 2]}",
+            "monitors_per_desk = 4",
+            "office.monitors_per_desk",
+            "out of range",
+        ),
+        (
+            "office",
+            'chrome_material = "chrome"',
+            'chrome_material = "gold"',
+            "office.chrome_material",
+            "unknown material class 'gold'",
+        ),
+        (
+            "office",
+            'desk_material = {choice = ["laminate", "wood", "dark"], weights = [0.5, 0.3, 0.2]}',
+            "",
+            "office.desk_material",
+            "required key missing",
+        ),
+        (
+            "office",
+            "partitions = {int = [0, 2]}",
+            "partitions = {int = [0, 2]}\nwindows = 1",
+            "office.windows",
+            "unknown key",
+        ),
+        (
+            "kitchen",
+            "counter_walls = {int = [1, 2]}",
+            "counter_walls = 3",
+            "kitchen.counter_walls",
+            "out of range",
+        ),
+        (
+            "kitchen",
+            "glass_door_probability = 0.3",
+            'glass_door_probability = "often"',
+            "kitchen.glass_door_probability",
+            "expected a number",
+        ),
+        ("kitchen", 'worktop_material = "stone"', "", "kitchen.worktop_material", "required key missing"),
+        ("kitchen", "[kitchen]", "[kitchn]\nx = 1\n[kitchen]", "kitchn", "unknown section"),
+    ],
+)
+def test_new_keys_fail_with_file_and_key(tmp_path, recipe, old, new, key, words):
+    text = (SCENES / f"{recipe}.toml").read_text()
+    assert old in text, old
+    path = tmp_path / "bad.toml"
+    path.write_text(text.replace(old, new, 1))
+    with pytest.raises(RecipeError) as info:
+        load_recipe(path)
+    assert str(info.value).startswith(f"{path}: {key}") and words in str(info.value), str(info.value)

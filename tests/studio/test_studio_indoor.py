@@ -1,0 +1,134 @@
+"""Indoor detail in the studio (tiny renders in subprocesses): the office and kitchen recipes
+render in Cycles and in the Mitsuba renderer from the exported scene, and a box's bevel is in
+the built mesh that both renderers use (the exported PLY is Blender's evaluated mesh)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from frameio import list_frames, load_frame, read_json
+from scenes.sample import look_rotation
+from scenes.spec import (
+    SPEC_VERSION,
+    CameraSpec,
+    LightSpec,
+    MaterialSpec,
+    ObjectSpec,
+    SceneSpec,
+    WorldSpec,
+    rotation_matrix_deg,
+    spec_to_json,
+)
+from studio.testing import dataset_args, run_render
+
+pytestmark = pytest.mark.blender
+
+W, H, SPP = 64, 48, 4
+
+
+def _tiny(out: Path, recipe: str, renderer: str) -> Path:
+    args = dataset_args(out, recipe, 1, 2, W, H, SPP)
+    if renderer == "mitsuba":
+        args = [a for a in args if a != "--no-denoise"] + ["--renderer", "mitsuba", "--mitsuba-spp", str(SPP)]
+    proc = run_render(args)
+    assert proc.returncode == 0, f"{renderer} render of {recipe} failed:\n{proc.stdout}\n{proc.stderr}"
+    (folder,) = list_frames(out)
+    return folder
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("recipe", ["office", "kitchen"])
+@pytest.mark.parametrize("renderer", ["cycles", "mitsuba"])
+def test_new_recipes_render_in_both_renderers(tmp_path, recipe, renderer):
+    folder = _tiny(tmp_path / renderer, recipe, renderer)
+    f = load_frame(folder, fields=("rgb", "z_depth", "mask", "instance"))
+    assert f.rgb.std() > 1.0, "flat image"
+    assert f.mask.mean() > 0.9, "an indoor view is mostly surfaces"
+    assert np.all(f.z_depth[f.mask] > 0) and np.all(f.z_depth[f.mask] < 40.0)
+    assert len(np.unique(f.instance[f.mask])) >= 3
+    spec = read_json(folder / "spec.json")
+    assert spec["recipe"] == recipe
+    names = {o["name"] for o in spec["objects"]}
+    meshes = {p.stem for p in (folder / "scene" / "meshes").glob("*.ply")}
+    assert meshes == names, "every object is exported for Mitsuba"
+
+
+def _ply(path: Path) -> np.ndarray:
+    """Vertex positions (N, 3) of a binary PLY written by studio.export_mitsuba.write_ply."""
+    data = path.read_bytes()
+    end = data.index(b"end_header\n") + len(b"end_header\n")
+    header = data[:end].decode("ascii").splitlines()
+    n = int(next(line.split()[2] for line in header if line.startswith("element vertex")))
+    props = [line.split()[2] for line in header if line.startswith("property float")]
+    return np.frombuffer(data, dtype="<f4", count=n * len(props), offset=end).reshape(n, len(props))[:, :3]
+
+
+BOX = (0.6, 0.4, 0.3)
+BEVEL_M = 0.03
+
+
+def _bevel_spec() -> SceneSpec:
+    M = np.eye(4)
+    M[:3, :3], M[:3, 3] = look_rotation(90.0, -20.0, 0.0), (0.0, -1.5, 0.9)
+    mat = (MaterialSpec(1, "m001_grey", "test", (0.6, 0.6, 0.6), 0.6, 0.7, 0.0, 0.0, 1.5),)
+    objs = tuple(
+        ObjectSpec(
+            i,
+            f"o000{i}_box",
+            "box",
+            (x, 0.0, BOX[2] / 2),
+            (0.0, 0.0, 30.0),
+            BOX,
+            1,
+            f"b{i}",
+            "cabinet",
+            bevel_m=bevel,
+        )
+        for i, x, bevel in ((1, -0.45, 0.0), (2, 0.45, BEVEL_M))
+    )
+    return SceneSpec(
+        spec_version=SPEC_VERSION,
+        recipe="test_bevel",
+        recipe_sha256="",
+        dataset_seed=0,
+        index=0,
+        frame_entropy=(0, 0),
+        camera_attempts=1,
+        camera=CameraSpec(W, H, 60.0, tuple(tuple(r) for r in M.tolist()), 0.01, 50.0),
+        world=WorldSpec((0.5, 0.5, 0.5), 1.0, 0.0),
+        materials=mat,
+        objects=objs,
+        lights=(LightSpec("sun", "sun", (0, 0, 10), (20.0, 0.0, 30.0), 3.0, (1, 1, 1), 0.5, 0.5),),
+    )
+
+
+def test_bevel_is_in_the_exported_mesh(tmp_path):
+    spec_path = tmp_path / "bevel.json"
+    spec_path.write_text(spec_to_json(_bevel_spec()))
+    out = tmp_path / "ds"
+    proc = run_render(
+        ["--spec", str(spec_path), "--out", str(out), "--samples", "2", "--no-denoise", "--threads", "2"]
+    )
+    assert proc.returncode == 0, proc.stderr
+    (folder,) = list_frames(out)
+    sharp = _ply(folder / "scene" / "meshes" / "o0001_box.ply").astype(np.float64)
+    round_ = _ply(folder / "scene" / "meshes" / "o0002_box.ply").astype(np.float64)
+    assert len(np.unique(sharp.round(6), axis=0)) == 8
+    assert len(np.unique(round_.round(6), axis=0)) > 50  # 3 bevel segments on 12 edges and 8 corners
+    R = np.array(rotation_matrix_deg((0.0, 0.0, 30.0)))
+    half = np.array(BOX) / 2
+    for pts, centre_x in ((sharp, -0.45), (round_, 0.45)):
+        local = (pts - (centre_x, 0.0, BOX[2] / 2)) @ R  # world -> box frame
+        np.testing.assert_allclose(local.min(axis=0), -half, atol=1e-5)  # the bevel keeps the extents
+        np.testing.assert_allclose(local.max(axis=0), half, atol=1e-5)
+    # the corners are cut: no vertex of the bevelled box is near a corner of its bounding box
+    local = (round_ - (0.45, 0.0, BOX[2] / 2)) @ R
+    corner_gap = np.abs(np.abs(local) - half).sum(axis=1).min()
+    assert corner_gap > BEVEL_M * 0.5, corner_gap
+    # an edge is rounded: vertices on the +x/+z edge region lie inside the sharp edge by ~bevel (1 - 1/sqrt 2)
+    edge = local[(local[:, 0] > half[0] - BEVEL_M) & (local[:, 2] > half[2] - BEVEL_M)]
+    d = np.hypot(half[0] - BEVEL_M - edge[:, 0], half[2] - BEVEL_M - edge[:, 2])
+    assert d.max() == pytest.approx(BEVEL_M, rel=0.05), "the bevel profile is an arc of radius bevel_m"
