@@ -33,7 +33,7 @@ if str(ROOT) not in sys.path:
 
 from studio.testing import run_render  # noqa: E402
 
-RECIPES = ("indoor_room", "street", "tabletop")
+RECIPES = ("indoor_room", "office", "kitchen", "street", "tabletop")
 
 
 def _batch(

@@ -36,7 +36,7 @@ if str(ROOT) not in sys.path:
 
 from studio.testing import run_render  # noqa: E402
 
-RECIPES = ("indoor_room", "street", "tabletop")
+RECIPES = ("indoor_room", "office", "kitchen", "street", "tabletop")
 MATCH_SIZE = (160, 120)
 REF_SPP = 512
 CYCLES_SPP = 16

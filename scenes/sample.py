@@ -1379,7 +1379,7 @@ def _counter_run(b: _Builder, shell, foot, side, lo, hi, depth, height, mats, fi
             break
         modules.append((kind, w))
     wt = b.u(0.02, 0.04)
-    plinth, bev = 0.1, _bevel(b)
+    bev = _bevel(b)
     top_z = height - wt
     tops, holes = [], []
     for kind, w in modules:
@@ -1387,87 +1387,9 @@ def _counter_run(b: _Builder, shell, foot, side, lo, hi, depth, height, mats, fi
         f = _Frame(b, *_wall_point(side, ca, depth / 2, shell.W, shell.D), b.group(kind))
         foot.discs.append((f.x, f.y, depth / 2))
         if kind == "fridge":
-            fh = min(b.u(1.75, 2.05), shell.H - 0.05)
-            f.box(0, 0.01, fh / 2, (w, depth - 0.02, fh), mats["appliance"], "fridge", bev)
-            split = fh * b.u(0.3, 0.4)
-            for z0, z1 in ((0.0, split), (split, fh)):
-                f.box(
-                    0,
-                    -depth / 2 + 0.01,
-                    (z0 + z1) / 2 + 0.002,
-                    (w - 0.006, 0.02, z1 - z0 - 0.006),
-                    mats["appliance"],
-                    "fridge_door",
-                    bev,
-                )
-                f.box(
-                    w / 2 - 0.06,
-                    -depth / 2 - 0.015,
-                    z0 + (z1 - z0) * 0.5,
-                    (0.02, 0.03, min(0.6, (z1 - z0) * 0.6)),
-                    mats["handle"],
-                    "handle",
-                    0.003,
-                )
-            a += w
-            continue
-        body_h = top_z - plinth
-        f.box(0, 0.01, plinth / 2, (w, depth - 0.1, plinth), mats["cabinet"], "plinth")
-        carcass_h = body_h - (0.25 if kind == "sink" else 0.0)  # room for the basin under the hole
-        f.box(0, 0.01, plinth + carcass_h / 2, (w, depth - 0.02, carcass_h), mats["cabinet"], "cabinet", bev)
-        front_y = -depth / 2 + 0.02  # the carcass's front face
-        if kind in ("oven", "dishwasher"):
-            f.box(
-                0,
-                front_y - 0.01,
-                plinth + body_h / 2,
-                (w - 0.006, 0.02, body_h - 0.006),
-                mats["appliance"],
-                kind,
-                0.003,
-            )
-            f.box(
-                0,
-                front_y - 0.0325,
-                plinth + body_h - 0.08,
-                (w * 0.8, 0.025, 0.02),
-                mats["handle"],
-                "handle",
-                0.003,
-            )
-            if kind == "oven":
-                f.box(
-                    0,
-                    front_y - 0.021,
-                    plinth + body_h * 0.45,
-                    (w * 0.7, 0.002, body_h * 0.4),
-                    mats["glass"],
-                    "oven_window",
-                )
-                hob = f.at(0, 0, height + 0.003)
-                b.add(
-                    "box",
-                    hob,
-                    (w - 0.04, depth - 0.12, 0.006),
-                    mats["appliance"],
-                    f.g,
-                    "hob",
-                    (0, 0, f.yaw),
-                    bevel_m=0.002,
-                )
+            _fridge(b, f, w, depth, shell.H, mats, bev)
         else:
-            fronts = "drawers" if b.rng.uniform() < 0.35 and kind == "unit" else "mixed"
-            _fronts(
-                b,
-                f,
-                w - 0.006,
-                body_h - 0.006,
-                plinth + 0.003,
-                front_y,
-                mats["cabinet"],
-                mats["handle"],
-                fronts if kind == "unit" else "doors",
-            )
+            _base_unit(b, f, kind, w, depth, height, top_z, mats, bev)
         if kind == "sink":
             holes.append((ca - w / 2 + 0.1, ca + w / 2 - 0.1))
             _sink(b, f, w - 0.2, depth, top_z, mats)
@@ -1477,6 +1399,96 @@ def _counter_run(b: _Builder, shell, foot, side, lo, hi, depth, height, mats, fi
     if end - start > 0.05:
         tops += _worktop(b, shell, side, start, end, depth, height, wt, holes, mats)
     return tops
+
+
+def _fridge(b: _Builder, f: _Frame, w, depth, room_h, mats, bev) -> None:
+    """A tall fridge-freezer in glossy appliance material: body, two doors, two long handles."""
+    fh = min(b.u(1.75, 2.05), room_h - 0.05)
+    f.box(0, 0.01, fh / 2, (w, depth - 0.02, fh), mats["appliance"], "fridge", bev)
+    split = fh * b.u(0.3, 0.4)
+    for z0, z1 in ((0.0, split), (split, fh)):
+        f.box(
+            0,
+            -depth / 2 + 0.01,
+            (z0 + z1) / 2 + 0.002,
+            (w - 0.006, 0.02, z1 - z0 - 0.006),
+            mats["appliance"],
+            "fridge_door",
+            bev,
+        )
+        f.box(
+            w / 2 - 0.06,
+            -depth / 2 - 0.015,
+            z0 + (z1 - z0) * 0.5,
+            (0.02, 0.03, min(0.6, (z1 - z0) * 0.6)),
+            mats["handle"],
+            "handle",
+            0.003,
+        )
+
+
+def _base_unit(b: _Builder, f: _Frame, kind, w, depth, height, top_z, mats, bev) -> None:
+    """A base unit under the worktop (top at ``top_z``): plinth, carcass (lowered under a sink)
+    and its front: an oven (panel, handle, window, hob on the worktop), a dishwasher (panel,
+    handle) or doors/drawers with handles."""
+    plinth = 0.1
+    body_h = top_z - plinth
+    f.box(0, 0.01, plinth / 2, (w, depth - 0.1, plinth), mats["cabinet"], "plinth")
+    carcass_h = body_h - (0.25 if kind == "sink" else 0.0)  # room for the basin under the hole
+    f.box(0, 0.01, plinth + carcass_h / 2, (w, depth - 0.02, carcass_h), mats["cabinet"], "cabinet", bev)
+    front_y = -depth / 2 + 0.02  # the carcass's front face
+    if kind in ("oven", "dishwasher"):
+        f.box(
+            0,
+            front_y - 0.01,
+            plinth + body_h / 2,
+            (w - 0.006, 0.02, body_h - 0.006),
+            mats["appliance"],
+            kind,
+            0.003,
+        )
+        f.box(
+            0,
+            front_y - 0.0325,
+            plinth + body_h - 0.08,
+            (w * 0.8, 0.025, 0.02),
+            mats["handle"],
+            "handle",
+            0.003,
+        )
+        if kind == "oven":
+            f.box(
+                0,
+                front_y - 0.021,
+                plinth + body_h * 0.45,
+                (w * 0.7, 0.002, body_h * 0.4),
+                mats["glass"],
+                "oven_window",
+            )
+            hob = f.at(0, 0, height + 0.003)
+            b.add(
+                "box",
+                hob,
+                (w - 0.04, depth - 0.12, 0.006),
+                mats["appliance"],
+                f.g,
+                "hob",
+                (0, 0, f.yaw),
+                bevel_m=0.002,
+            )
+    else:
+        fronts = "drawers" if b.rng.uniform() < 0.35 and kind == "unit" else "mixed"
+        _fronts(
+            b,
+            f,
+            w - 0.006,
+            body_h - 0.006,
+            plinth + 0.003,
+            front_y,
+            mats["cabinet"],
+            mats["handle"],
+            fronts if kind == "unit" else "doors",
+        )
 
 
 def _worktop(b: _Builder, shell, side, start, end, depth, height, wt, sinks, mats):

@@ -7,11 +7,13 @@ import numpy as np
 import pytest
 
 from frameio import list_frames, load_frame
-from studio.testing import ensure_dataset
+from studio.testing import ROOT, ensure_dataset
 
 pytestmark = pytest.mark.mitsuba
 
-CASES = [("indoor_room", 2, 3, 80, 60), ("street", 1, 3, 80, 60), ("tabletop", 1, 3, 80, 60)]
+RECIPES = sorted(p.stem for p in (ROOT / "scenes").glob("*.toml"))
+"""Every shipped recipe (scenes/*.toml), new ones included."""
+CASES = [(name, 2 if name == "indoor_room" else 1, 3, 80, 60) for name in RECIPES]
 
 
 @pytest.fixture(scope="module")

@@ -47,7 +47,7 @@ def test_new_recipes_render_in_both_renderers(tmp_path, recipe, renderer):
     f = load_frame(folder, fields=("rgb", "z_depth", "mask", "instance"))
     assert f.rgb.std() > 1.0, "flat image"
     assert f.mask.mean() > 0.9, "an indoor view is mostly surfaces"
-    assert np.all(f.z_depth[f.mask] > 0) and np.all(f.z_depth[f.mask] < 40.0)
+    assert np.all(f.z_depth[f.mask] > 0) and np.all(f.z_depth[f.mask] <= f.camera["clip_end_m"])
     assert len(np.unique(f.instance[f.mask])) >= 3
     spec = read_json(folder / "spec.json")
     assert spec["recipe"] == recipe

@@ -6,7 +6,7 @@
   96x72, docs/studio.md) and the mean linear brightness within 12 %; z_depth agrees to a median
   relative difference below 0.1 % (measured ~1e-5).
 - The Mitsuba frame keeps the frame contract, its invariants and the manifest.
-- Every material family of the three recipes renders in both renderers.
+- Every material family of every shipped recipe (scenes/*.toml) renders in both renderers.
 """
 
 from __future__ import annotations
@@ -137,7 +137,7 @@ def test_resume_skips_finished_mitsuba_frames(diffuse):
     assert len((out / "manifest.jsonl").read_text().splitlines()) == 2
 
 
-@pytest.mark.parametrize("recipe", ["indoor_room", "street", "tabletop"])
+@pytest.mark.parametrize("recipe", sorted(p.stem for p in (ROOT / "scenes").glob("*.toml")))
 def test_every_material_family_renders_in_both_renderers(tmp_path, recipe):
     families = set()
     for renderer in ("cycles", "mitsuba"):
