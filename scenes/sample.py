@@ -1201,7 +1201,8 @@ def _glass_partition(b: _Builder, shell: _Shell, foot: _Footprints, mats: dict) 
     full = b.rng.uniform() < 0.6
     h = H if full else b.u(1.2, min(2.2, H))
     a = b.u(-span / 2 + length / 2, span / 2 - length / 2)
-    c = b.u(-(D if along_x else W) / 2 + 0.8, (D if along_x else W) / 2 - 0.8)
+    across = (D if along_x else W) / 2 - 0.8  # keep 0.8 m from the walls it runs along
+    c = b.u(-across, across) if across > 0 else 0.0
     x, y = (a, c) if along_x else (c, a)
     f = _Frame(b, x, y, 0.0 if along_x else 90.0, b.group("partition"))
     fw = 0.04

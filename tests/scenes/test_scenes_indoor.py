@@ -341,3 +341,29 @@ def test_new_keys_fail_with_file_and_key(tmp_path, recipe, old, new, key, words)
     with pytest.raises(RecipeError) as info:
         load_recipe(path)
     assert str(info.value).startswith(f"{path}: {key}") and words in str(info.value), str(info.value)
+
+
+@pytest.mark.parametrize("name", ["indoor_room", "office", "kitchen"])
+def test_small_crowded_rooms_sample_without_errors(tmp_path, name):
+    """The smallest room the schema allows, crowded: every part still fits (or is left out)."""
+    import re
+
+    from scenes.sample import SamplingError
+
+    text = (SCENES / f"{name}.toml").read_text()
+    for key, value in (("width_m", "1.5"), ("depth_m", "1.5"), ("height_m", "2.0"), ("windows", "4")):
+        text = re.sub(rf"(?m)^{key} = .*$", f"{key} = {value}", text, count=1)
+    for key in ("desks", "partitions", "cabinets", "shelves", "beds", "sofas", "plants", "pictures", "rugs"):
+        text = re.sub(rf"(?m)^{key} = .*$", f"{key} = 3", text)
+    path = tmp_path / f"{name}.toml"
+    path.write_text(text)
+    recipe = load_recipe(path)
+    ok = 0
+    for i in range(15):
+        try:
+            spec = sample(recipe, 0, i)
+        except SamplingError:  # no free camera pose in a crowded 1.5 m room is a clean failure
+            continue
+        ok += 1
+        assert all(min(o.size_m if o.shape != "plane" else o.size_m[:2]) > 0 for o in spec.objects)
+    assert ok > 0
