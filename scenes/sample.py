@@ -449,7 +449,12 @@ def _indoor(b: _Builder, contents):
     _room_decor(b, shell, foot)
     lights = _room_lights(b, shell)
 
-    targets = [o.location_m for o in b.objects if o.group not in _SHELL_GROUPS and o.role not in _NOT_TARGETS]
+    # one look-at point per composition (a bookcase of 60 books is one target, like a chair)
+    members: dict[str, list] = {}
+    for o in b.objects:
+        if o.group not in _SHELL_GROUPS and o.role not in _NOT_TARGETS:
+            members.setdefault(o.group, []).append(o.location_m)
+    targets = [tuple(np.mean(locs, axis=0)) for locs in members.values()]
 
     def pose(rng: np.random.Generator):
         margin = 0.3
