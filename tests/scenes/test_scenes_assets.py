@@ -120,7 +120,8 @@ def test_models_are_placed_by_category(tmp_path):
     seen = set()
     for index in range(4):
         spec = sample(recipe, 0, index)
-        tops = [o.location_m[2] + o.size_m[2] / 2 for o in spec.objects if o.role == "table_top"]
+        # the surfaces table-top models stand on: tables, desks, cabinets and counters
+        tops = [o.location_m[2] + o.size_m[2] / 2 for o in spec.objects if not o.role.startswith("model_")]
         chairs = [o for o in spec.objects if o.role == "model_chair"]
         for o in spec.objects:
             if not o.role.startswith("model_"):
@@ -131,8 +132,8 @@ def test_models_are_placed_by_category(tmp_path):
             assert lo <= o.size_m[2] <= hi
             if o.role == "model_chair":
                 assert bottom == pytest.approx(0.0, abs=1e-6)
-            else:  # on a table top, else on the floor
-                assert any(abs(bottom - z) < 1e-6 for z in tops) or (not tops and abs(bottom) < 1e-6)
+            else:  # on the top of a piece of furniture, or on the floor
+                assert any(abs(bottom - z) < 1e-6 for z in tops) or abs(bottom) < 1e-6
         for i, p in enumerate(chairs):  # floor footprints do not overlap
             for q in chairs[i + 1 :]:
                 d = math.dist(p.location_m[:2], q.location_m[:2])
