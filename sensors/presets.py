@@ -388,6 +388,12 @@ class Detector:
     """APD: input-referred amplifier (TIA) noise per waveform sample, in photoelectrons rms (the
     amplifier's noise charge per sample divided by the APD gain), >= 0. Dominant in the dark, so
     the detection threshold is fixed and range grows as sqrt(reflectance)."""
+    dss_target_rate_mcps: float = 0.0
+    """SPAD sensors: dynamic SPAD selection (DSS) target, Mcps, >= 0; 0 = off (every SPAD on).
+    Like ST's FlightSense firmware, the zone enables only as many of its SPADs as keep its total
+    detection rate (signal + ambient + dark) at or below this; the rest are off, so under strong
+    ambient a bright target's signal and background shrink together (sensors/spad.py
+    dss_fraction). This is what makes a lit grey target range nearly as far as a white one."""
 
 
 ZONE_CLASSES = ("inner", "corner")
@@ -527,9 +533,11 @@ class SensorPreset:
     def ideal(self) -> SensorPreset:
         """The same sensor as a perfect unit: a Gaussian pulse without tail (the nominal IRF the
         estimator assumes), no zone offsets, range walk or crosstalk, a flash uniform per sr and
-        no firmware signal-rate threshold. What the physics tests check exactness against."""
+        no firmware signal-rate threshold or SPAD selection. What the physics tests check exactness
+        against."""
         return dataclasses.replace(
             self,
+            detector=dataclasses.replace(self.detector, dss_target_rate_mcps=0.0),
             timing=dataclasses.replace(self.timing, pulse_tail_fraction=0.0, pulse_tail_s=0.0),
             geometry=dataclasses.replace(self.geometry, flash_profile_exponent=0.0),
             estimation=dataclasses.replace(self.estimation, min_signal_rate_mcps=0.0, range_offset_m=0.0),
@@ -806,6 +814,12 @@ def _validate_device(d: DeviceErrors, det: Detector) -> None:
         "detector.amplifier_noise_pe",
         det.amplifier_noise_pe,
         "must be >= 0 photoelectrons",
+    )
+    _check(
+        det.dss_target_rate_mcps >= 0.0 and math.isfinite(det.dss_target_rate_mcps),
+        "detector.dss_target_rate_mcps",
+        det.dss_target_rate_mcps,
+        "must be finite and >= 0 Mcps (0 = off)",
     )
 
 
@@ -1248,6 +1262,17 @@ class _StCalibration:
     """The datasheet table's frame rate; integration = 90 % of the frame (continuous mode)."""
 
 
+ST_DSS_TARGET_MCPS = 3000.0
+"""Dynamic SPAD selection target of the ST multizone parts: a zone's total detection rate, Mcps.
+ST's histogram-ranging drivers (VL53L1 / VL53LX: ``dss_config__target_total_rate_mcps``, default
+40 Mcps in histogram mode for their own SPAD array) cut the enabled SPADs to hold a zone's total
+rate at a target; the multizone parts' target is not published. Assumed and fitted once for the
+family (VL53L7CX 4x4 lit grey vs white): with this model's assumed receiver (1024 SPADs per 4x4
+zone) 5 kLux on a white target gives 5-9 Gcps per 4x4 zone, so DSS engages under 5 kLux in the
+4x4 modes on bright targets and stays off in the dark and in the 8x8 modes (a quarter of the
+SPADs per zone)."""
+
+
 def _st_multizone(part: str, res: int, fov_deg: float, cal: _StCalibration, table, sources) -> SensorPreset:
     """An ST FlightSense multizone sensor (VL53L5CX / VL53L7CX / VL53L8CX) in its 4x4 or 8x8
     mode, with its datasheet table; ``cal`` holds the fitted unpublished numbers."""
@@ -1323,6 +1348,7 @@ def _st_multizone(part: str, res: int, fov_deg: float, cal: _StCalibration, tabl
             range_walk_m_per_decade=0.01,
             range_walk_ref_kcps=10.0 * cal.pulse_energy_j / 6.0e-11,
         ),
+        detector=Detector(dss_target_rate_mcps=ST_DSS_TARGET_MCPS),
         # assumed mount: sensor 2 cm to the right of the RGB camera, emitter 4 mm beside the receiver
         extrinsics=Extrinsics(
             rgb_from_sensor=_translation(0.02, 0.0, 0.0), emitter_offset_m=(0.004, 0.0, 0.0)
@@ -1336,7 +1362,7 @@ def _st_multizone(part: str, res: int, fov_deg: float, cal: _StCalibration, tabl
 
 VL53L5CX_CALIBRATION = {
     8: _StCalibration(pulse_energy_j=6.0e-11, min_signal_rate_mcps=0.008, frame_rate_hz=15.0),
-    4: _StCalibration(pulse_energy_j=8.0e-11, min_signal_rate_mcps=0.0105, frame_rate_hz=30.0),
+    4: _StCalibration(pulse_energy_j=9.2e-11, min_signal_rate_mcps=0.01208, frame_rate_hz=30.0),
 }
 
 
@@ -1393,8 +1419,8 @@ VL53L8CX_CALIBRATION = {
     4: _StCalibration(pulse_energy_j=2.47e-10, min_signal_rate_mcps=0.0125, frame_rate_hz=30.0),
 }
 VL53L7CX_CALIBRATION = {
-    8: _StCalibration(pulse_energy_j=1.72e-11, min_signal_rate_mcps=0.00667, frame_rate_hz=15.0),
-    4: _StCalibration(pulse_energy_j=2.3e-11, min_signal_rate_mcps=0.01074, frame_rate_hz=30.0),
+    8: _StCalibration(pulse_energy_j=1.41e-11, min_signal_rate_mcps=0.0048, frame_rate_hz=15.0),
+    4: _StCalibration(pulse_energy_j=3.335e-11, min_signal_rate_mcps=0.01557, frame_rate_hz=30.0),
 }
 
 
@@ -1506,18 +1532,30 @@ def _subvga_flash() -> SensorPreset:
     )
 
 
-# Rated range of the spinning LiDARs: the VLP-16, VLP-32C and HDL-32E manuals state it without a
-# reflectance; Velodyne's HDL-64E S2 datasheet gives its range as "50 m for pavement, 120 m for
-# cars and foliage", i.e. ~10 % and ~80 % diffuse reflectors, the convention its later manuals
-# follow (to recheck against a copy of each manual). The presets are calibrated so the rated
-# range holds for an 80 % target (sqrt(0.1 / 0.8) x 120 m = 42 m, close to the HDL-64E's 50 m).
+# Rated range of the spinning LiDARs, and the reflectance it holds at. What was found (search of
+# public copies, December 2026; see docs/sensors.md "Rated ranges"):
+# - VLP-16: "range from 1m to 100m" (VLP-16 User Manual and Programming Guide 63-9243 Rev A,
+#   p. 3, quoted in https://github.com/ros-drivers/velodyne/issues/60); no reflectance stated.
+# - VLP-32C: 200 m (https://github.com/ros-drivers/velodyne/issues/315, citing
+#   velodynelidar.com/vlp-32c.html); no reflectance stated.
+# - HDL-32E: 80-100 m (User Manual 63-9113, as transcribed in design.md 5b); unverified here, no
+#   copy of the manual's specification page was found.
+# - HDL-64E S2: "120 m for cars and foliage, 50 m for pavement" appears only in secondary sources
+#   (KITTI / CARLA tutorials); the reflectances ~0.80 / ~0.10 often attached to it were not found in
+#   any copy of the datasheet. Unverified.
+# - For comparison, Hesai states ranges at a low reflectance: PandarXT-16 manual, Appendix I
+#   "Range (in meters) with Reflectivity" 50@10 % / 80@10 % (instrument range 120 m), Pandar20A/B
+#   200@20 % (manualshive.com copies of the Hesai user manuals).
+# No source contradicts the assumption kept here -- the rated range holds for a bright (80 %)
+# diffuse target, with sqrt(0.1 / 0.8) x 120 m = 42 m for a 10 % one, close to the HDL-64E's
+# 50 m "pavement" -- but none confirms the 80 % either: it is an assumption, not a citation.
 VELODYNE_RATED_REFLECTANCE = 0.8
 
 
 def _velodyne_table(name, rng_max, accuracy_m):
     return Datasheet(
-        source=f"Velodyne {name} manual: rated range {rng_max:g} m (taken at 80 % reflectance, see "
-        "VELODYNE_RATED_REFLECTANCE), accuracy +-{:g} cm".format(100 * accuracy_m),
+        source=f"Velodyne {name} manual: rated range {rng_max:g} m, no reflectance stated (assumed 80 %, "
+        "unverified: see VELODYNE_RATED_REFLECTANCE), accuracy +-{:g} cm".format(100 * accuracy_m),
         ambient_w_m2=(0.0,),
         reflectance=(VELODYNE_RATED_REFLECTANCE,),
         zone=("inner",),

@@ -577,7 +577,29 @@ def simulate(
     signal = device_signal(np.asarray(signal, dtype=float), preset, zone_offsets)
     bg = background_per_bin(preset, ambient_rate_hz)
     flux = signal + np.asarray(bg)[..., None] if np.ndim(bg) else signal + bg
+    if preset.detector.kind == "spad" and preset.detector.dss_target_rate_mcps > 0:
+        flux = flux * dss_fraction(preset, signal, ambient_rate_hz)[..., None]
     return simulate_histogram(preset, flux, rng, mode), flux
+
+
+def dss_fraction(preset: SensorPreset, signal: np.ndarray, ambient_rate_hz=0.0) -> np.ndarray:
+    """Share of a zone's SPADs that dynamic SPAD selection leaves on, (...) in (0, 1]:
+    min(1, R / T), R = detector.dss_target_rate_mcps and T the zone's total detection rate with
+    every SPAD on (signal sum x repetition rate + ambient + dark), Hz; 1 everywhere when DSS is off.
+
+    ST's histogram-ranging firmware requests (target total rate) / (total rate per SPAD) effective
+    SPADs (VL53L1 / VL53LX drivers, ``VL53L1_dynamic_zone_update``); with fewer SPADs a zone's
+    signal and background both fall by this share. It is applied as an attenuation of the zone's
+    flux with the SPAD count kept, so the zone totals that ranging depends on are exact while the
+    per-SPAD flux (pile-up) is understated by the same share."""
+    target_hz = preset.detector.dss_target_rate_mcps * 1e6
+    sig = np.asarray(signal, dtype=float)
+    if target_hz <= 0:
+        return np.ones(sig.shape[:-1])
+    b = preset.budget
+    total = sig.sum(axis=-1) * preset.timing.repetition_rate_hz
+    total = total + np.asarray(ambient_rate_hz, dtype=float) + b.dark_count_rate_hz * b.spads_per_zone
+    return np.minimum(1.0, target_hz / np.maximum(total, 1e-300))
 
 
 # ---------------------------------------------------------------------------------------------

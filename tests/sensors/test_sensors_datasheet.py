@@ -1,6 +1,6 @@
 """Every preset on its vendor's own test (sensors/datasheet.py): ST multizone ranges within +-25 %
 of the published typical maximum range (inner and corner zones, dark and 5 kLux), errors real but
-inside the accuracy table, Velodyne APD range ~ sqrt(reflectance), rated range at 80 %, shorter in
+inside the accuracy table, Velodyne APD range ~ sqrt(reflectance), rated range at 80 % (assumed), shorter in
 sun, and the calibrated reflectivity byte."""
 
 from __future__ import annotations
@@ -19,17 +19,6 @@ pytestmark = pytest.mark.core
 
 ST = ["vl53l5cx_4x4", "vl53l5cx_8x8", "vl53l7cx_4x4", "vl53l7cx_8x8", "vl53l8cx_4x4", "vl53l8cx_8x8"]
 
-# The two published figures the model cannot reach within 25 % (and why), with the band they do
-# hold: the VL53L7CX 4x4 grey target at 5 kLux (550 mm, 85 % of the white's 650 mm): with signal
-# and ambient both proportional to the reflectance, a background-limited range scales at best as
-# reflectance^(1/4), so the grey reaches ~66 % of the white. The VL53L7CX 8x8 grey corner at
-# 5 kLux (250 mm, 71 % of its inner zones, where the same table's white and light-grey corners
-# equal their inner zones): the model's corners follow the white's.
-KNOWN = {
-    ("vl53l7cx_4x4", 2.0, 0.17, "inner"): (0.70, 1.25),
-    ("vl53l7cx_8x8", 2.0, 0.17, "corner"): (0.75, 1.40),
-}
-
 
 @functools.cache
 def _study(name):
@@ -47,8 +36,7 @@ def test_every_datasheet_range_within_25_percent(name):
         if r["capped"]:  # the published 4 m is the device's range limit: reach it, stay in the window
             assert 0.75 * r["published_m"] <= r["simulated_m"] <= window_m, where
         else:
-            lo, hi = KNOWN.get((name, r["ambient_w_m2"], r["reflectance"], r["zone"]), (0.75, 1.25))
-            assert lo <= r["ratio"] <= hi, where
+            assert 0.75 <= r["ratio"] <= 1.25, where
 
 
 @pytest.mark.parametrize("name", ST)
@@ -88,6 +76,52 @@ def test_mean_errors_stay_inside_the_accuracy_table(name):
                 assert abs(err) <= bound + slack, (k, zone, d[j], err)
                 checked += 1
     assert checked > 50
+
+
+def test_dynamic_spad_selection_holds_a_zones_total_rate_at_its_target():
+    """DSS: the share of SPADs left on is min(1, R / total rate); off in the dark and in the
+    ideal unit; where it engages, signal and background of the zone shrink together."""
+    p = get_preset("vl53l7cx_4x4")
+    target = p.detector.dss_target_rate_mcps * 1e6
+    assert target > 0 and p.ideal().detector.dss_target_rate_mcps == 0.0
+    opl, amp, _ = datasheet.plane_returns(p, 0.6, 4)
+    kappa = np.asarray(spad.photons_per_unit_transient(p))
+    sig = spad.signal_from_returns(opl, amp, p, kappa=kappa) * 0.88
+    amb = spad.ambient_rate_hz(p, 2.0, np.full((4, 4), 0.88))
+    total = (
+        sig.sum(-1) * p.timing.repetition_rate_hz
+        + amb
+        + p.budget.dark_count_rate_hz * p.budget.spads_per_zone
+    )
+    f = spad.dss_fraction(p, sig, amb)
+    np.testing.assert_allclose(f, np.minimum(1.0, target / total), rtol=1e-12)
+    assert f.max() < 0.6  # 5 kLux on white: every 4x4 zone is cut back
+    assert np.all(spad.dss_fraction(p, sig, 0.0) == 1.0)  # the dark: signal alone is far below
+    assert np.all(spad.dss_fraction(p.ideal(), sig, amb) == 1.0)
+    _, flux = spad.simulate(p, np.random.default_rng(0), signal=sig, ambient_rate_hz=amb, zone_offsets=0.0)
+    off = p.replace_fields({"detector.dss_target_rate_mcps": 0.0})
+    _, full = spad.simulate(off, np.random.default_rng(0), signal=sig, ambient_rate_hz=amb, zone_offsets=0.0)
+    np.testing.assert_allclose(flux.sum(-1), f * full.sum(-1), rtol=1e-9)
+    with pytest.raises(Exception, match="dss_target_rate_mcps"):
+        p.replace_fields({"detector.dss_target_rate_mcps": -1.0})
+
+
+def test_lit_grey_reaches_most_of_the_white_range_only_with_dss():
+    """VL53L7CX 4x4 at 5 kLux: the datasheet's grey reaches 85 % of the white's range. Without
+    DSS signal and ambient both scale with reflectance, and the simulated grey reaches about
+    (0.17 / 0.88)^(1/4) = 66 % of the white; with it, the white's zones lose SPADs and the grey's
+    do not."""
+    p = get_preset("vl53l7cx_4x4")
+    q = p.replace_fields({"datasheet.ambient_w_m2": [2.0, 2.0], "datasheet.reflectance": [0.88, 0.17],
+                          "datasheet.zone": ["inner", "inner"], "datasheet.max_range_m": [0.65, 0.55],
+                          "datasheet.range_capped": []})  # fmt: skip
+    d = np.arange(0.25, 1.0, 0.025)
+    ratios = []
+    for r in (q, q.replace_fields({"detector.dss_target_rate_mcps": 0.0})):
+        mr = datasheet.datasheet_study(r, trials=12, distances_m=d, rng=np.random.default_rng(7), sub=4)
+        ratios.append(mr["max_range_m"][0, 1, 0] / mr["max_range_m"][0, 0, 0])
+    assert 0.75 < ratios[0] < 0.95, ratios
+    assert ratios[1] < 0.72, ratios
 
 
 def test_dark_range_ends_at_the_firmware_signal_threshold_not_the_window():
