@@ -48,13 +48,18 @@ def _flash_transient(preset, rng):
     return T + T2 * near[..., None], w
 
 
-# (preset, range m, reflectance, in-band ambient irradiance W/m^2): rated-range operating points
+# (preset, range m, reflectance, in-band ambient irradiance W/m^2): rated-range operating points of
+# the calibrated presets -- the published typical ranges (VL53L5CX 8x8 Table 18: 88 % at 3.5 m in
+# the dark and 1.1 m at 5 kLux = 2 W/m^2; 13 % at 1.3 m dark), apple_lidar's 5 m, the Velodyne
+# rated ranges at the 80 % they are assumed to hold at, and a 10 % target at sqrt(0.1 / 0.8) of it
 RATED_POINTS = (
-    ("vl53l5cx_8x8", 4.0, 0.88, 0.0),
-    ("vl53l5cx_8x8", 4.0, 0.88, 0.5),
+    ("vl53l5cx_8x8", 3.5, 0.88, 0.0),
+    ("vl53l5cx_8x8", 1.1, 0.88, 2.0),
+    ("vl53l5cx_8x8", 1.3, 0.13, 0.0),
     ("apple_lidar", 5.0, 0.5, 0.05),
-    ("vlp16", 100.0, 0.1, 20.0),
-    ("vlp32c", 200.0, 0.2, 5.0),
+    ("vlp16", 100.0, 0.8, 0.0),
+    ("vlp16", 35.0, 0.1, 0.0),
+    ("vlp32c", 200.0, 0.8, 0.0),
 )
 
 

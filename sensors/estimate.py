@@ -232,7 +232,7 @@ def estimate_targets(
     directions: np.ndarray | None = None,
     max_targets: int | None = None,
     fit_iterations: int = 6,
-    chunk_zones: int = 8192,
+    chunk_zones: int = 1024,
 ) -> Targets:
     """Find up to K targets per zone in ``histogram`` (counts (..., n_bins)).
 
@@ -291,14 +291,15 @@ def _chunk_input(raw: np.ndarray, corrected: np.ndarray, histogram: Histogram):
     """(y, var_scale) of a block of zones: counts, or L * Coates(counts) with the variance
     inflation n L / A_i of Coates' estimate where pile-up is corrected."""
     y = raw.astype(float)
+    if not np.any(corrected):  # a read-only view of ones: no (zones, bins) array to fill
+        return y, np.broadcast_to(np.ones((1, 1)), y.shape)
     var_scale = np.ones_like(y)
-    if np.any(corrected):
-        sub = raw[corrected]
-        armed = armed_trials(
-            sub, histogram.cycles, histogram.spads, histogram.dead_time_bins, histogram.dead_time_fraction
-        )
-        y[corrected] = histogram.cycles * coates_from_armed(sub, armed, histogram.spads)
-        var_scale[corrected] = histogram.trials / np.maximum(armed, 1.0)
+    sub = raw[corrected]
+    armed = armed_trials(
+        sub, histogram.cycles, histogram.spads, histogram.dead_time_bins, histogram.dead_time_fraction
+    )
+    y[corrected] = histogram.cycles * coates_from_armed(sub, armed, histogram.spads)
+    var_scale[corrected] = histogram.trials / np.maximum(armed, 1.0)
     return y, var_scale
 
 
@@ -474,7 +475,7 @@ def _detect(y, var_scale, b0, b, m0, g: _Grid, e, K, noise: _Noise):
     Z, n = y.shape
     P, hw, win, kernel, sigma_s = g.P, g.hw, g.win, g.kernel, g.sigma_s
     rows = np.arange(Z)
-    piled = bool((var_scale > 1.0).any())
+    piled = bool(var_scale.max() > 1.0)
     mu = np.zeros((Z, K))
     nsig = np.zeros((Z, K))
     det = np.zeros((Z, K), dtype=bool)

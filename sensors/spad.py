@@ -476,6 +476,10 @@ def simulate_counts(
     )
 
 
+_LINEAR_BLOCK_VALUES = 262_144
+"""Waveform samples per block in :func:`simulate_linear` (1 MiB of float32 per temporary)."""
+
+
 def simulate_linear(
     flux: np.ndarray,
     cycles: int,
@@ -498,15 +502,24 @@ def simulate_linear(
     flux = np.asarray(flux, dtype=float)
     if np.any(flux < 0) or not np.all(np.isfinite(flux)):
         raise ValueError("flux: must be finite and >= 0 (photoelectrons per bin per pulse)")
-    # float32 and in place: a VLP-16 turn is 28800 beams x 400 samples
+    # float32, in place and in blocks of rows that stay in cache: a VLP-16 turn is 28800 beams x
+    # 400 samples. The generator fills the blocks in order, so the draws equal one whole draw.
     read_var = cycles * float(amplifier_noise_pe) ** 2
-    mean = flux.astype(np.float32) * np.float32(cycles)
-    sd = mean * np.float32(excess_noise_factor)
-    sd += np.float32(read_var)
-    np.sqrt(sd, out=sd)
-    y = rng.standard_normal(mean.shape, dtype=np.float32)
-    y *= sd
-    y += mean
+    rows = flux.reshape(-1, flux.shape[-1]) if flux.ndim > 1 else flux.reshape(1, -1)
+    y = np.empty(rows.shape, dtype=np.float32)
+    block = max(1, _LINEAR_BLOCK_VALUES // max(rows.shape[1], 1))
+    for i in range(0, rows.shape[0], block):
+        mean = rows[i : i + block].astype(np.float32)
+        if cycles != 1:
+            mean *= np.float32(cycles)
+        sd = mean * np.float32(excess_noise_factor)
+        sd += np.float32(read_var)
+        np.sqrt(sd, out=sd)
+        out = y[i : i + block]
+        rng.standard_normal(out.shape, dtype=np.float32, out=out)
+        out *= sd
+        out += mean
+    y = y.reshape(flux.shape)
     return Histogram(
         counts=y,
         cycles=int(cycles),
