@@ -476,6 +476,10 @@ def simulate_counts(
     )
 
 
+_LINEAR_BLOCK_VALUES = 262_144
+"""Waveform samples per block in :func:`simulate_linear` (1 MiB of float32 per temporary)."""
+
+
 def simulate_linear(
     flux: np.ndarray,
     cycles: int,
@@ -498,15 +502,24 @@ def simulate_linear(
     flux = np.asarray(flux, dtype=float)
     if np.any(flux < 0) or not np.all(np.isfinite(flux)):
         raise ValueError("flux: must be finite and >= 0 (photoelectrons per bin per pulse)")
-    # float32 and in place: a VLP-16 turn is 28800 beams x 400 samples
+    # float32, in place and in blocks of rows that stay in cache: a VLP-16 turn is 28800 beams x
+    # 400 samples. The generator fills the blocks in order, so the draws equal one whole draw.
     read_var = cycles * float(amplifier_noise_pe) ** 2
-    mean = flux.astype(np.float32) * np.float32(cycles)
-    sd = mean * np.float32(excess_noise_factor)
-    sd += np.float32(read_var)
-    np.sqrt(sd, out=sd)
-    y = rng.standard_normal(mean.shape, dtype=np.float32)
-    y *= sd
-    y += mean
+    rows = flux.reshape(-1, flux.shape[-1]) if flux.ndim > 1 else flux.reshape(1, -1)
+    y = np.empty(rows.shape, dtype=np.float32)
+    block = max(1, _LINEAR_BLOCK_VALUES // max(rows.shape[1], 1))
+    for i in range(0, rows.shape[0], block):
+        mean = rows[i : i + block].astype(np.float32)
+        if cycles != 1:
+            mean *= np.float32(cycles)
+        sd = mean * np.float32(excess_noise_factor)
+        sd += np.float32(read_var)
+        np.sqrt(sd, out=sd)
+        out = y[i : i + block]
+        rng.standard_normal(out.shape, dtype=np.float32, out=out)
+        out *= sd
+        out += mean
+    y = y.reshape(flux.shape)
     return Histogram(
         counts=y,
         cycles=int(cycles),
@@ -577,7 +590,29 @@ def simulate(
     signal = device_signal(np.asarray(signal, dtype=float), preset, zone_offsets)
     bg = background_per_bin(preset, ambient_rate_hz)
     flux = signal + np.asarray(bg)[..., None] if np.ndim(bg) else signal + bg
+    if preset.detector.kind == "spad" and preset.detector.dss_target_rate_mcps > 0:
+        flux = flux * dss_fraction(preset, signal, ambient_rate_hz)[..., None]
     return simulate_histogram(preset, flux, rng, mode), flux
+
+
+def dss_fraction(preset: SensorPreset, signal: np.ndarray, ambient_rate_hz=0.0) -> np.ndarray:
+    """Share of a zone's SPADs that dynamic SPAD selection leaves on, (...) in (0, 1]:
+    min(1, R / T), R = detector.dss_target_rate_mcps and T the zone's total detection rate with
+    every SPAD on (signal sum x repetition rate + ambient + dark), Hz; 1 everywhere when DSS is off.
+
+    ST's histogram-ranging firmware requests (target total rate) / (total rate per SPAD) effective
+    SPADs (VL53L1 / VL53LX drivers, ``VL53L1_dynamic_zone_update``); with fewer SPADs a zone's
+    signal and background both fall by this share. It is applied as an attenuation of the zone's
+    flux with the SPAD count kept, so the zone totals that ranging depends on are exact while the
+    per-SPAD flux (pile-up) is understated by the same share."""
+    target_hz = preset.detector.dss_target_rate_mcps * 1e6
+    sig = np.asarray(signal, dtype=float)
+    if target_hz <= 0:
+        return np.ones(sig.shape[:-1])
+    b = preset.budget
+    total = sig.sum(axis=-1) * preset.timing.repetition_rate_hz
+    total = total + np.asarray(ambient_rate_hz, dtype=float) + b.dark_count_rate_hz * b.spads_per_zone
+    return np.minimum(1.0, target_hz / np.maximum(total, 1e-300))
 
 
 # ---------------------------------------------------------------------------------------------
