@@ -488,6 +488,20 @@ class SampleAugmenter:
             valid = gt_valid_full[rows[:, None], cols[None, :]]
             if valid.mean() > 0.05:
                 break
+        if not valid.any():
+            # Every drawn crop missed the valid pixels (a frame that is mostly sky or void): centre
+            # an unzoomed crop on a valid pixel, so the sample still has ground truth to learn from.
+            vy, vx = np.nonzero(gt_valid_full)
+            k = int(rng.integers(len(vy)))
+            s = cover
+            nh, nw = max(ch, int(math.ceil(h * s))), max(cw, int(math.ceil(w * s)))
+            y0 = int(np.clip(int(vy[k] * nh / h) - ch // 2, 0, nh - ch))
+            x0 = int(np.clip(int(vx[k] * nw / w) - cw // 2, 0, nw - cw))
+            rows = resize_indices(h, nh, y0, ch)
+            cols = resize_indices(w, nw, x0, cw)
+            valid = gt_valid_full[rows[:, None], cols[None, :]]
+            if not valid.any():
+                return unusable_sample(key, K, dataset, source_frame.name)
         sx, sy = nw / w, nh / h
         z_c = np.where(valid, z[rows[:, None], cols[None, :]], 0.0).astype(np.float32)
         interp = cv2.INTER_AREA if s < 1 else cv2.INTER_LINEAR

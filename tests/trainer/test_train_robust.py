@@ -60,6 +60,28 @@ def test_blank_frame_gives_an_unusable_sample_and_loader_side_preprocessing(data
     assert default_num_workers() >= 1
 
 
+def test_frame_with_a_small_valid_patch_still_gives_usable_samples(tmp_path):
+    """A frame that is mostly void (a 4x4 valid patch in a corner, as a render that sees sky past
+    one object): crops that miss the patch are replaced by one centred on a valid pixel, so every
+    sample has ground truth and sensor points (a crop with neither once stopped a 3000-step run)."""
+    root = tmp_path / "synth"
+    folders = write_synthetic_dataset(root, 1, 56, 42, seed=3)
+    from frameio import read_exr
+
+    z = read_exr(folders[0] / "z_depth.exr")
+    z = np.asarray(z if z.ndim == 2 else z[..., 0], np.float32)
+    mask = np.zeros(z.shape, bool)
+    mask[-4:, -4:] = True
+    write_exr(folders[0] / "z_depth.exr", np.where(mask, z, 0.0).astype(np.float32))
+    write_mask(folders[0] / "mask.png", mask)
+    ds = FrameDataset(_data(root))
+    sampler = StepBatchSampler(len(ds), 4, 1, ds.config, seed=0)
+    for step in range(6):
+        for s in (ds[k] for k in sampler.batch_for_step(step)):
+            assert s["usable"] and bool(s["valid"].any()) and bool((s["sparse"] > 0).any()), step
+        collate_prepared([ds[k] for k in sampler.batch_for_step(step)])
+
+
 @pytest.mark.slow
 def test_bad_steps_are_skipped_counted_and_abort_past_the_share(
     data_with_a_blank_frame, tmp_path, monkeypatch
