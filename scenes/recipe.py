@@ -173,6 +173,14 @@ COMMON: dict[str, dict[str, Field]] = {
         "sky_color": C([0.6, 0.7, 0.9], "linear RGB of the sky/background"),
         "sky_strength": F(0.0, 10.0, 1.0, "Blender background strength"),
         "nir_sky_radiance": F(0.0, 1.0, 0.0, "sky radiance at the sensor wavelength, W m^-2 sr^-1 nm^-1"),
+        "sky": Field(
+            "str",
+            default="uniform",
+            choices=("uniform", "physical"),
+            doc="uniform: sky_color * sky_strength; physical: Blender's Multiple Scattering sky "
+            "for the sun's position (sky_color unused; sky_strength multiplies it, 1 = as bright "
+            "as the model relative to the sun), nir_sky_radiance follows the sun's elevation",
+        ),
     },
     "sun": {
         "probability": F(0.0, 1.0, 1.0, "chance that the scene has a sun"),
@@ -182,6 +190,33 @@ COMMON: dict[str, dict[str, Field]] = {
         "angle_deg": F(0.0, 10.0, 0.53, "angular diameter, degrees"),
         "color": C([1.0, 0.96, 0.9], "linear RGB tint"),
         "nir_irradiance": F(0.0, 2.0, 0.5, "spectral irradiance at the sensor wavelength, W m^-2 nm^-1"),
+        "position": Field(
+            "str",
+            default="elevation",
+            choices=("elevation", "clock"),
+            doc="elevation: elevation_deg / azimuth_deg; clock: from time_of_day_h, day_of_year, "
+            "latitude_deg and north_deg (scenes/sun.py)",
+        ),
+        "time_of_day_h": F(0.0, 24.0, 12.0, "local apparent solar time, hours (12 = solar noon; clock)"),
+        "day_of_year": I(1, 366, 172, "day of the year, 1 = 1 January (clock)"),
+        "latitude_deg": F(-90.0, 90.0, 45.0, "latitude, degrees, north positive (clock)"),
+        "min_elevation_deg": F(
+            -90.0, 90.0, -90.0, "clock: redraw day/time/latitude while the sun is lower than this, degrees"
+        ),
+        "north_deg": F(
+            -360.0,
+            360.0,
+            {"uniform": [0.0, 360.0]},
+            "direction of geographic north in the scene, "
+            "degrees counter-clockwise from +x (clock; the street runs along +y)",
+        ),
+        "physical": Field(
+            "bool",
+            default=False,
+            doc="strength, color and nir_irradiance are the sun at air mass 1.5 (elevation 41.8 deg) "
+            "and follow the elevation (Beer-Lambert, Kasten-Young air mass): weak and warm when low",
+        ),
+        "aerosol_optical_depth": F(0.0, 2.0, 0.1, "aerosol optical depth at 550 nm (physical sun/sky)"),
     },
 }
 
@@ -226,13 +261,13 @@ STREET: dict[str, Field] = {
     "buildings_per_side": I(0, 50, doc="buildings on each side"),
     "building_height_m": F(2.0, 200.0, doc="metres"),
     "building_depth_m": F(2.0, 100.0, 10.0, "metres"),
-    "windows_per_building": I(0, 100, 6, "glass panes on the facade"),
-    "cars": I(0, 100, doc="cars (bevelled body, cabin, wheels, glass)"),
-    "poles": I(0, 100, doc="lamp/utility poles"),
+    "windows_per_building": I(0, 100, 6, "framed windows on the street facade, on a floor grid"),
+    "cars": I(0, 100, doc="parked cars (bevelled body, cabin, glass all round, tyres with rims)"),
+    "poles": I(0, 100, doc="utility poles / street lights"),
     "pole_radius_m": F(0.01, 0.5, 0.06, "metres"),
     "wires": Field("bool", default=True, doc="wires between consecutive poles on one side"),
     "wire_radius_m": F(0.001, 0.1, 0.01, "metres"),
-    "trees": I(0, 100, 0, "trees (trunk + displaced canopy)"),
+    "trees": I(0, 100, 0, "trees (trunk + canopy_parts displaced blobs)"),
     "road_material": M(doc="class of the road"),
     "sidewalk_material": M(doc="class of sidewalks and kerbs"),
     "building_material": M(doc="class of facades"),
@@ -240,7 +275,24 @@ STREET: dict[str, Field] = {
     "tyre_material": M(doc="class of wheels"),
     "glass_material": M(doc="class of windows"),
     "pole_material": M(doc="class of poles and wires"),
-    "tree_material": M(doc="class of trees"),
+    "tree_material": M(doc="class of tree canopies (foliage)"),
+    "trunk_material": M("@tree_material", "class of tree trunks (bark); default tree_material"),
+    "canopy_parts": I(1, 12, {"int": [3, 5]}, "displaced blobs per tree canopy"),
+    "kerb_material": M("@sidewalk_material", "class of kerb stones; default sidewalk_material"),
+    "kerb_width_m": F(0.05, 1.0, 0.2, "kerb stone width, metres"),
+    "window_frame_material": M("@pole_material", "class of window frames and sills; default pole_material"),
+    "window_interior_material": M(
+        "@tyre_material", "class of the dark room behind window glass; default tyre_material"
+    ),
+    "balcony_probability": F(0.0, 1.0, 0.3, "chance that a building has balconies"),
+    "balcony_material": M("@building_material", "class of balcony slabs and parapets"),
+    "street_light_probability": F(0.0, 1.0, 0.5, "chance that a pole is a street light (arm + lamp head)"),
+    "signs": I(0, 100, 0, "sign posts (thin pole + printed plate)"),
+    "sign_material": M("@pole_material", "class of sign plates (e.g. a print pattern)"),
+    "rim_material": M("@pole_material", "class of wheel rims (metal)"),
+    "pedestrians": I(0, 100, 0, "pedestrians (box/cylinder/sphere humanoids) on the sidewalks"),
+    "clothing_material": M("@car_material", "class of clothing (fabric)"),
+    "skin_material": M("@clothing_material", "class of heads and hands"),
 }
 
 TABLETOP: dict[str, Field] = {
@@ -382,12 +434,25 @@ def _validate_table(table, fields, prefix, fail, materials):
         kp = f"{prefix}.{key}"
         if key in table:
             value = table[key]
+        elif isinstance(field.default, str) and field.default.startswith("@"):
+            value = _fallback(table, fields, field.default[1:])  # another key's value
         elif field.default is not None:
             value = field.default
         else:
             fail(kp, "required key missing")
         out[key] = _validate_value(value, field, kp, fail, materials)
     return out
+
+
+def _fallback(table, fields, key):
+    """The value of ``key`` in ``table`` (following its own ``@other`` default), for keys whose
+    default is another key's value (``M("@pole_material")``)."""
+    if key in table:
+        return table[key]
+    default = fields[key].default
+    if isinstance(default, str) and default.startswith("@"):
+        return _fallback(table, fields, default[1:])
+    return default
 
 
 def _is_num(v) -> bool:

@@ -31,6 +31,7 @@ from scenes.spec import (
     WorldSpec,
     rotation_matrix_deg,
 )
+from scenes.sun import diffuse_sky_factor, solar_position, sun_at_elevation
 
 MESH_SUFFIXES = (".obj", ".ply", ".glb", ".gltf")
 _TEXTURE_FIELDS = ("pattern", "pattern_scale", "pattern_contrast", "wear")
@@ -94,6 +95,8 @@ class _Builder:
         self.materials: list[MaterialSpec] = []
         self.objects: list[ObjectSpec] = []
         self._groups: dict[str, int] = {}
+        self.sun_state: tuple[float, float, float] | None = None
+        self._shared: dict[tuple[str, str], int] = {}
 
     def draw(self, section: str, key: str):
         return self.recipe.draw(section, key, self.rng)
@@ -134,6 +137,13 @@ class _Builder:
             )
         )
         return mid
+
+    def shared(self, section: str, key: str) -> int:
+        """One material instance of ``section.key`` for the whole frame (window glass, tyres), so
+        that hundreds of parts do not each add a material (and a texture bake)."""
+        if (section, key) not in self._shared:
+            self._shared[(section, key)] = self.material(section, key)
+        return self._shared[(section, key)]
 
     def group(self, kind: str) -> str:
         n = self._groups.get(kind, 0) + 1
@@ -244,31 +254,82 @@ class _Footprints:
         return None
 
 
+SKY_SUN_DNI_AM15 = 131.2
+"""Direct-normal irradiance of the sun disc of Blender 5.0's Multiple Scattering sky (altitude 0,
+air, aerosol and ozone densities 1, green channel) at air mass 1.5, in the sky's own units
+(measured: a white Lambertian plane under the sky with and without its sun disc, Cycles, 64 spp;
+red 155.9, blue 99.0). The physical sky is scaled by ``[sun] strength / SKY_SUN_DNI_AM15`` so that
+sky and sun lamp keep the model's ratio (diffuse/global 13 % at AM1.5)."""
+
+
+def _sun_state(b: _Builder) -> tuple[float, float, float]:
+    """(elevation_deg, azimuth_deg CCW from +x, strength) of the frame's sun, drawn once and shared
+    by the sun light and the physical sky (in the order elevation, azimuth, strength)."""
+    if b.sun_state is None:
+        if b.draw("sun", "position") == "clock":
+            elev, azim = _clock_sun(b)
+        else:
+            elev, azim = b.draw("sun", "elevation_deg"), b.draw("sun", "azimuth_deg")
+        b.sun_state = (float(elev), float(azim), float(b.draw("sun", "strength")))
+    return b.sun_state
+
+
+def _clock_sun(b: _Builder, tries: int = 100) -> tuple[float, float]:
+    """Sun elevation and scene azimuth from a drawn day, solar time and latitude; draws whose sun
+    is lower than ``[sun] min_elevation_deg`` are drawn again (night, or too low)."""
+    lowest = b.draw("sun", "min_elevation_deg")
+    for _ in range(tries):
+        day, hour = b.draw("sun", "day_of_year"), b.draw("sun", "time_of_day_h")
+        elev, compass = solar_position(day, hour, b.draw("sun", "latitude_deg"))
+        if float(elev) >= lowest:
+            return float(elev), (float(b.draw("sun", "north_deg")) - float(compass)) % 360.0
+    raise SamplingError(
+        f"{b.recipe.path}: sun.min_elevation_deg = {lowest}: no drawn day/time/latitude in {tries} "
+        "tries puts the sun that high (check time_of_day_h, day_of_year, latitude_deg)"
+    )
+
+
 def _sun(b: _Builder) -> list[LightSpec]:
     if b.rng.uniform() >= b.draw("sun", "probability"):
         return []
-    elev, azim = math.radians(b.draw("sun", "elevation_deg")), b.draw("sun", "azimuth_deg")
+    elev, azim, strength = _sun_state(b)
+    color, angle, nir = b.draw("sun", "color"), b.draw("sun", "angle_deg"), b.draw("sun", "nir_irradiance")
+    if b.draw("sun", "physical"):
+        aod = b.draw("sun", "aerosol_optical_depth")
+        strength, color, nir = sun_at_elevation(elev, strength, color, nir, aod)
+    if elev < 0.0:
+        return []  # below the horizon: no direct sun (the physical sky still shows twilight)
     # Blender's sun shines along its local -z; tilt -z from straight down to the given elevation.
-    rot = (0.0, 90.0 - math.degrees(elev), azim)
+    rot = (0.0, 90.0 - elev, azim)
     return [
         LightSpec(
             kind="sun",
             name="sun",
             location_m=(0.0, 0.0, 10.0),
             rotation_deg=_v(rot),
-            strength=_r(b.draw("sun", "strength")),
-            color=_v(b.draw("sun", "color")),
-            size_m=_r(b.draw("sun", "angle_deg")),
-            nir_strength=_r(b.draw("sun", "nir_irradiance")),
+            strength=_r(strength),
+            color=_v(color),
+            size_m=_r(angle),
+            nir_strength=_r(nir),
         )
     ]
 
 
 def _world(b: _Builder) -> WorldSpec:
+    color, strength = _v(b.draw("world", "sky_color")), _r(b.draw("world", "sky_strength"))
+    nir_sky = b.draw("world", "nir_sky_radiance")
+    if b.draw("world", "sky") == "uniform":
+        return WorldSpec(sky_color=color, sky_strength=strength, nir_sky_radiance=_r(nir_sky))
+    elev, azim, sun_strength = _sun_state(b)
+    aod = b.draw("sun", "aerosol_optical_depth")
     return WorldSpec(
-        sky_color=_v(b.draw("world", "sky_color")),
-        sky_strength=_r(b.draw("world", "sky_strength")),
-        nir_sky_radiance=_r(b.draw("world", "nir_sky_radiance")),
+        sky_color=color,
+        sky_strength=_r(strength * sun_strength / SKY_SUN_DNI_AM15),
+        nir_sky_radiance=_r(nir_sky * float(diffuse_sky_factor(elev, aerosol_optical_depth=aod))),
+        sky_model="multiple_scattering",
+        sun_elevation_deg=_r(elev),
+        sun_azimuth_deg=_r(azim),
+        aerosol_density=_r(min(aod / 0.1, 10.0)),
     )
 
 
@@ -643,96 +704,17 @@ def _shelf(b: _Builder, W, D):
 def _street(b: _Builder):
     L, R = b.draw("street", "length_m"), b.draw("street", "road_width_m")
     S, kh = b.draw("street", "sidewalk_width_m"), b.draw("street", "kerb_height_m")
-    g = "street"
-    road = b.material("street", "road_material")
-    # no texture offset: lane markings of an asphalt pattern run along the road's centre line
-    b.add("box", (0, 0, -0.1), (R, L, 0.2), road, g, "road", uv_offset_m=(0.0, 0.0))
-    sw_mat = b.material("street", "sidewalk_material")
+    _street_ground(b, L, R, S, kh)
     for side in (-1, 1):
-        b.add("box", (side * (R / 2 + S / 2), 0, (kh - 0.2) / 2), (S, L, kh + 0.2), sw_mat, g, "sidewalk")
-    for side in (-1, 1):
-        y = -L / 2
-        for _ in range(b.draw("street", "buildings_per_side")):
-            bw = b.u(6.0, 20.0)
-            if y + bw > L / 2:
-                break
-            bh, bd = b.draw("street", "building_height_m"), b.draw("street", "building_depth_m")
-            gap = b.u(0.0, 3.0)
-            cx, cy = side * (R / 2 + S + bd / 2 + b.u(0.0, 2.0)), y + bw / 2
-            bg = b.group("building")
-            b.add(
-                "box", (cx, cy, bh / 2), (bd, bw, bh), b.material("street", "building_material"), bg, "facade"
-            )
-            glass = b.material("street", "glass_material")
-            face_x = cx - side * bd / 2
-            for _ in range(b.draw("street", "windows_per_building")):
-                ww, wh = b.u(0.8, 2.0), b.u(1.0, 2.0)
-                b.add(
-                    "box",
-                    (
-                        face_x - side * 0.02,
-                        b.u(cy - bw / 2 + ww, cy + bw / 2 - ww),
-                        b.u(1.0, max(1.0, bh - wh)),
-                    ),
-                    (0.04, ww, wh),
-                    glass,
-                    bg,
-                    "window",
-                )
-            y += bw + gap
+        _street_buildings(b, side, L, R, S)
     lane_x = R / 4
     for _ in range(b.draw("street", "cars")):
         _car(b, float(b.rng.choice([-lane_x, lane_x])) + b.u(-0.4, 0.4), b.u(-L / 2 + 3, L / 2 - 3))
-    pr = b.draw("street", "pole_radius_m")
-    poles = {-1: [], 1: []}
-    for _ in range(b.draw("street", "poles")):
-        side = int(b.rng.choice([-1, 1]))
-        x, y, h = side * (R / 2 + 0.4), b.u(-L / 2 + 1, L / 2 - 1), b.u(4.5, 9.0)
-        b.add(
-            "cylinder",
-            (x, y, kh + h / 2),
-            (2 * pr, 2 * pr, h),
-            b.material("street", "pole_material"),
-            b.group("pole"),
-            "pole",
-        )
-        poles[side].append((x, y, kh + h))
-    if b.draw("street", "wires"):
-        wr = b.draw("street", "wire_radius_m")
-        mat = b.material("street", "pole_material")
-        for side in (-1, 1):
-            ps = sorted(poles[side], key=lambda p: p[1])
-            for (x0, y0, z0), (_x1, y1, z1) in zip(ps, ps[1:]):
-                z = min(z0, z1) - 0.3
-                length = abs(y1 - y0)
-                if length > 0.1:
-                    b.add(
-                        "cylinder",
-                        (x0, (y0 + y1) / 2, z),
-                        (2 * wr, 2 * wr, length),
-                        mat,
-                        b.group("wire"),
-                        "wire",
-                        (90.0, 0.0, 0.0),
-                    )
-    for _ in range(b.draw("street", "trees")):
-        side = int(b.rng.choice([-1, 1]))
-        x, y = side * (R / 2 + S * b.u(0.5, 0.9)), b.u(-L / 2 + 2, L / 2 - 2)
-        tg, mat = b.group("tree"), b.material("street", "tree_material")
-        th = b.u(2.0, 4.0)
-        b.add("cylinder", (x, y, kh + th / 2), (0.25, 0.25, th), mat, tg, "trunk")
-        cs = b.u(2.0, 4.0)
-        b.add(
-            "blob",
-            (x, y, kh + th + cs * 0.35),
-            (cs, cs, cs * 0.8),
-            mat,
-            tg,
-            "canopy",
-            subdivision=1,
-            displacement_m=_r(cs * 0.08),
-            displacement_seed=int(b.rng.integers(0, 2**31 - 1)),
-        )
+    poles = _street_poles(b, L, R, kh)
+    _street_wires(b, poles)
+    _street_signs(b, L, R, kh)
+    _street_trees(b, L, R, S, kh)
+    _street_people(b, L, R, S, kh)
 
     def pose(rng: np.random.Generator):
         x = rng.uniform(-R / 2 + 0.8, R / 2 - 0.8)
@@ -744,6 +726,272 @@ def _street(b: _Builder):
         return (x, y, z), yaw
 
     return pose, _world(b), _sun(b)
+
+
+def _street_ground(b: _Builder, L, R, S, kh) -> None:
+    """Road (lane markings on its centre line), kerb stones and sidewalks on both sides."""
+    g = "street"
+    road = b.material("street", "road_material")
+    # no texture offset: lane markings of an asphalt pattern run along the road's centre line
+    b.add("box", (0, 0, -0.1), (R, L, 0.2), road, g, "road", uv_offset_m=(0.0, 0.0))
+    sw_mat, kerb_mat = b.material("street", "sidewalk_material"), b.material("street", "kerb_material")
+    kw = min(b.draw("street", "kerb_width_m"), S * 0.5)
+    for side in (-1, 1):
+        b.add(
+            "box",
+            (side * (R / 2 + kw + (S - kw) / 2), 0, (kh - 0.2) / 2),
+            (S - kw, L, kh + 0.2),
+            sw_mat,
+            g,
+            "sidewalk",
+        )
+        b.add(
+            "box",
+            (side * (R / 2 + kw / 2), 0, (kh + 0.005 - 0.2) / 2),
+            (kw, L, kh + 0.205),
+            kerb_mat,
+            g,
+            "kerb",
+            bevel_m=_r(min(0.02, kw * 0.2)),
+        )
+
+
+def _street_buildings(b: _Builder, side: int, L, R, S) -> None:
+    """Buildings along one side of the street, each with a framed-window facade."""
+    y = -L / 2
+    for _ in range(b.draw("street", "buildings_per_side")):
+        bw = b.u(6.0, 20.0)
+        if y + bw > L / 2:
+            break
+        bh, bd = b.draw("street", "building_height_m"), b.draw("street", "building_depth_m")
+        gap = b.u(0.0, 3.0)
+        cx, cy = side * (R / 2 + S + bd / 2 + b.u(0.0, 2.0)), y + bw / 2
+        bg = b.group("building")
+        b.add("box", (cx, cy, bh / 2), (bd, bw, bh), b.material("street", "building_material"), bg, "facade")
+        _facade(b, bg, side, cx - side * bd / 2, cy, bw, bh)
+        y += bw + gap
+
+
+def _facade(b: _Builder, bg: str, side: int, face_x, cy, bw, bh) -> None:
+    """Windows on a floor grid of the facade plane x = ``face_x`` (the street is at -side): each a
+    dark interior panel, a glass pane set back behind a protruding frame (jambs and head) and a
+    sill that stands out further;
+    balconies (slab + parapet) under some upper-floor windows."""
+    floor_h = b.u(2.8, 3.6)
+    ww, wh = b.u(0.8, 1.8), b.u(1.1, min(2.0, floor_h - 0.7))
+    cols, floors = max(int((bw - 1.0) // (ww + 0.8)), 1), max(int((bh - 0.5) // floor_h), 1)
+    slots = cols * floors
+    n = min(b.draw("street", "windows_per_building"), slots)
+    if n == 0:
+        return
+    chosen = sorted(int(k) for k in b.rng.choice(slots, size=n, replace=False))
+    glass, frame = b.shared("street", "glass_material"), b.shared("street", "window_frame_material")
+    inner = b.shared("street", "window_interior_material")
+    ft, depth = b.u(0.05, 0.1), b.u(0.06, 0.14)  # frame bar width, how far the frame stands out
+    balconies = b.rng.uniform() < b.draw("street", "balcony_probability")
+    bal_mat = b.shared("street", "balcony_material") if balconies else 0
+    pitch = bw / cols
+    out = -side  # towards the street
+
+    def x_at(d):  # a plane d metres in front of the facade
+        return face_x + out * d
+
+    for k in chosen:
+        row, col = divmod(k, cols)
+        yc, zc = cy - bw / 2 + pitch * (col + 0.5), floor_h * row + 0.9 + wh / 2
+        b.add("box", (x_at(0.005), yc, zc), (0.01, ww, wh), inner, bg, "window_interior")
+        b.add("box", (x_at(0.02), yc, zc), (0.012, ww, wh), glass, bg, "window")
+        for dy, dz, sy, sz in (
+            (-(ww + ft) / 2, ft / 2, ft, wh + ft),
+            ((ww + ft) / 2, ft / 2, ft, wh + ft),
+            (0.0, (wh + ft) / 2, ww, ft),
+        ):
+            b.add("box", (x_at(depth / 2), yc + dy, zc + dz), (depth, sy, sz), frame, bg, "window_frame")
+        sill_d = depth + b.u(0.04, 0.1)  # the sill is the frame's bottom bar, standing out further
+        b.add(
+            "box",
+            (x_at(sill_d / 2), yc, zc - wh / 2 - 0.025),
+            (sill_d, ww + 2 * ft + 0.1, 0.05),
+            frame,
+            bg,
+            "window_sill",
+        )
+        if balconies and row >= 1 and b.rng.uniform() < 0.5:
+            _balcony(b, bg, x_at, yc, floor_h * row, ww + 1.0, bal_mat)
+
+
+def _balcony(b: _Builder, bg: str, x_at, yc, z_floor, width, mat) -> None:
+    """A balcony slab at floor height ``z_floor`` sticking out ``d`` from the facade, with a solid
+    front parapet and two side parapets."""
+    d, t, ph = b.u(0.8, 1.5), b.u(0.12, 0.2), b.u(0.9, 1.1)
+    b.add("box", (x_at(d / 2), yc, z_floor - t / 2), (d, width, t), mat, bg, "balcony", bevel_m=0.01)
+    pt = 0.05
+    b.add("box", (x_at(d - pt / 2), yc, z_floor + ph / 2), (pt, width, ph), mat, bg, "balcony_parapet")
+    for s in (-1, 1):
+        b.add(
+            "box",
+            (x_at(d / 2), yc + s * (width / 2 - pt / 2), z_floor + ph / 2),
+            (d - pt, pt, ph),
+            mat,
+            bg,
+            "balcony_parapet",
+        )
+
+
+def _street_poles(b: _Builder, L, R, kh) -> dict[int, list[tuple[float, float, float]]]:
+    """Poles on the sidewalk edge, some of them street lights (an arm over the road and a lamp
+    head); returns the pole tops per side for the wires."""
+    pr = b.draw("street", "pole_radius_m")
+    poles: dict[int, list[tuple[float, float, float]]] = {-1: [], 1: []}
+    for _ in range(b.draw("street", "poles")):
+        side = int(b.rng.choice([-1, 1]))
+        x, y, h = side * (R / 2 + 0.4), b.u(-L / 2 + 1, L / 2 - 1), b.u(4.5, 9.0)
+        g, mat = b.group("pole"), b.material("street", "pole_material")
+        b.add("cylinder", (x, y, kh + h / 2), (2 * pr, 2 * pr, h), mat, g, "pole")
+        poles[side].append((x, y, kh + h))
+        if b.rng.uniform() < b.draw("street", "street_light_probability"):
+            arm = b.u(1.0, 2.5)
+            ar = max(pr * 0.6, 0.02)
+            b.add(
+                "cylinder",
+                (x - side * arm / 2, y, kh + h - 0.15),
+                (2 * ar, 2 * ar, arm),
+                mat,
+                g,
+                "light_arm",
+                (0.0, 90.0, 0.0),
+            )
+            b.add(
+                "box",
+                (x - side * (arm - 0.1), y, kh + h - 0.25),
+                (b.u(0.4, 0.7), b.u(0.2, 0.35), b.u(0.1, 0.18)),
+                mat,
+                g,
+                "lamp_head",
+                bevel_m=0.02,
+            )
+    return poles
+
+
+def _street_wires(b: _Builder, poles) -> None:
+    if not b.draw("street", "wires"):
+        return
+    wr = b.draw("street", "wire_radius_m")
+    mat = b.material("street", "pole_material")
+    for side in (-1, 1):
+        ps = sorted(poles[side], key=lambda p: p[1])
+        for (x0, y0, z0), (_x1, y1, z1) in zip(ps, ps[1:]):
+            z = min(z0, z1) - 0.3
+            length = abs(y1 - y0)
+            if length > 0.1:
+                b.add(
+                    "cylinder",
+                    (x0, (y0 + y1) / 2, z),
+                    (2 * wr, 2 * wr, length),
+                    mat,
+                    b.group("wire"),
+                    "wire",
+                    (90.0, 0.0, 0.0),
+                )
+
+
+def _street_signs(b: _Builder, L, R, kh) -> None:
+    """Sign posts near the kerb: a thin pole and a printed plate (square or round) facing the road."""
+    for _ in range(b.draw("street", "signs")):
+        side = int(b.rng.choice([-1, 1]))
+        x, y, h = side * (R / 2 + 0.5), b.u(-L / 2 + 1, L / 2 - 1), b.u(2.0, 2.8)
+        g = b.group("sign")
+        b.add("cylinder", (x, y, kh + h / 2), (0.06, 0.06, h), b.shared("street", "pole_material"), g, "pole")
+        plate, s = b.material("street", "sign_material"), b.u(0.5, 0.9)
+        yaw = 90.0 if b.rng.uniform() < 0.5 else 0.0  # facing along the road or across it
+        if b.rng.uniform() < 0.5:
+            b.add("box", (x, y, kh + h - s / 2), (s, 0.02, s), plate, g, "sign", (0.0, 0.0, yaw))
+        else:
+            b.add("cylinder", (x, y, kh + h - s / 2), (s, s, 0.02), plate, g, "sign", (90.0, 0.0, yaw))
+
+
+def _street_trees(b: _Builder, L, R, S, kh) -> None:
+    """Trees on the sidewalks: a trunk and a canopy of several displaced blobs around its top."""
+    for _ in range(b.draw("street", "trees")):
+        side = int(b.rng.choice([-1, 1]))
+        x, y = side * (R / 2 + S * b.u(0.5, 0.9)), b.u(-L / 2 + 2, L / 2 - 2)
+        tg = b.group("tree")
+        leaves, bark = b.material("street", "tree_material"), b.shared("street", "trunk_material")
+        th, tr = b.u(2.0, 4.0), b.u(0.1, 0.2)
+        b.add("cylinder", (x, y, kh + th / 2), (2 * tr, 2 * tr, th), bark, tg, "trunk")
+        cs = b.u(2.0, 4.0)
+        for k in range(b.draw("street", "canopy_parts")):
+            part = cs * (b.u(0.7, 0.9) if k == 0 else b.u(0.45, 0.7))
+            ang, rad = b.u(0, 2 * math.pi), 0.0 if k == 0 else cs * b.u(0.2, 0.4)
+            b.add(
+                "blob",
+                (x + rad * math.cos(ang), y + rad * math.sin(ang), kh + th + cs * 0.3 + b.u(-0.2, 0.3) * cs),
+                (part, part, part * b.u(0.7, 0.9)),
+                leaves,
+                tg,
+                "canopy",
+                displacement_m=_r(part * 0.08),
+                displacement_seed=int(b.rng.integers(0, 2**31 - 1)),
+            )
+
+
+def _street_people(b: _Builder, L, R, S, kh) -> None:
+    """Pedestrians on the sidewalks: legs, torso, arms (clothing), head (skin), standing upright."""
+    for _ in range(b.draw("street", "pedestrians")):
+        side = int(b.rng.choice([-1, 1]))
+        x, y = side * (R / 2 + 0.3 + (S - 0.3) * b.u(0.2, 0.8)), b.u(-L / 2 + 2, L / 2 - 2)
+        _person(b, x, y, kh)
+
+
+def _person(b: _Builder, x, y, kh) -> None:
+    """One pedestrian of height 1.5-1.95 m standing at (x, y) on ground height ``kh``."""
+    g, yaw = b.group("person"), b.u(0, 360)
+    c, s = math.cos(math.radians(yaw)), math.sin(math.radians(yaw))
+    height = b.u(1.5, 1.95)
+    legs, top = b.shared("street", "clothing_material"), b.material("street", "clothing_material")
+    skin = b.material("street", "skin_material")
+    leg_h, torso_h, head = height * 0.47, height * 0.33, height * 0.13
+    sw, depth = height * b.u(0.2, 0.24), height * b.u(0.1, 0.13)
+
+    def at(lx, ly, z):  # person-local x = forward, y = left
+        return (x + c * lx - s * ly, y + s * lx + c * ly, kh + z)
+
+    for sy in (-1, 1):
+        b.add(
+            "cylinder",
+            at(0, sy * sw * 0.25, leg_h / 2),
+            (depth * 0.9, depth * 0.9, leg_h),
+            legs,
+            g,
+            "leg",
+        )
+        b.add(
+            "cylinder",
+            at(0, sy * (sw / 2 + 0.04), leg_h + torso_h * 0.55),
+            (0.08, 0.08, torso_h * 1.05),
+            top,
+            g,
+            "arm",
+        )
+    b.add(
+        "box",
+        at(0, 0, leg_h + torso_h / 2),
+        (depth, sw, torso_h),
+        top,
+        g,
+        "torso",
+        (0, 0, yaw),
+        bevel_m=_r(depth * 0.3),
+    )
+    b.add(
+        "sphere",
+        at(0, 0, leg_h + torso_h + head * 0.6),
+        (head * 0.8, head * 0.75, head),
+        skin,
+        g,
+        "head",
+        (0, 0, yaw),
+    )
 
 
 def _car(b: _Builder, x, y):
@@ -780,7 +1028,7 @@ def _car(b: _Builder, x, y):
         (0, 0, yaw),
         bevel_m=_r(b.u(0.03, 0.08)),
     )
-    glass = b.material("street", "glass_material")
+    glass = b.shared("street", "glass_material")
     for side in (-1, 1):
         b.add(
             "box",
@@ -791,25 +1039,43 @@ def _car(b: _Builder, x, y):
             "car_window",
             (0, 0, yaw),
         )
-    b.add(
-        "box",
-        at(-0.1 + cab_l / 2 + 0.005, 0, cab_z),
-        (0.02, width * 0.8, cab_h * 0.75),
-        glass,
-        g,
-        "windscreen",
-        (0, 0, yaw),
-    )
-    tyre = b.material("street", "tyre_material")
+    for end, role in ((1, "windscreen"), (-1, "rear_window")):
+        b.add(
+            "box",
+            at(-0.1 + end * (cab_l / 2 + 0.005), 0, cab_z),
+            (0.02, width * 0.8, cab_h * 0.75),
+            glass,
+            g,
+            role,
+            (0, 0, yaw),
+        )
+    _wheels(b, g, at, yaw, length, width, wheel_r)
+
+
+def _wheels(b: _Builder, g: str, at, yaw, length, width, wheel_r) -> None:
+    """Four wheels: a dark rubber tyre (0.2 m wide, flush with the body side) and a metal rim
+    disc (60 % of the tyre's diameter) standing 1.5 cm out of it."""
+    tyre, rim = b.shared("street", "tyre_material"), b.shared("street", "rim_material")
+    tw = 0.2
     for lx in (length * 0.32, -length * 0.32):
         for side in (-1, 1):
+            ly = side * (width / 2 - tw / 2 - 0.01)
             b.add(
                 "cylinder",
-                at(lx, side * (width / 2 - 0.12), wheel_r),
-                (2 * wheel_r, 2 * wheel_r, 0.22),
+                at(lx, ly, wheel_r),
+                (2 * wheel_r, 2 * wheel_r, tw),
                 tyre,
                 g,
                 "wheel",
+                (90.0, 0.0, yaw),
+            )
+            b.add(
+                "cylinder",
+                at(lx, ly + side * (tw / 2 + 0.0075), wheel_r),
+                (1.2 * wheel_r, 1.2 * wheel_r, 0.015),
+                rim,
+                g,
+                "rim",
                 (90.0, 0.0, yaw),
             )
 

@@ -19,6 +19,7 @@ SPEC_VERSION = 1
 
 SHAPES = ("box", "cylinder", "sphere", "cone", "torus", "plane", "blob", "mesh")
 LIGHT_KINDS = ("sun", "point", "area")
+SKY_MODELS = ("uniform", "multiple_scattering")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -143,6 +144,16 @@ class WorldSpec:
     """Blender background strength, 0..10."""
     nir_sky_radiance: float
     """Sky spectral radiance at the sensor wavelength, W m^-2 sr^-1 nm^-1 (0 indoors)."""
+    sky_model: str = "uniform"
+    """``uniform`` (``sky_color`` times ``sky_strength``) or ``multiple_scattering`` (Blender's
+    physical Sky Texture for the sun below, times ``sky_strength``; ``sky_color`` is then only the
+    preview colour)."""
+    sun_elevation_deg: float = 45.0
+    """Sun elevation that the physical sky is computed for, degrees (-90..90; below 0: twilight)."""
+    sun_azimuth_deg: float = 0.0
+    """Sun azimuth of the physical sky, degrees counter-clockwise from +x (as the sun light's)."""
+    aerosol_density: float = 1.0
+    """Aerosol density of the physical sky, Blender's units (1 = its default), 0..10."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -278,6 +289,9 @@ _RANGES: dict[tuple[str, str], tuple[float, float]] = {
     ("WorldSpec", "sky_color"): (0.0, 1.0),
     ("WorldSpec", "sky_strength"): (0.0, 1e3),
     ("WorldSpec", "nir_sky_radiance"): (0.0, 1e6),
+    ("WorldSpec", "sun_elevation_deg"): (-90.0, 90.0),
+    ("WorldSpec", "sun_azimuth_deg"): (-1e4, 1e4),
+    ("WorldSpec", "aerosol_density"): (0.0, 10.0),
     ("MaterialSpec", "material_id"): (1, 65535),
     ("MaterialSpec", "base_color"): (0.0, 1.0),
     ("MaterialSpec", "nir_reflectance"): (0.0, 1.0),
@@ -379,6 +393,8 @@ def validate_spec(spec: SceneSpec) -> None:
     _check_fields(spec.camera, "spec.camera")
     _check_camera(spec.camera)
     _check_fields(spec.world, "spec.world")
+    if spec.world.sky_model not in SKY_MODELS:
+        raise _bad("spec.world.sky_model", spec.world.sky_model, f"one of {', '.join(SKY_MODELS)}")
     names: set[str] = set()
     for i, m in enumerate(spec.materials):
         where = f"spec.materials[{i}]"

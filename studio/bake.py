@@ -31,9 +31,9 @@ from pathlib import Path
 import bpy
 import numpy as np
 
-from frameio import encode_png
+from frameio import atomic_write_bytes, encode_exr, encode_png
 from scenes.spec import MaterialSpec, SceneSpec
-from studio.build import BUMP_DISTANCE_M, PATTERN_SOCKETS, UV_MAP
+from studio.build import BUMP_DISTANCE_M, PATTERN_SOCKETS, UV_MAP, sky_radiance
 from studio.materials import Nodes
 from studio.passes_defaults import DEFAULTS
 
@@ -245,3 +245,19 @@ def _bake(scene, materials: list[MaterialSpec], px: int) -> dict[str, dict[str, 
         for mat in copies:
             bpy.data.materials.remove(mat)
     return baked_files
+
+
+SKY_FILE = "sky.exr"
+"""The physical sky of a frame for the Mitsuba export (``scene/sky.exr``)."""
+
+
+def bake_sky(spec: SceneSpec, out_dir: Path) -> str | None:
+    """Write the frame's physical sky into ``out_dir/sky.exr``: the very image Cycles lit the
+    frame with (``studio.build.sky_radiance``: linear RGB radiance in Blender units,
+    equirectangular, first row = zenith, 256 x 128, ~0.3 MB). Returns the file name relative to
+    ``out_dir``, or None for a uniform sky (the export keeps its ``constant`` emitter). Its
+    Mitsuba ``envmap`` to_world is ``studio.export_mitsuba_rgb.SKY_TO_WORLD``."""
+    if spec.world.sky_model == "uniform":
+        return None
+    atomic_write_bytes(out_dir / SKY_FILE, encode_exr(sky_radiance(spec.world)))
+    return SKY_FILE

@@ -10,13 +10,15 @@ Custom properties ``dtof_nir_reflectance`` etc. carry the same figures on the ma
 from __future__ import annotations
 
 import math
+import tempfile
 from pathlib import Path
 
 import bmesh
 import bpy
 import numpy as np
 
-from scenes.spec import LightSpec, MaterialSpec, ObjectSpec, SceneSpec
+from frameio import read_exr
+from scenes.spec import LightSpec, MaterialSpec, ObjectSpec, SceneSpec, WorldSpec
 from studio import compat
 from studio.materials import Nodes, TreeProxy, pattern_sockets
 
@@ -29,6 +31,8 @@ PATTERN_SOCKETS = "dtof_pattern_sockets"
 """Material property: [node name, output identifier] of the pattern's colour, roughness, NIR, height."""
 BUMP_NODE = "dtof_bump"
 BUMP_DISTANCE_M = 0.002
+SKY_MAP_PX = 256
+"""Importance map resolution of a physical sky (Cycles world ``sample_map_resolution``)."""
 """Relief depth of a pattern's height 0..1 at bump strength 1, metres."""
 
 
@@ -400,8 +404,107 @@ def _world(scene, spec: SceneSpec):
     bg = next(n for n in world.node_tree.nodes if n.type == "BACKGROUND")
     bg.inputs["Color"].default_value = (*spec.world.sky_color, 1.0)
     bg.inputs["Strength"].default_value = spec.world.sky_strength
+    if spec.world.sky_model == "multiple_scattering":
+        _physical_sky(world, spec.world)
     world["dtof_nir_sky_radiance"] = spec.world.nir_sky_radiance
+    world["dtof_sky_model"] = spec.world.sky_model
     scene.world = world
+
+
+def _physical_sky(world, w: WorldSpec) -> None:
+    """The physical sky as the background: Blender's Multiple Scattering Sky Texture rendered
+    once into an equirectangular image (:func:`sky_radiance`), which an Environment Texture
+    shows. Cycles then evaluates the sky model once per frame (its atmosphere tables cost ~1 s on
+    2 cores each time a render syncs a Sky Texture), and the Mitsuba export uses the same image."""
+    sky = sky_radiance(w)
+    h, wpx = sky.shape[:2]
+    img = bpy.data.images.new("dtof_sky", wpx, h, alpha=False, float_buffer=True)
+    img.colorspace_settings.name = "Non-Color"  # linear radiance, no transform
+    rgba = np.concatenate([sky, np.ones((h, wpx, 1), np.float32)], axis=2)[::-1]  # Blender: bottom row first
+    img.pixels.foreach_set(np.ascontiguousarray(rgba).ravel())
+    nt = world.node_tree
+    env = nt.nodes.new("ShaderNodeTexEnvironment")
+    env.image = img
+    env.interpolation = "Linear"
+    bg = next(n for n in nt.nodes if n.type == "BACKGROUND")
+    nt.links.new(env.outputs["Color"], bg.inputs["Color"])
+    bg.inputs["Strength"].default_value = 1.0  # sky_strength is in the image
+    # The sky without its sun disc is smooth: a 256 px importance map samples it well.
+    world.cycles.sampling_method = "MANUAL"
+    world.cycles.sample_map_resolution = SKY_MAP_PX
+
+
+SKY_PX = 256
+"""Width of the baked physical sky, pixels (equirectangular, height = width / 2: 1.4 deg/pixel)."""
+_SKY_CACHE: dict[str, np.ndarray] = {}
+
+
+def sky_radiance(w: WorldSpec, px: int = SKY_PX) -> np.ndarray:
+    """(px/2, px, 3) float32 linear radiance (Blender units, ``sky_strength`` included) of the
+    physical sky of ``w``: Blender's Multiple Scattering Sky Texture (sun at the spec's elevation
+    and azimuth; its ``sun_rotation`` is measured from +y towards -x, so it is 90 deg minus the
+    azimuth from +x), sea level, air and ozone density 1, the spec's aerosol density, without its
+    own sun disc (the sun light is the sun). Rendered by a Cycles equirectangular panorama (16
+    spp, box filter) in a scratch scene; first row = zenith; texel (u, v) looks along
+    ``SKY_TO_WORLD @ (sin 2pi u sin pi v, cos pi v, -cos 2pi u sin pi v)`` (Mitsuba's envmap
+    convention, ``studio/export_mitsuba_rgb.py``; checked with a world that emits its own view
+    direction, error 1e-4). Cached in this process by the sky's parameters (16 entries)."""
+    key = repr((w.sun_elevation_deg, w.sun_azimuth_deg, w.aerosol_density, w.sky_strength, px))
+    if key not in _SKY_CACHE:
+        if len(_SKY_CACHE) >= 16:
+            _SKY_CACHE.pop(next(iter(_SKY_CACHE)))
+        scratch = bpy.data.worlds.new("dtof_sky_model")
+        try:
+            nt = scratch.node_tree
+            sky = nt.nodes.new("ShaderNodeTexSky")
+            sky.sky_type = "MULTIPLE_SCATTERING"
+            sky.sun_disc = False
+            sky.sun_elevation = math.radians(w.sun_elevation_deg)
+            sky.sun_rotation = math.radians(90.0 - w.sun_azimuth_deg)
+            sky.altitude = 0.0
+            sky.air_density, sky.aerosol_density, sky.ozone_density = 1.0, w.aerosol_density, 1.0
+            bg = next(n for n in nt.nodes if n.type == "BACKGROUND")
+            nt.links.new(sky.outputs["Color"], bg.inputs["Color"])
+            bg.inputs["Strength"].default_value = w.sky_strength
+            scratch.cycles.sampling_method = "MANUAL"  # camera rays only: a small map suffices
+            scratch.cycles.sample_map_resolution = 64
+            _SKY_CACHE[key] = _render_panorama(scratch, px)
+        finally:
+            bpy.data.worlds.remove(scratch)
+    return _SKY_CACHE[key]
+
+
+def _render_panorama(world, px: int) -> np.ndarray:
+    """(px/2, px, 3) float32 radiance of ``world`` seen by an equirectangular Cycles panorama at
+    rotation (90, 0, -90) deg, no objects, first row = zenith."""
+    tmp = bpy.data.scenes.new("dtof_sky_bake")
+    cam = bpy.data.cameras.new("dtof_sky_bake")
+    obj = bpy.data.objects.new("dtof_sky_bake", cam)
+    with tempfile.TemporaryDirectory(prefix="dtof_sky_") as folder:
+        path = Path(folder) / "sky.exr"
+        try:
+            tmp.world = world
+            tmp.render.engine = "CYCLES"
+            tmp.cycles.samples = 16
+            tmp.cycles.use_denoising = tmp.cycles.use_adaptive_sampling = False
+            tmp.cycles.pixel_filter_type = "BOX"
+            tmp.render.resolution_x, tmp.render.resolution_y = px, px // 2
+            tmp.render.resolution_percentage = 100
+            tmp.view_settings.view_transform = "Standard"
+            tmp.render.image_settings.file_format = "OPEN_EXR"
+            tmp.render.image_settings.color_depth = "32"
+            cam.type, cam.panorama_type = "PANO", "EQUIRECTANGULAR"
+            tmp.collection.objects.link(obj)
+            obj.rotation_euler = (math.pi / 2, 0.0, -math.pi / 2)
+            tmp.camera = obj
+            tmp.render.filepath = str(path)
+            bpy.ops.render.render(write_still=True, scene=tmp.name)
+            sky = read_exr(path)
+        finally:
+            bpy.data.objects.remove(obj)
+            bpy.data.cameras.remove(cam)
+            bpy.data.scenes.remove(tmp)
+    return np.ascontiguousarray(np.clip(np.nan_to_num(sky[..., :3]), 0.0, None), dtype=np.float32)
 
 
 def blender_matrix_world(world_from_camera) -> list[list[float]]:

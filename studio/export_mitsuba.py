@@ -21,7 +21,9 @@
 - ``scene/materials.json``: material id -> full material (RGB and NIR) and object -> ids, for tools
   that need more than the XML says.
 - ``scene/scene_rgb.xml``: the same meshes and camera with the RGB materials and visible lights
-  (``studio/export_mitsuba_rgb.py``), which ``--renderer mitsuba`` renders.
+  (``studio/export_mitsuba_rgb.py``), which ``--renderer mitsuba`` renders. A physical sky is
+  baked by Cycles into ``scene/sky.exr`` and is the RGB scene's ``envmap``; the NIR scene keeps a
+  ``constant`` sky of the spec's (elevation-scaled) ``nir_sky_radiance``.
 """
 
 from __future__ import annotations
@@ -35,7 +37,7 @@ import numpy as np
 
 from frameio import confined
 from scenes.spec import MaterialSpec, SceneSpec, rotation_matrix_deg
-from studio.bake import BAKE_PX, bake_textures
+from studio.bake import BAKE_PX, bake_sky, bake_textures
 from studio.build import UV_MAP
 from studio.export_mitsuba_rgb import bitmap, bsdf_family, rgb_scene_xml
 
@@ -277,8 +279,8 @@ def export_scene(
     bake_px: int = BAKE_PX,
     bump: bool = False,
 ) -> dict:
-    """Write ``out_dir/scene.xml``, ``scene_rgb.xml``, ``meshes/*.ply``, ``textures/*.png`` and
-    ``materials.json``.
+    """Write ``out_dir/scene.xml``, ``scene_rgb.xml``, ``meshes/*.ply``, ``textures/*.png``,
+    ``materials.json`` and, for a physical sky, ``sky.exr`` (``studio.bake.bake_sky``).
 
     ``objects``: object name -> Blender object, as returned by ``build_scene``. The procedural
     textures are baked at ``bake_px`` pixels per period (0 = no textures: uniform materials, as
@@ -309,7 +311,8 @@ def export_scene(
     ]
     (out_dir / "scene.xml").write_text("".join(parts), encoding="utf-8")
     rgb_tex = textures if bump else {k: {**v, "normal": None} for k, v in textures.items()}
-    rgb_xml = rgb_scene_xml(spec, rgb_shapes, sensor, rgb_tex)
+    sky_map = bake_sky(spec, out_dir)
+    rgb_xml = rgb_scene_xml(spec, rgb_shapes, sensor, rgb_tex, sky_map)
     (out_dir / "scene_rgb.xml").write_text(rgb_xml, encoding="utf-8")
     (out_dir / "materials.json").write_text(
         json.dumps(_materials_info(spec, textures), indent=1, sort_keys=True) + "\n", encoding="utf-8"

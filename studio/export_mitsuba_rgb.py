@@ -22,7 +22,9 @@ Principled BSDF (Blender 5.0) -> Mitsuba BSDF, with ``alpha = roughness^2`` (GGX
 
 Lights (Blender watts -> Mitsuba radiometry, linear Rec.709 = Mitsuba's RGB):
 sun -> ``directional`` (irradiance = strength * colour, W m^-2); world background -> ``constant``
-(radiance = sky_color * sky_strength); point -> ``point`` (intensity = P * colour / (4 pi), W sr^-1);
+(radiance = sky_color * sky_strength), or for a physical sky an ``envmap`` of the sky that Cycles
+baked (``scene/sky.exr``, radiance in the same units); point -> ``point`` (intensity =
+P * colour / (4 pi), W sr^-1);
 area (square, one-sided, 180 deg spread) -> a ``rectangle`` with an ``area`` emitter (radiance =
 P * colour / (pi * side^2)) and a black, two-sided BSDF on its back.
 
@@ -46,6 +48,10 @@ BLACKMAN_HARRIS_STDDEV_PX = 0.4155
 """Standard deviation of Cycles' Blackman-Harris pixel filter of width 1.5 px (evaluated on +-1.5 px)."""
 EXT_IOR = 1.000277
 """Air."""
+SKY_TO_WORLD = ((0.0, 0.0, 1.0, 0.0), (1.0, 0.0, 0.0, 0.0), (0.0, 1.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0))
+"""``envmap`` to_world of the baked sky (row-major): the map's pole (local +y) is world +z, local
++z is world +x (same matrix as ``studio.bake.SKY_TO_WORLD``, which this bpy-free module cannot
+import)."""
 
 
 def _f(x: float) -> str:
@@ -214,13 +220,15 @@ def rgb_scene_xml(
     shapes: list[tuple[str, int, bool, bool]],
     sensor_xml: str,
     textures: dict[int, dict] | None = None,
+    sky_map: str | None = None,
 ) -> str:
     """Text of ``scene_rgb.xml``.
 
     ``shapes``: (object name, material id, face_normals, thin) for each exported mesh
     ``meshes/<name>.ply``; ``sensor_xml``: the ``<sensor>`` element (shared with scene.xml, with
     the Gaussian filter substituted for the box filter); ``textures``: material id -> baked
-    texture paths (``studio/bake.py``).
+    texture paths (``studio/bake.py``); ``sky_map``: the baked physical sky (``sky.exr``,
+    relative to the scene folder), an ``envmap`` in place of the constant background.
     """
     textures = textures or {}
     used = {(mid, thin) for _, mid, _, thin in shapes}
@@ -253,7 +261,13 @@ def rgb_scene_xml(
         if light.strength > 0:
             parts.append(_light_xml(light))
     sky = np.asarray(spec.world.sky_color, dtype=np.float64) * spec.world.sky_strength
-    if sky.max() > 0:
+    if sky_map:
+        matrix = " ".join(_f(x) for row in SKY_TO_WORLD for x in row)
+        parts.append(
+            f'  <emitter type="envmap" id="world"><string name="filename" value={quoteattr(sky_map)}/>'
+            f'<transform name="to_world"><matrix value="{matrix}"/></transform></emitter>\n'
+        )
+    elif sky.max() > 0:
         parts.append(f'  <emitter type="constant" id="world">{_rgb("radiance", sky)}</emitter>\n')
     parts.append("</scene>\n")
     return "".join(parts)
