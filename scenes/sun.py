@@ -1,11 +1,11 @@
 """Where the sun is and how much of it gets through the atmosphere (plain numpy, no Blender).
 
 - :func:`solar_position`: elevation and compass azimuth of the sun from the day of the year, the
-  local apparent solar time and the latitude. Declination by Spencer's Fourier series (J. W.
-  Spencer, "Fourier series representation of the position of the sun", Search 2(5), 1971; error
-  below 0.04 deg), hour angle 15 deg per hour from solar noon, then the standard spherical
-  triangle (e.g. Duffie & Beckman, "Solar Engineering of Thermal Processes", eqs. 1.6.5-1.6.6).
-  Refraction is ignored (0.5 deg at the horizon, under 0.1 deg above 10 deg).
+  local apparent solar time and the latitude. Declination from the Astronomical Almanac's
+  low-precision solar coordinates (error < 0.01 deg) in a nominal year (2025; other years differ
+  by up to ~0.2 deg through the leap-year cycle), hour angle 15 deg per hour from solar noon, then
+  the standard spherical triangle (e.g. Duffie & Beckman, "Solar Engineering of Thermal
+  Processes", eqs. 1.6.5-1.6.6). Refraction is ignored (0.5 deg at the horizon, < 0.1 deg above 10).
 - :func:`air_mass`: relative optical air mass, Kasten & Young, "Revised optical air mass tables
   and approximation formula", Applied Optics 28(22), 1989 (finite at the horizon: 38).
 - :func:`optical_depth`: vertical optical depth of a clear, dry atmosphere, Rayleigh scattering
@@ -41,19 +41,28 @@ ANGSTROM_EXPONENT = 1.3
 """Aerosol optical depth ~ lambda^-1.3 (continental aerosol)."""
 
 
-def solar_declination_deg(day_of_year) -> np.ndarray:
-    """Solar declination, degrees (Spencer 1971), for day 1..366 (fractional days allowed)."""
-    g = 2.0 * np.pi * (np.asarray(day_of_year, dtype=float) - 1.0) / 365.0
-    d = (
-        0.006918
-        - 0.399912 * np.cos(g)
-        + 0.070257 * np.sin(g)
-        - 0.006758 * np.cos(2 * g)
-        + 0.000907 * np.sin(2 * g)
-        - 0.002697 * np.cos(3 * g)
-        + 0.00148 * np.sin(3 * g)
+NOMINAL_YEAR_JD = 2460676.5
+"""Julian date of 1 January 2025, 0h UT: the year that ``day_of_year`` is taken in (the middle of
+the leap-year cycle, so that any year is within ~0.4 day of it: <= 0.2 deg of declination)."""
+
+
+def solar_declination_deg(day_of_year, solar_time_h=12.0) -> np.ndarray:
+    """Solar declination, degrees, for day 1..366 of the nominal year at ``solar_time_h`` (local
+    solar time taken as UT: the equation of time, <= 16 min, moves the declination < 0.01 deg).
+    Low-precision solar coordinates of the Astronomical Almanac (mean longitude and anomaly,
+    ecliptic longitude with the equation of centre, obliquity of date; error < 0.01 deg)."""
+    n = (
+        NOMINAL_YEAR_JD
+        + np.asarray(day_of_year, dtype=float)
+        - 1.0
+        + np.asarray(solar_time_h, dtype=float) / 24.0
+        - 2451545.0
     )
-    return np.degrees(d)
+    mean_lon = np.radians((280.460 + 0.9856474 * n) % 360.0)
+    anomaly = np.radians((357.528 + 0.9856003 * n) % 360.0)
+    ecl_lon = mean_lon + np.radians(1.915) * np.sin(anomaly) + np.radians(0.020) * np.sin(2 * anomaly)
+    obliquity = np.radians(23.439 - 4e-7 * n)
+    return np.degrees(np.arcsin(np.sin(obliquity) * np.sin(ecl_lon)))
 
 
 def solar_position(day_of_year, solar_time_h, latitude_deg) -> tuple[np.ndarray, np.ndarray]:
@@ -61,7 +70,7 @@ def solar_position(day_of_year, solar_time_h, latitude_deg) -> tuple[np.ndarray,
     90 east, clockwise) for a day of the year (1..366), local apparent solar time (0..24 h, 12 =
     solar noon) and latitude (-90..90 deg, north positive). Arrays broadcast."""
     lat = np.radians(np.asarray(latitude_deg, dtype=float))
-    dec = np.radians(solar_declination_deg(day_of_year))
+    dec = np.radians(solar_declination_deg(day_of_year, solar_time_h))
     hour_angle = np.radians(15.0 * (np.asarray(solar_time_h, dtype=float) - 12.0))  # west positive
     sin_el = np.sin(lat) * np.sin(dec) + np.cos(lat) * np.cos(dec) * np.cos(hour_angle)
     el = np.arcsin(np.clip(sin_el, -1.0, 1.0))
@@ -129,5 +138,6 @@ def diffuse_sky_factor(elevation_deg, wavelength_um=NIR_WAVELENGTH_UM, aerosol_o
     m = air_mass(h)
     with np.errstate(invalid="ignore"):
         scattered = np.sin(np.radians(np.maximum(h, 0.0))) * (1.0 - np.exp(-tau * m))
-    ref = math.sin(math.radians(REFERENCE_ELEVATION_DEG)) * (1.0 - np.exp(-tau * REFERENCE_AIR_MASS))
+    m_ref = air_mass(REFERENCE_ELEVATION_DEG)
+    ref = math.sin(math.radians(REFERENCE_ELEVATION_DEG)) * (1.0 - np.exp(-tau * m_ref))
     return np.where(h > 0.0, scattered / ref, 0.0)
