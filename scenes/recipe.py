@@ -292,7 +292,7 @@ STREET: dict[str, Field] = {
     "rim_material": M("@pole_material", "class of wheel rims (metal)"),
     "pedestrians": I(0, 100, 0, "pedestrians (box/cylinder/sphere humanoids) on the sidewalks"),
     "clothing_material": M("@car_material", "class of clothing (fabric)"),
-    "skin_material": M("@clothing_material", "class of heads and hands"),
+    "skin_material": M("@clothing_material", "class of heads (skin)"),
 }
 
 TABLETOP: dict[str, Field] = {
