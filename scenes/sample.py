@@ -95,7 +95,7 @@ class _Builder:
         self.materials: list[MaterialSpec] = []
         self.objects: list[ObjectSpec] = []
         self._groups: dict[str, int] = {}
-        self.sun_state: tuple[float, float, float] | None = None
+        self.sun_state: tuple[float, float, float, float] | None = None
         self._shared: dict[tuple[str, str], int] = {}
 
     def draw(self, section: str, key: str):
@@ -262,15 +262,19 @@ red 155.9, blue 99.0). The physical sky is scaled by ``[sun] strength / SKY_SUN_
 sky and sun lamp keep the model's ratio (diffuse/global 13 % at AM1.5)."""
 
 
-def _sun_state(b: _Builder) -> tuple[float, float, float]:
-    """(elevation_deg, azimuth_deg CCW from +x, strength) of the frame's sun, drawn once and shared
-    by the sun light and the physical sky (in the order elevation, azimuth, strength)."""
+def _sun_state(b: _Builder) -> tuple[float, float, float, float]:
+    """(elevation_deg, azimuth_deg CCW from +x, strength, aerosol optical depth) of the frame's
+    sun, drawn once and shared by the sun light and the physical sky (in this order; the aerosol
+    only when the sun or the sky is physical, so older recipes draw what they always drew)."""
     if b.sun_state is None:
         if b.draw("sun", "position") == "clock":
             elev, azim = _clock_sun(b)
         else:
             elev, azim = b.draw("sun", "elevation_deg"), b.draw("sun", "azimuth_deg")
-        b.sun_state = (float(elev), float(azim), float(b.draw("sun", "strength")))
+        strength = float(b.draw("sun", "strength"))
+        physical = b.draw("sun", "physical") or b.draw("world", "sky") == "physical"
+        aod = float(b.draw("sun", "aerosol_optical_depth")) if physical else 0.0
+        b.sun_state = (float(elev), float(azim), strength, aod)
     return b.sun_state
 
 
@@ -292,10 +296,9 @@ def _clock_sun(b: _Builder, tries: int = 100) -> tuple[float, float]:
 def _sun(b: _Builder) -> list[LightSpec]:
     if b.rng.uniform() >= b.draw("sun", "probability"):
         return []
-    elev, azim, strength = _sun_state(b)
+    elev, azim, strength, aod = _sun_state(b)
     color, angle, nir = b.draw("sun", "color"), b.draw("sun", "angle_deg"), b.draw("sun", "nir_irradiance")
     if b.draw("sun", "physical"):
-        aod = b.draw("sun", "aerosol_optical_depth")
         strength, color, nir = sun_at_elevation(elev, strength, color, nir, aod)
     if elev < 0.0:
         return []  # below the horizon: no direct sun (the physical sky still shows twilight)
@@ -320,8 +323,7 @@ def _world(b: _Builder) -> WorldSpec:
     nir_sky = b.draw("world", "nir_sky_radiance")
     if b.draw("world", "sky") == "uniform":
         return WorldSpec(sky_color=color, sky_strength=strength, nir_sky_radiance=_r(nir_sky))
-    elev, azim, sun_strength = _sun_state(b)
-    aod = b.draw("sun", "aerosol_optical_depth")
+    elev, azim, sun_strength, aod = _sun_state(b)
     return WorldSpec(
         sky_color=color,
         sky_strength=_r(strength * sun_strength / SKY_SUN_DNI_AM15),

@@ -132,6 +132,7 @@ def test_sun_light_and_sky_follow_the_clock(tmp_path):
     lines = (
         'position = "clock"\nday_of_year = 200\ntime_of_day_h = 15.5\nlatitude_deg = 40.0\n'
         "north_deg = 30.0\nphysical = true\nstrength = 5.0\nnir_irradiance = 0.8\n"
+        "aerosol_optical_depth = {uniform = [0.05, 0.3]}\n"
     )
     spec = sample(_recipe(tmp_path, lines), seed=3, index=0)
     (sun,) = [light for light in spec.lights if light.kind == "sun"]
@@ -151,7 +152,10 @@ def test_sun_light_and_sky_follow_the_clock(tmp_path):
     assert w.sky_model == "multiple_scattering"
     assert abs(w.sun_elevation_deg - el_ref) < 0.5
     assert abs(((w.sun_azimuth_deg - math.degrees(scene_az)) + 180) % 360 - 180) < 0.5
-    expect = sun_at_elevation(w.sun_elevation_deg, 5.0, (1.0, 0.96, 0.9), 0.8, 0.1)
+    # the light and the sky share one drawn aerosol optical depth (sky density = AOD / 0.1)
+    aod = w.aerosol_density * 0.1
+    assert 0.05 <= aod <= 0.3 and aod != 0.1
+    expect = sun_at_elevation(w.sun_elevation_deg, 5.0, (1.0, 0.96, 0.9), 0.8, aod)
     assert sun.strength == pytest.approx(expect[0], rel=1e-6)
     assert sun.nir_strength == pytest.approx(expect[2], rel=1e-6)
     assert spec_from_json(spec_to_json(spec)) == spec
