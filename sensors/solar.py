@@ -7,6 +7,13 @@ W m^-2 nm^-1, 1 nm steps in this range; as distributed with NREL's tables and e.
 ``ASTMG173.csv``). At 905 nm it is 0.82 W m^-2 nm^-1, at 940 nm 0.47, and over 930-950 nm only
 0.30 on average: a flat spectrum at the laser's value overstates a 940 nm sensor's sunlight by
 up to 1.6x.
+
+The sun's elevation enters through the scene, not here: with ``[sun] physical = true`` the
+studio's NIR sun (``LightSpec.nir_strength``, the ``directional`` emitter of ``scene.xml``) is the
+AM1.5 figure times the direct-beam transmittance ratio at the sampled elevation, and the NIR sky
+radiance follows the clear-sky diffuse factor (``scenes/sun.py``); the renderer applies the
+cosine of incidence. This table then only gives the shape of the spectrum within the filter band
+(kept at AM1.5's: the deepening of the 940 nm water band at low sun is not modelled).
 """
 
 from __future__ import annotations
