@@ -281,9 +281,6 @@ STREET: dict[str, Field] = {
     "kerb_material": M("@sidewalk_material", "class of kerb stones; default sidewalk_material"),
     "kerb_width_m": F(0.05, 1.0, 0.2, "kerb stone width, metres"),
     "window_frame_material": M("@pole_material", "class of window frames and sills; default pole_material"),
-    "window_interior_material": M(
-        "@tyre_material", "class of the dark room behind window glass; default tyre_material"
-    ),
     "balcony_probability": F(0.0, 1.0, 0.3, "chance that a building has balconies"),
     "balcony_material": M("@building_material", "class of balcony slabs and parapets"),
     "street_light_probability": F(0.0, 1.0, 0.5, "chance that a pole is a street light (arm + lamp head)"),

@@ -776,8 +776,8 @@ def _street_buildings(b: _Builder, side: int, L, R, S) -> None:
 
 def _facade(b: _Builder, bg: str, side: int, face_x, cy, bw, bh) -> None:
     """Windows on a floor grid of the facade plane x = ``face_x`` (the street is at -side): each a
-    dark interior panel, a glass pane set back behind a protruding frame (jambs and head) and a
-    sill that stands out further;
+    glass pane 6 mm off the facade, set back behind a protruding frame (jambs and head), and a sill
+    that stands out further (5 boxes; a tinted glass class darkens the wall seen through it);
     balconies (slab + parapet) under some upper-floor windows."""
     floor_h = b.u(2.8, 3.6)
     ww, wh = b.u(0.8, 1.8), b.u(1.1, min(2.0, floor_h - 0.7))
@@ -788,7 +788,6 @@ def _facade(b: _Builder, bg: str, side: int, face_x, cy, bw, bh) -> None:
         return
     chosen = sorted(int(k) for k in b.rng.choice(slots, size=n, replace=False))
     glass, frame = b.shared("street", "glass_material"), b.shared("street", "window_frame_material")
-    inner = b.shared("street", "window_interior_material")
     ft, depth = b.u(0.05, 0.1), b.u(0.06, 0.14)  # frame bar width, how far the frame stands out
     balconies = b.rng.uniform() < b.draw("street", "balcony_probability")
     bal_mat = b.shared("street", "balcony_material") if balconies else 0
@@ -801,8 +800,7 @@ def _facade(b: _Builder, bg: str, side: int, face_x, cy, bw, bh) -> None:
     for k in chosen:
         row, col = divmod(k, cols)
         yc, zc = cy - bw / 2 + pitch * (col + 0.5), floor_h * row + 0.9 + wh / 2
-        b.add("box", (x_at(0.005), yc, zc), (0.01, ww, wh), inner, bg, "window_interior")
-        b.add("box", (x_at(0.02), yc, zc), (0.012, ww, wh), glass, bg, "window")
+        b.add("box", (x_at(0.012), yc, zc), (0.012, ww, wh), glass, bg, "window")
         for dy, dz, sy, sz in (
             (-(ww + ft) / 2, ft / 2, ft, wh + ft),
             ((ww + ft) / 2, ft / 2, ft, wh + ft),
