@@ -437,6 +437,8 @@ def _physical_sky(world, w: WorldSpec) -> None:
 SKY_PX = 256
 """Width of the baked physical sky, pixels (equirectangular, height = width / 2: 1.4 deg/pixel)."""
 _SKY_CACHE: dict[str, np.ndarray] = {}
+GROUND_FACTOR = 0.35
+"""Radiance of the sky image below the horizon relative to the horizon just above it."""
 
 
 def sky_radiance(w: WorldSpec, px: int = SKY_PX) -> np.ndarray:
@@ -445,7 +447,8 @@ def sky_radiance(w: WorldSpec, px: int = SKY_PX) -> np.ndarray:
     and azimuth; its ``sun_rotation`` is measured from +y towards -x, so it is 90 deg minus the
     azimuth from +x), sea level, air and ozone density 1, the spec's aerosol density, without its
     own sun disc (the sun light is the sun). Rendered by a Cycles equirectangular panorama (16
-    spp, box filter) in a scratch scene; first row = zenith; texel (u, v) looks along
+    spp, box filter) in a scratch scene; first row = zenith; below the horizon (where the model
+    is black) the horizon row times ``GROUND_FACTOR``; texel (u, v) looks along
     ``SKY_TO_WORLD @ (sin 2pi u sin pi v, cos pi v, -cos 2pi u sin pi v)`` (Mitsuba's envmap
     convention, ``studio/export_mitsuba_rgb.py``; checked with a world that emits its own view
     direction, error 1e-4). Cached in this process by the sky's parameters (16 entries)."""
@@ -468,7 +471,11 @@ def sky_radiance(w: WorldSpec, px: int = SKY_PX) -> np.ndarray:
             bg.inputs["Strength"].default_value = w.sky_strength
             scratch.cycles.sampling_method = "MANUAL"  # camera rays only: a small map suffices
             scratch.cycles.sample_map_resolution = 64
-            _SKY_CACHE[key] = _render_panorama(scratch, px)
+            sky = _render_panorama(scratch, px)
+            # Below the horizon the model is black; the distant ground there is given the
+            # colour of the horizon above it, darker (a stand-in, not a ground model).
+            sky[px // 4 :] = sky[px // 4 - 1] * GROUND_FACTOR
+            _SKY_CACHE[key] = sky
         finally:
             bpy.data.worlds.remove(scratch)
     return _SKY_CACHE[key]
