@@ -3,6 +3,7 @@ street's parts, and the recipe keys that drive them (numpy only)."""
 
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 
@@ -264,3 +265,15 @@ def test_material_key_defaults_to_another_key(tmp_path):
     assert recipe.get("street", "kerb_material") == recipe.get("street", "sidewalk_material")
     assert recipe.get("street", "rim_material") == recipe.get("street", "pole_material")
     assert recipe.get("street", "skin_material") == recipe.get("street", "clothing_material")
+
+
+def test_hand_edited_sky_in_spec_json_is_refused():
+    spec = sample(STREET, seed=0, index=0)
+    good = spec_to_json(spec)
+    assert '"sky_model": "multiple_scattering"' in good
+    with pytest.raises(ValueError, match="spec.world.sky_model"):
+        spec_from_json(good.replace('"sky_model": "multiple_scattering"', '"sky_model": "foggy"'))
+    data = json.loads(good)
+    data["world"]["sun_elevation_deg"] = 95.0
+    with pytest.raises(ValueError, match="spec.world.sun_elevation_deg"):
+        spec_from_json(json.dumps(data))
