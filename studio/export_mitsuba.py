@@ -24,7 +24,9 @@
   (``studio/export_mitsuba_rgb.py``), which ``--renderer mitsuba`` renders; a frame lit by an
   environment map gets a copy of it (``scene/textures/envmap.exr``, ``studio/assets.py``) as an
   ``envmap`` emitter there. ``scene.xml`` keeps the constant NIR sky (an RGB map says nothing
-  about 905-940 nm).
+  about 905-940 nm). Without an environment map, a physical sky is baked by Cycles into
+  ``scene/sky.exr`` and is the RGB scene's ``envmap``; the NIR scene keeps a ``constant`` sky of
+  the spec's (elevation-scaled) ``nir_sky_radiance``.
 """
 
 from __future__ import annotations
@@ -39,7 +41,7 @@ import numpy as np
 from frameio import confined
 from scenes.spec import MaterialSpec, SceneSpec, rotation_matrix_deg
 from studio.assets import export_envmap
-from studio.bake import BAKE_PX, bake_textures
+from studio.bake import BAKE_PX, bake_sky, bake_textures
 from studio.build import UV_MAP
 from studio.export_mitsuba_rgb import bitmap, bsdf_family, rgb_scene_xml
 
@@ -281,8 +283,8 @@ def export_scene(
     bake_px: int = BAKE_PX,
     bump: bool = False,
 ) -> dict:
-    """Write ``out_dir/scene.xml``, ``scene_rgb.xml``, ``meshes/*.ply``, ``textures/*.png`` and
-    ``materials.json``.
+    """Write ``out_dir/scene.xml``, ``scene_rgb.xml``, ``meshes/*.ply``, ``textures/*.png``,
+    ``materials.json`` and, for a physical sky, ``sky.exr`` (``studio.bake.bake_sky``).
 
     ``objects``: object name -> Blender object, as returned by ``build_scene``. The procedural
     textures are baked at ``bake_px`` pixels per period (0 = no textures: uniform materials, as
@@ -313,7 +315,9 @@ def export_scene(
     ]
     (out_dir / "scene.xml").write_text("".join(parts), encoding="utf-8")
     rgb_tex = textures if bump else {k: {**v, "normal": None} for k, v in textures.items()}
-    rgb_xml = rgb_scene_xml(spec, rgb_shapes, sensor, rgb_tex, export_envmap(spec, out_dir))
+    envmap = export_envmap(spec, out_dir)
+    sky_map = None if envmap else bake_sky(spec, out_dir)  # an environment map replaces the sky
+    rgb_xml = rgb_scene_xml(spec, rgb_shapes, sensor, rgb_tex, envmap, sky_map)
     (out_dir / "scene_rgb.xml").write_text(rgb_xml, encoding="utf-8")
     (out_dir / "materials.json").write_text(
         json.dumps(_materials_info(spec, textures), indent=1, sort_keys=True) + "\n", encoding="utf-8"
