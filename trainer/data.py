@@ -911,15 +911,16 @@ DEPTH_INPUT_KEYS = ("input", "filled", "valid", "alpha", "beta")
 ``depth_<field>`` batch entries (plain tensors pin and travel between processes)."""
 
 
-def collate_prepared(samples: list[dict], norm: str = "minmax") -> dict:
-    """:func:`collate` plus the depth branch's input, so that nearest fill and log normalisation
-    (``trainer.preprocess.prepare_depth`` with ``norm``) run in the data-loader worker, not in the
-    training step: ``depth_input`` (B,3,H,W) float32 in [-1, 1], ``depth_filled`` (B,1,H,W) metres,
-    ``depth_valid`` (B,1,H,W) bool, ``depth_alpha`` and ``depth_beta`` (B,) float32."""
+def collate_prepared(samples: list[dict], norm: str = "minmax", fill: str = "nearest") -> dict:
+    """:func:`collate` plus the depth branch's input, so that the fill and log normalisation
+    (``trainer.preprocess.prepare_depth`` with ``norm`` and ``fill``) run in the data-loader
+    worker, not in the training step: ``depth_input`` (B,3,H,W) float32 in [-1, 1],
+    ``depth_filled`` (B,1,H,W) metres, ``depth_valid`` (B,1,H,W) bool, ``depth_alpha`` and
+    ``depth_beta`` (B,) float32."""
     from trainer.preprocess import prepare_depth
 
     batch = collate(samples) if isinstance(samples, list) else samples
-    d = prepare_depth(batch["sparse"], tuple(batch["image"].shape[-2:]), norm=norm)
+    d = prepare_depth(batch["sparse"], tuple(batch["image"].shape[-2:]), norm=norm, fill=fill)
     for k in DEPTH_INPUT_KEYS:
         batch[f"depth_{k}"] = getattr(d, k)
     return batch

@@ -38,6 +38,9 @@ IMAGENET_STD = (0.229, 0.224, 0.225)
 MIN_LOG_RANGE = 0.2
 DEPTH_NORMS = ("minmax", "robust")
 """``prepare_depth(norm=...)``: "minmax" (the paper: raw Zmin / Zmax) or "robust" (quantiles)."""
+DEPTH_FILLS = ("nearest", "linear")
+"""``prepare_depth(fill=...)``: "nearest" (the paper: nearest-neighbour fill) or "linear" (Delaunay
+linear interpolation inside the measurements' convex hull, nearest outside it)."""
 ROBUST_QUANTILE = 0.02
 """"robust" normalisation: Zmin / Zmax are the 2 % / 98 % quantiles of the valid log-depths (a few
 outliers of a 64-zone or 500-point input do not stretch the range; they saturate at -1 / 1)."""
@@ -158,15 +161,22 @@ def log_normalization(z_valid: torch.Tensor, norm: str = "minmax") -> tuple[floa
     return alpha, beta
 
 
-def prepare_depth(sparse_z: torch.Tensor, out_hw: tuple[int, int], norm: str = "minmax") -> DepthInput:
+def prepare_depth(
+    sparse_z: torch.Tensor, out_hw: tuple[int, int], norm: str = "minmax", fill: str = "nearest"
+) -> DepthInput:
     """Build the depth branch's input from sparse sensor depth (paper section 3.1).
 
     sparse_z: (B, 1, h, w) metres, any resolution; 0, NaN, inf and negative values are missing.
     out_hw: (H, W), normally the RGB image size. norm: ``DEPTH_NORMS`` (see :func:`log_normalization`).
+    fill: ``DEPTH_FILLS``, how the filled depth (channels 0-1 of the input, ``DepthInput.filled``)
+    covers the pixels between measurements; "linear" keeps every value inside the measured range,
+    so the normalisation is the same as with "nearest".
     Raises ValueError naming the sample when a sample has no valid measurement.
     """
     if norm not in DEPTH_NORMS:
         raise ValueError(f"prepare_depth: norm must be one of {DEPTH_NORMS}, got {norm!r}")
+    if fill not in DEPTH_FILLS:
+        raise ValueError(f"prepare_depth: fill must be one of {DEPTH_FILLS}, got {fill!r}")
     if sparse_z.ndim != 4 or sparse_z.shape[1] != 1:
         raise ValueError(f"prepare_depth: sparse_z must have shape (B, 1, h, w), got {tuple(sparse_z.shape)}")
     device = sparse_z.device
@@ -184,7 +194,12 @@ def prepare_depth(sparse_z: torch.Tensor, out_hw: tuple[int, int], norm: str = "
     filled = np.empty_like(z_np)
     alphas, betas = [], []
     for b in range(z_np.shape[0]):
-        filled[b, 0] = nearest_fill(z_np[b, 0], valid_np[b, 0])
+        if fill == "linear":
+            from trainer.baselines import linear_interp_map
+
+            filled[b, 0] = linear_interp_map(np.where(valid_np[b, 0], z_np[b, 0], 0.0))
+        else:
+            filled[b, 0] = nearest_fill(z_np[b, 0], valid_np[b, 0])
         alpha, beta = log_normalization(torch.from_numpy(z_np[b, 0][valid_np[b, 0]]), norm)
         alphas.append(alpha)
         betas.append(beta)
@@ -252,6 +267,7 @@ def denormalize(d_hat: torch.Tensor, alpha: torch.Tensor, beta: torch.Tensor) ->
 
 
 __all__ = [
+    "DEPTH_FILLS",
     "DEPTH_NORMS",
     "IMAGENET_MEAN",
     "IMAGENET_STD",

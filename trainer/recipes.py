@@ -7,16 +7,21 @@ resumes from ``<out>/checkpoint.pt`` (``trainer.train``), so an interrupted run 
 
 ``small-cpu``: a CPU-sized model trained from our renders only, in a few hours on 2 cores:
 
-- renders: ``indoor_room`` 800 + ``tabletop`` 250 + ``street`` 120 frames at 160x120, 16 spp,
-  without the Mitsuba export (training reads only the Cycles passes; 2.1-2.5 s per frame here on
-  2 cores: about 50 min), the first 20 of each held out of training;
+- renders: ``indoor_room`` 800 frames at 160x120, 16 spp, seed 0, without the Mitsuba export
+  (training reads only the Cycles passes; 2.1 s per frame on 2 free cores, 3-4 s with other jobs:
+  30-50 min), the first 20 held out of training. Indoor only: the real frames it is measured on
+  are indoor, and one measured session had room for one set (tabletop and street frames
+  would add variety at the cost of render time);
 - model: ``dtof_tiny`` (1.65 M parameters) with ``residual_depth`` and ``guidance`` (the demo's
-  from-scratch configuration, docs/model.md), config version 2 (normalised decoder);
+  from-scratch configuration, docs/model.md) and ``depth_fill = "linear"``: the head corrects a
+  linear interpolation of the points instead of their nearest fill (with the nearest-fill base the
+  same run beat linear interpolation in Rel on the real frames, 3.82 vs 4.25 %, but not in
+  delta<1.025, 68.5 vs 70.2 %), config version 2 (normalised decoder);
 - data: crops of 5-12k pixels with 100-1200 random points (``flash:100-1200``): around the density
   of 500 points on a 160x120 image, the size the real frames are completed at (``real_max_side``);
 - training: 4000 steps of batch 6, AdamW lr 1e-3 on both groups halved every 1300 steps, 10 %
-  low-resolution warm-up, the MoGe losses (measured 1.75 CPU-s per step of batch 8 on 2 threads,
-  so about 1 s per step on 2 free cores: ~70-80 min);
+  low-resolution warm-up, the MoGe losses (0.5 s per step measured on the 2-core machine with
+  other jobs at lower priority: about 35 min);
 - evaluation: ``random500`` on the held-out renders and the real-frame table (500 points, seed 0),
   written to ``<out>/eval/`` (``eval.md``, ``real.md``, ``real.json``).
 """
@@ -87,16 +92,12 @@ class Recipe:
 RECIPES: dict[str, Recipe] = {
     "small-cpu": Recipe(
         name="small-cpu",
-        renders=(
-            RenderSpec("indoor_room", 800, seed=0),
-            RenderSpec("tabletop", 250, seed=1),
-            RenderSpec("street", 120, seed=2),
-        ),
+        renders=(RenderSpec("indoor_room", 800, seed=0),),
         root="renders/small",
         out_dir="runs/small",
         held_out=20,
         model="dtof_tiny",
-        model_overrides={"residual_depth": True, "guidance": True},
+        model_overrides={"residual_depth": True, "guidance": True, "depth_fill": "linear"},
         data={
             "pipeline": "flash:100-1200",
             "crop_pixels": (5000, 12000),

@@ -471,7 +471,11 @@ def _setup(config: TrainConfig, resume: bool) -> _Run:
         losses = [float(x) for x in payload.get("losses", [])]
         skipped |= payload.get("skipped", {})
         set_rng_state(payload["rng"])
-    collate_fn = functools.partial(collate_prepared, norm=model_config.get("depth_norm", "minmax"))
+    collate_fn = functools.partial(
+        collate_prepared,
+        norm=model_config.get("depth_norm", "minmax"),
+        fill=model_config.get("depth_fill", "nearest"),
+    )
     if streaming:
         dataset = StreamingFrames(
             config.data,
@@ -630,7 +634,10 @@ def _step(run: _Run, batch: dict, step: int) -> dict:
     depth_in_cpu = depth_input_of(batch)  # made in the data-loader workers
     if depth_in_cpu is None:
         depth_norm = run.model_config.get("depth_norm", "minmax")
-        depth_in_cpu = prepare_depth(batch["sparse"], tuple(image.shape[-2:]), norm=depth_norm)
+        depth_fill = run.model_config.get("depth_fill", "nearest")
+        depth_in_cpu = prepare_depth(
+            batch["sparse"], tuple(image.shape[-2:]), norm=depth_norm, fill=depth_fill
+        )
     rgb_tok, depth_tok = token_counts(config, step, image.shape[-2], image.shape[-1], patch_size)
     depth_tok = step_depth_tokens(config, step, depth_in_cpu.valid, depth_tok, patch_size)
     depth_in = depth_in_cpu.to(device)

@@ -43,6 +43,38 @@ def test_untrained_residual_model_equals_nearest_fill():
     np.testing.assert_allclose(pred.numpy(), depth_in.filled.numpy(), rtol=1e-5)
 
 
+def test_linear_fill_is_exact_on_a_plane_and_the_untrained_model_outputs_it():
+    """``depth_fill="linear"``: inside the points' convex hull the filled depth of a plane is the
+    plane (nearest fill is off by up to a few cm); with ``residual_depth`` the untrained model
+    outputs exactly that fill, i.e. linear interpolation (``trainer.baselines.linear_interp_map``)."""
+    from scipy.spatial import Delaunay
+
+    from trainer.baselines import linear_interp_map
+
+    rgb, z, sparse = _plane_scene(np.random.default_rng(4), n_points=80)
+    t = torch.from_numpy(sparse)[None, None]
+    lin, near = prepare_depth(t, z.shape, fill="linear"), prepare_depth(t, z.shape)
+    vy, vx = np.nonzero(sparse)
+    v, u = np.mgrid[: z.shape[0], : z.shape[1]]
+    inside = Delaunay(np.stack([vx, vy], 1)).find_simplex(np.stack([u.ravel(), v.ravel()], 1)) >= 0
+    inside = inside.reshape(z.shape)
+    np.testing.assert_allclose(lin.filled[0, 0].numpy()[inside], z[inside], rtol=1e-5)
+    assert np.abs(near.filled[0, 0].numpy() - z)[inside].max() > 0.01
+    np.testing.assert_array_equal(lin.filled[0, 0].numpy(), linear_interp_map(sparse))
+    assert torch.equal(lin.valid, near.valid) and torch.equal(lin.alpha, near.alpha)
+    torch.manual_seed(0)
+    model = build_model("dtof_tiny", residual_depth=True, guidance=True, depth_fill="linear").eval()
+    image = normalize_image(torch.from_numpy(rgb.transpose(2, 0, 1).copy())[None])
+    with torch.no_grad():
+        out = model(image, lin.input, rgb_tokens=12, depth_tokens=8)
+    pred = denormalize(out["depth"], lin.alpha, lin.beta)
+    np.testing.assert_allclose(pred.numpy(), lin.filled.numpy(), rtol=1e-5)
+    with pytest.raises(ValueError, match="depth_fill"):
+        build_model("dtof_tiny", depth_fill="cubic")
+    with pytest.raises(ValueError, match="fill"):
+        prepare_depth(t, z.shape, fill="cubic")
+
+
 def test_smooth_cues_are_a_normalised_convolution():
     rng = np.random.default_rng(2)
     H, W = 30, 40

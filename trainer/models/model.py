@@ -14,7 +14,7 @@ from torch import nn
 from trainer.models.attention import FUSION_MODES, joint_attention
 from trainer.models.decoder import DECODER_NORMS, DPTDecoder
 from trainer.models.vit import ViTBranch, ViTConfig
-from trainer.preprocess import DEPTH_NORMS
+from trainer.preprocess import DEPTH_FILLS, DEPTH_NORMS
 
 
 @dataclass(frozen=True)
@@ -79,6 +79,11 @@ class DtofModelConfig:
     """Log-depth normalisation of the input (``preprocess.DEPTH_NORMS``): "minmax" = the paper's
     Zmin / Zmax; "robust" = quantiles ``preprocess.ROBUST_QUANTILE`` / 1 - that, so a few outliers
     do not stretch the range (they saturate at -1 / 1 in the input channel)."""
+    depth_fill: str = "nearest"
+    """How the depth input is filled between measurements (``preprocess.DEPTH_FILLS``): "nearest" =
+    the paper; "linear" = Delaunay linear interpolation (nearest outside the convex hull). With
+    ``residual_depth`` the filled depth is the base the head corrects, so an untrained model
+    outputs linear interpolation (docs/model.md)."""
     config_version: int = 2
     """Layout version of this configuration (``CONFIG_VERSION``); older dicts are migrated by
     :func:`migrate_config`."""
@@ -106,6 +111,10 @@ class DtofModelConfig:
         if self.depth_norm not in DEPTH_NORMS:
             raise ValueError(
                 f"DtofModelConfig: depth_norm must be one of {DEPTH_NORMS}, got {self.depth_norm!r}"
+            )
+        if self.depth_fill not in DEPTH_FILLS:
+            raise ValueError(
+                f"DtofModelConfig: depth_fill must be one of {DEPTH_FILLS}, got {self.depth_fill!r}"
             )
         if int(self.head_blocks) < 0:
             raise ValueError(f"DtofModelConfig: head_blocks must be >= 0, got {self.head_blocks}")
