@@ -143,6 +143,26 @@ def test_linear_interp_is_exact_on_planes_and_nearest_outside_the_hull():
     assert linear_interp(rgb, s).shape == (h * 2, w * 2)
 
 
+@pytest.mark.parametrize("shape, n", [((48, 64), 5), ((60, 80), 40), ((100, 120), 1200), ((90, 160), 500)])
+def test_linear_interp_equals_scipy_linearnd_on_random_points(shape, n):
+    """The rasterised triangles with the directed walk give scipy's LinearNDInterpolator values
+    inside the hull (the outline pixels included) and the nearest fill outside it."""
+    from scipy.interpolate import LinearNDInterpolator
+    from scipy.spatial import Delaunay
+
+    from trainer.baselines import linear_interp_map, nearest_fill_map
+
+    rng = np.random.default_rng(n)
+    s = np.zeros(shape, np.float32)
+    s.flat[rng.choice(s.size, n, replace=False)] = rng.uniform(0.5, 8.0, n)  # rough: planes differ
+    vy, vx = np.nonzero(s)
+    tri = Delaunay(np.stack([vx, vy], 1).astype(np.float64))
+    gx, gy = np.meshgrid(np.arange(shape[1], dtype=np.float64), np.arange(shape[0], dtype=np.float64))
+    ref = LinearNDInterpolator(tri, s[vy, vx].astype(np.float64), fill_value=np.nan)(gx, gy)
+    ref = np.where(np.isfinite(ref), ref, nearest_fill_map(s))
+    np.testing.assert_allclose(linear_interp_map(s), ref, rtol=1e-6, atol=1e-6)
+
+
 def test_parse_data_spec():
     from trainer.data import parse_data_spec
 
