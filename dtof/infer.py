@@ -3,8 +3,12 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 from dtof._args import add_network_flags, intrinsics_type
+
+DEFAULT_MODEL = Path(__file__).resolve().parent.parent / "models" / "small-cpu.pt"
+"""The committed CPU-trained model (``python -m trainer.recipes small-cpu``, README)."""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -23,7 +27,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="S",
         help="metres per stored unit (defaults: png16/arkit 0.001, kitti 1/256, npy/exr 1)",
     )
-    parser.add_argument("--ckpt", required=True, help="model checkpoint (e.g. runs/demo/checkpoint.pt)")
+    parser.add_argument(
+        "--ckpt",
+        default=str(DEFAULT_MODEL),
+        help="model checkpoint (default: the committed models/small-cpu.pt, README 'A CPU-trained "
+        "model'; or e.g. runs/demo/checkpoint.pt)",
+    )
     parser.add_argument(
         "--K", type=intrinsics_type, metavar="fx,fy,cx,cy", help="RGB intrinsics (pixels): writes points.ply"
     )

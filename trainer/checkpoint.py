@@ -104,6 +104,17 @@ def save_checkpoint(path: str | Path, payload: dict) -> Path:
         raise err from None
 
 
+WEIGHTS_KEYS = ("model_config", "train_config", "model", "step")
+"""What a weights-only export keeps (enough for ``dtof infer`` / ``dtof eval``; not for resuming)."""
+
+
+def export_weights(src: str | Path, dst: str | Path) -> Path:
+    """Write the weights-only export of checkpoint ``src`` to ``dst`` (``WEIGHTS_KEYS``: no
+    optimizer, scheduler, sampler or RNG state, so about a third of a training checkpoint)."""
+    payload = load_checkpoint(src)
+    return save_checkpoint(dst, {k: payload[k] for k in WEIGHTS_KEYS if k in payload})
+
+
 def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") -> dict:
     """Load a checkpoint with ``weights_only=True``; errors name the file and what is wrong."""
     path = Path(path)

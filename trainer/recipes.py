@@ -71,7 +71,8 @@ class Recipe:
     root: str
     """Folder of the rendered datasets (``<root>/<recipe>/``)."""
     out_dir: str
-    """Run folder: checkpoint.pt, TensorBoard logs, eval/."""
+    """Run folder: checkpoint.pt (resumable), model.pt (its weights-only export, what eval and
+    ``dtof infer`` need), TensorBoard logs, eval/."""
     held_out: int
     """The first frames of every dataset, kept out of training and evaluated."""
     model: str
@@ -246,6 +247,7 @@ def run_recipe(
     """Run recipe ``name``: render (unless ``data_dirs`` are given: reuse them), train (resuming),
     evaluate. ``iterations`` / ``real_frames`` and ``changes`` (Recipe fields, e.g. ``held_out``,
     ``train``) shrink it for smoke tests. Returns the summary."""
+    from trainer.checkpoint import export_weights
     from trainer.train import train
 
     if name not in RECIPES:
@@ -255,9 +257,11 @@ def run_recipe(
     dirs = [Path(d) for d in data_dirs] if data_dirs else render_stage(recipe)
     cfg = train_config(recipe, dirs, out, iterations)
     result = train(cfg, progress=progress)
-    summary = eval_stage(recipe, result.checkpoint, dirs, out / "eval", real_root, real_frames, progress)
+    weights = export_weights(result.checkpoint, out / "model.pt")
+    summary = eval_stage(recipe, weights, dirs, out / "eval", real_root, real_frames, progress)
     summary.update(
         checkpoint=str(result.checkpoint),
+        weights=str(weights),
         steps=result.steps,
         train_seconds=round(result.seconds, 1),
         train_config=dataclasses.asdict(cfg),

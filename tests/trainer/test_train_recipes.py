@@ -69,10 +69,19 @@ def test_small_cpu_recipe_smoke(tmp_path):
         real_max_side=96,
     )
     assert Path(s["checkpoint"]).is_file() and s["steps"] == 2
+    from trainer.checkpoint import load_checkpoint
+
+    weights = load_checkpoint(s["weights"])  # the weights-only export the eval used
+    assert "optimizer" not in weights and weights["step"] == 2
+    assert Path(s["weights"]).stat().st_size < 0.6 * Path(s["checkpoint"]).stat().st_size
     ev = tmp_path / "run" / "eval"
     assert (ev / "real.md").is_file() and (ev / "eval.md").is_file() and (ev / "real.json").is_file()
     methods = s["real"]["methods"]
     assert set(methods) == {"dtof_tiny (ours, small-cpu)", "linear interpolation", "IP-Basic", "nearest fill"}
     for m in methods.values():
         assert 0 < m["mean"]["rel"] < 1
-    assert s["train_config"]["model_overrides"] == {"residual_depth": True, "guidance": True}
+    assert s["train_config"]["model_overrides"] == {
+        "residual_depth": True,
+        "guidance": True,
+        "depth_fill": "linear",
+    }
