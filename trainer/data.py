@@ -482,14 +482,19 @@ class SampleAugmenter:
         h, w = z.shape
         ch, cw = key.height, key.width
         cover = max(ch / h, cw / w)
-        for _attempt in range(8):
-            s = cover * math.exp(rng.uniform(0.0, math.log(max(self.config.max_zoom, 1.0))))
+
+        def crop(s: float, place):
+            """The crop at scale ``s`` whose top-left ``place(nh, nw) -> (y0, x0)`` gives."""
             nh, nw = max(ch, int(math.ceil(h * s))), max(cw, int(math.ceil(w * s)))
-            y0 = int(rng.integers(0, nh - ch + 1))
-            x0 = int(rng.integers(0, nw - cw + 1))
-            rows = resize_indices(h, nh, y0, ch)
-            cols = resize_indices(w, nw, x0, cw)
-            valid = gt_valid_full[rows[:, None], cols[None, :]]
+            y0, x0 = place(nh, nw)
+            rows, cols = resize_indices(h, nh, y0, ch), resize_indices(w, nw, x0, cw)
+            return s, nh, nw, y0, x0, rows, cols, gt_valid_full[rows[:, None], cols[None, :]]
+
+        for _attempt in range(8):
+            s, nh, nw, y0, x0, rows, cols, valid = crop(
+                cover * math.exp(rng.uniform(0.0, math.log(max(self.config.max_zoom, 1.0)))),
+                lambda nh, nw: (int(rng.integers(0, nh - ch + 1)), int(rng.integers(0, nw - cw + 1))),
+            )
             if valid.mean() > 0.05:
                 break
         if not valid.any():
@@ -497,13 +502,13 @@ class SampleAugmenter:
             # an unzoomed crop on a valid pixel, so the sample still has ground truth to learn from.
             vy, vx = np.nonzero(gt_valid_full)
             k = int(rng.integers(len(vy)))
-            s = cover
-            nh, nw = max(ch, int(math.ceil(h * s))), max(cw, int(math.ceil(w * s)))
-            y0 = int(np.clip(int(vy[k] * nh / h) - ch // 2, 0, nh - ch))
-            x0 = int(np.clip(int(vx[k] * nw / w) - cw // 2, 0, nw - cw))
-            rows = resize_indices(h, nh, y0, ch)
-            cols = resize_indices(w, nw, x0, cw)
-            valid = gt_valid_full[rows[:, None], cols[None, :]]
+            s, nh, nw, y0, x0, rows, cols, valid = crop(
+                cover,
+                lambda nh, nw: (
+                    int(np.clip(int(vy[k] * nh / h) - ch // 2, 0, nh - ch)),
+                    int(np.clip(int(vx[k] * nw / w) - cw // 2, 0, nw - cw)),
+                ),
+            )
             if not valid.any():
                 return unusable_sample(key, K, dataset, source_frame.name)
         sx, sy = nw / w, nh / h

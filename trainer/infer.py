@@ -92,8 +92,9 @@ class DepthCompleter:
         self.amp_dtype = amp_dtype(amp, self.device)
         self.amp = self.amp_dtype is not None
         self.name = name or getattr(model, "config", {}).get("name", "model")
-        self.depth_norm = str(getattr(model, "config", {}).get("depth_norm", "minmax"))
-        self.depth_fill = str(getattr(model, "config", {}).get("depth_fill", "nearest"))
+        from trainer.preprocess import depth_options
+
+        self.depth_options = depth_options(getattr(model, "config", {}))  # prepare_depth's norm, fill
         if depth_tokens_mode not in ("uniform", "density"):
             raise ValueError(f"depth_tokens_mode must be 'uniform' or 'density', got {depth_tokens_mode!r}")
         self.depth_tokens_mode = depth_tokens_mode
@@ -152,7 +153,7 @@ class DepthCompleter:
             torch.from_numpy(np.ascontiguousarray(rgb.transpose(2, 0, 1)))[None].to(self.device)
         )
         sparse = torch.from_numpy(np.asarray(sparse_z_m, dtype=np.float32))[None, None]
-        depth_cpu = prepare_depth(sparse, (H, W), norm=self.depth_norm, fill=self.depth_fill)
+        depth_cpu = prepare_depth(sparse, (H, W), **self.depth_options)
         rgb_tok, depth_tok = self._tokens(H, W)
         if self.depth_tokens_mode == "density" and self.depth_tokens is not None:
             from trainer.preprocess import density_depth_tokens

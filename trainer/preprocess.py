@@ -161,6 +161,15 @@ def log_normalization(z_valid: torch.Tensor, norm: str = "minmax") -> tuple[floa
     return alpha, beta
 
 
+def depth_options(model_config: dict) -> dict:
+    """``prepare_depth``'s ``norm`` and ``fill`` as a model config dict stores them (``model.config``;
+    configs written before an option existed get the paper's default)."""
+    return {
+        "norm": str(model_config.get("depth_norm", "minmax")),
+        "fill": str(model_config.get("depth_fill", "nearest")),
+    }
+
+
 def prepare_depth(
     sparse_z: torch.Tensor, out_hw: tuple[int, int], norm: str = "minmax", fill: str = "nearest"
 ) -> DepthInput:
@@ -280,6 +289,7 @@ __all__ = [
     "nearest_fill",
     "normalize",
     "normalize_image",
+    "depth_options",
     "prepare_depth",
     "resize_sparse",
     "valid_depth_mask",

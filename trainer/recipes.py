@@ -208,10 +208,8 @@ def eval_stage(
     from trainer.infer import DepthCompleter
 
     out.mkdir(parents=True, exist_ok=True)
-    methods = default_methods(ckpt)
-    methods["linear interpolation"] = BASELINES["linear"]
     synth = run_evaluation(
-        methods,
+        default_methods(ckpt),  # the model, nearest fill, IP-Basic and linear interpolation
         data_dirs,
         list(recipe.protocols),
         out,

@@ -471,11 +471,9 @@ def _setup(config: TrainConfig, resume: bool) -> _Run:
         losses = [float(x) for x in payload.get("losses", [])]
         skipped |= payload.get("skipped", {})
         set_rng_state(payload["rng"])
-    collate_fn = functools.partial(
-        collate_prepared,
-        norm=model_config.get("depth_norm", "minmax"),
-        fill=model_config.get("depth_fill", "nearest"),
-    )
+    from trainer.preprocess import depth_options
+
+    collate_fn = functools.partial(collate_prepared, **depth_options(model_config))
     if streaming:
         dataset = StreamingFrames(
             config.data,
@@ -619,7 +617,7 @@ def _agree(run: _Run, bad) -> bool:
 def _step(run: _Run, batch: dict, step: int) -> dict:
     """One optimisation step; returns what the logs need."""
     from trainer.losses import depth_completion_loss
-    from trainer.preprocess import denormalize, normalize_image, prepare_depth
+    from trainer.preprocess import denormalize, depth_options, normalize_image, prepare_depth
 
     config, device = run.config, run.device
     hw = tuple(batch["image"].shape[-2:])
@@ -633,10 +631,8 @@ def _step(run: _Run, batch: dict, step: int) -> dict:
     K = batch["K"].to(device)
     depth_in_cpu = depth_input_of(batch)  # made in the data-loader workers
     if depth_in_cpu is None:
-        depth_norm = run.model_config.get("depth_norm", "minmax")
-        depth_fill = run.model_config.get("depth_fill", "nearest")
         depth_in_cpu = prepare_depth(
-            batch["sparse"], tuple(image.shape[-2:]), norm=depth_norm, fill=depth_fill
+            batch["sparse"], tuple(image.shape[-2:]), **depth_options(run.model_config)
         )
     rgb_tok, depth_tok = token_counts(config, step, image.shape[-2], image.shape[-1], patch_size)
     depth_tok = step_depth_tokens(config, step, depth_in_cpu.valid, depth_tok, patch_size)
