@@ -13,9 +13,10 @@ node tree, driven by the bake plane's UV times the period) into ``scene/textures
 All materials of a frame are baked in one Cycles bake call into one atlas image: a mesh with two
 quads per material (colour; roughness / NIR / height) whose materials are copies of the frame's
 own with the pattern's outputs wired to an Emission shader (``PATTERN_SOCKETS`` says where they
-are), while the scene's objects are hidden from the bake. (An emission switch inside the render
-materials would cost the renders: Cycles hoists nodes shared by two closure branches out of the
-branch skip, so every diffuse bounce would evaluate the pattern.) Results are cached in this
+are), baked in a scene of its own (:data:`BAKE_SCENE`) so that the frame's objects play no
+part. (An emission switch inside the render materials would cost the renders: Cycles hoists
+nodes shared by two closure branches out of the branch skip, so every diffuse bounce would
+evaluate the pattern.) Results are cached in this
 process by the material's appearance fields, so replays and repeated materials bake once. At the
 default 64 px a material costs about 5-20 kB on disk (128 px: 20-60 kB).
 """
@@ -228,6 +229,37 @@ def bake_textures(scene, spec: SceneSpec, out_dir: Path, px: int = BAKE_PX) -> d
     return result
 
 
+BAKE_SCENE = "dtof_bake"
+"""The scene the atlas is baked in (kept across frames; it holds nothing but the atlas while a
+bake runs)."""
+
+
+def _bake_scene(scene):
+    """The bake scene, with ``scene``'s Cycles device and threads: 1 sample, no persistent data.
+
+    A scene of its own spares hiding and re-showing every object of the frame (and the depsgraph
+    update that follows) around each bake, ~0.2 s for a furnished room; and Cycles with
+    persistent data bakes the first object of a bake after a render black, which the frame's
+    scene needs for its renders."""
+    bake_scene = bpy.data.scenes.get(BAKE_SCENE)
+    if bake_scene is None:
+        bake_scene = bpy.data.scenes.new(BAKE_SCENE)
+        bake_scene.render.engine = "CYCLES"
+        bake_scene.render.use_persistent_data = False
+        bake_scene.cycles.samples = 1
+        bake_scene.cycles.use_adaptive_sampling = False
+        bake_scene.cycles.use_denoising = False
+        bake = bake_scene.render.bake
+        bake.use_selected_to_active = False
+        bake.target = "IMAGE_TEXTURES"
+        bake.margin = 0
+        bake.use_clear = True
+    bake_scene.cycles.device = scene.cycles.device
+    bake_scene.render.threads_mode = scene.render.threads_mode
+    bake_scene.render.threads = scene.render.threads
+    return bake_scene
+
+
 def _bake(scene, materials: list[MaterialSpec], px: int) -> dict[str, dict[str, bytes]]:
     """Bake ``materials`` (built by ``studio/build.py`` in ``scene``) in one Cycles bake call;
     returns cache key -> {map name: PNG bytes}."""
@@ -239,29 +271,19 @@ def _bake(scene, materials: list[MaterialSpec], px: int) -> dict[str, dict[str, 
     img.colorspace_settings.name = "Non-Color"
     copies = [_bake_copy(m, img) for m in materials]
     obj, cols, rows = _atlas(materials, copies, px)
-    layer = scene.view_layers[0]
-    hidden = [o for o in scene.objects if not o.hide_render]
-    samples, persistent = scene.cycles.samples, scene.render.use_persistent_data
+    bake_scene = _bake_scene(scene)
     try:
-        # With persistent data, Cycles bakes the first object of a bake after a render black;
-        # the scene's own objects are hidden so that the bake does not sync them.
-        scene.render.use_persistent_data = False
-        for o in hidden:
-            o.hide_render = True
-        scene.collection.objects.link(obj)
-        layer.update()
-        for o in layer.objects:
-            if o is not None:
-                o.select_set(False)
-        obj.select_set(True)
-        layer.objects.active = obj
-        scene.cycles.samples = 1
-        bake = scene.render.bake
-        bake.use_selected_to_active = False
-        bake.target = "IMAGE_TEXTURES"
-        bake.margin = 0
-        bake.use_clear = True
-        bpy.ops.object.bake(type="EMIT")
+        bake_scene.collection.objects.link(obj)
+        layer = bake_scene.view_layers[0]
+        with bpy.context.temp_override(
+            scene=bake_scene,
+            view_layer=layer,
+            active_object=obj,
+            object=obj,
+            selected_objects=[obj],
+            selected_editable_objects=[obj],
+        ):
+            bpy.ops.object.bake(type="EMIT")
         buf = np.empty(cols * px * rows * px * 4, dtype=np.float32)
         img.pixels.foreach_get(buf)
         atlas = buf.reshape(rows * px, cols * px, 4)
@@ -271,17 +293,8 @@ def _bake(scene, materials: list[MaterialSpec], px: int) -> dict[str, dict[str, 
                 r, c = divmod(k, cols)
                 tiles.append(atlas[r * px : (r + 1) * px, c * px : (c + 1) * px, :3])
             baked_files[_key(m, px)] = _files(m, tiles[1], tiles[0])
-    finally:
-        scene.cycles.samples = samples
-        scene.render.use_persistent_data = persistent
-        for o in hidden:
-            o.hide_render = False
-        mesh = obj.data
-        bpy.data.objects.remove(obj)
-        bpy.data.meshes.remove(mesh)
-        bpy.data.images.remove(img)
-        for mat in copies:
-            bpy.data.materials.remove(mat)
+    finally:  # one batch removal: each single remove scans the whole file for users
+        bpy.data.batch_remove([obj, obj.data, img, *copies])
     return baked_files
 
 

@@ -87,19 +87,39 @@ def configure(scene, settings: RenderSettings) -> str:
     scene.view_settings.exposure = settings.exposure
     scene.view_settings.gamma = 1.0
     scene.display_settings.display_device = "sRGB"
-    layer = scene.view_layers[0]
-    for name, kind in ((AOV_ALBEDO, "COLOR"), (AOV_NIR, "VALUE")):
-        if name not in [a.name for a in layer.aovs]:
-            aov = layer.aovs.add()
-            aov.name, aov.type = name, kind
     return backend
 
 
+AOVS = ((AOV_ALBEDO, "COLOR"), (AOV_NIR, "VALUE"))
+"""The view-layer AOVs of the ground-truth render (name, type)."""
+
+
 def _set_gt_passes(layer, on: bool) -> None:
+    """Turn the ground-truth passes on (the 1-sample render) or off (the beauty render).
+
+    The AOVs go with them: Cycles drops an AOV Output node whose AOV is not a pass of the
+    view layer. With the albedo/NIR AOVs present, a patterned material's texture nodes feed an
+    output outside the Mix Shader of :func:`studio.build._diffuse_rays_plain`, so Cycles
+    evaluates them at every bounce instead of only in the textured branch (0.4-2 s of a 640x480
+    indoor frame); the beauty render has no use for them."""
     layer.use_pass_z = on
     layer.use_pass_normal = on
     layer.use_pass_object_index = on
     layer.use_pass_material_index = on
+    present = [a.name for a in layer.aovs]
+    if on:
+        added = False
+        for name, kind in AOVS:
+            if name not in present:
+                aov = layer.aovs.add()
+                aov.name, aov.type = name, kind
+                added = True
+        if added:  # Cycles keeps the shaders it compiled without the AOV Output nodes otherwise
+            for mat in bpy.data.materials:
+                mat.update_tag()
+    else:
+        for aov in [a for a in layer.aovs if a.name in dict(AOVS)]:
+            layer.aovs.remove(aov)
 
 
 def render_beauty(scene, settings: RenderSettings, png_path: Path, seed: int, linear: bool = False) -> None:

@@ -241,3 +241,57 @@ def test_spec_replay_gives_the_same_depth(swatches, tmp_path):
         first = read_exr(swatches["cycles"] / f"{name}.exr")
         assert np.array_equal(first, read_exr(again / f"{name}.exr")), name
     assert json.loads((again / "spec.json").read_text()) == json.loads(spec_path.read_text())
+
+
+_AOV_SCRIPT = """
+import json, sys
+from pathlib import Path
+import bpy  # noqa: F401  (the studio needs it first)
+sys.path.insert(0, sys.argv[2])
+from swatches import swatch_spec
+from studio.build import build_scene, reset_scene
+from studio.passes import RenderSettings, configure, ground_truth_maps, render_beauty, render_ground_truth
+scene = bpy.context.scene
+settings = RenderSettings(samples=1, denoise=False, threads=2)
+configure(scene, settings)
+out, report = Path(sys.argv[1]), []
+for frame, families in enumerate((("plaster", "print"), ("wood", "tiles"))):
+    spec = swatch_spec(32, 24, families=families, seed=frame)
+    reset_scene(scene)
+    build_scene(scene, spec)
+    render_beauty(scene, settings, out / f"rgb{frame}.png", seed=frame)
+    beauty_aovs = [a.name for a in scene.view_layers[0].aovs]
+    render_ground_truth(scene, out / f"gt{frame}.exr")
+    maps = ground_truth_maps(out / f"gt{frame}.exr", spec)
+    sel = maps["mask"] > 0
+    report.append({"beauty_aovs": beauty_aovs,
+                   "gt_aovs": [a.name for a in scene.view_layers[0].aovs],
+                   "albedo_std": float(maps["albedo"][sel].std()),
+                   "nir_std": float(maps["nir_reflectance"][sel].std())})
+print(json.dumps(report))
+"""
+
+
+@pytest.mark.blender
+def test_beauty_render_has_no_aovs_and_ground_truth_keeps_them_frame_after_frame(tmp_path):
+    """The beauty render drops the albedo/NIR AOVs (they made Cycles evaluate every pattern at
+    every bounce); the ground-truth render after it, and the next frame's, still has textured
+    albedo and NIR (the shaders compiled without the AOV outputs are recompiled)."""
+    import subprocess
+    import sys
+
+    proc = subprocess.run(
+        [sys.executable, "-c", _AOV_SCRIPT, str(tmp_path), str(ROOT / "tests" / "helpers")],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"},
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    report = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert len(report) == 2
+    for frame in report:
+        assert frame["beauty_aovs"] == []
+        assert sorted(frame["gt_aovs"]) == ["albedo", "nir"]
+        assert frame["albedo_std"] > 0.01 and frame["nir_std"] > 0.005, frame
