@@ -33,8 +33,6 @@ PATTERN_SOCKETS = "dtof_pattern_sockets"
 """Material property: [node name, output identifier] of the pattern's colour, roughness, NIR, height."""
 BUMP_NODE = "dtof_bump"
 BUMP_DISTANCE_M = 0.002
-SKY_MAP_PX = 256
-"""Importance map resolution of a physical sky (Cycles world ``sample_map_resolution``)."""
 """Relief depth of a pattern's height 0..1 at bump strength 1, metres."""
 
 
@@ -546,9 +544,11 @@ def _physical_sky(world, w: WorldSpec) -> None:
     bg = next(n for n in nt.nodes if n.type == "BACKGROUND")
     nt.links.new(env.outputs["Color"], bg.inputs["Color"])
     bg.inputs["Strength"].default_value = 1.0  # sky_strength is in the image
-    # The sky without its sun disc is smooth: a 256 px importance map samples it well.
-    world.cycles.sampling_method = "MANUAL"
-    world.cycles.sample_map_resolution = SKY_MAP_PX
+    # The sky without its sun disc (the sun is a lamp) is smooth, so the BSDF's own samples find
+    # it well: no importance map and no next-event estimation for the world. Measured on a
+    # 640x480 street frame at 16 spp: 22 % less beauty render time than a 256 px importance map
+    # (10.6 vs 13.5 s), 0.2 dB lower PSNR against a 1024-spp reference (46.9 vs 47.1 dB).
+    world.cycles.sampling_method = "NONE"
 
 
 SKY_PX = 256
@@ -586,8 +586,7 @@ def sky_radiance(w: WorldSpec, px: int = SKY_PX) -> np.ndarray:
             bg = next(n for n in nt.nodes if n.type == "BACKGROUND")
             nt.links.new(sky.outputs["Color"], bg.inputs["Color"])
             bg.inputs["Strength"].default_value = w.sky_strength
-            scratch.cycles.sampling_method = "MANUAL"  # camera rays only: a small map suffices
-            scratch.cycles.sample_map_resolution = 64
+            scratch.cycles.sampling_method = "NONE"  # camera rays only: no importance map needed
             sky = _render_panorama(scratch, px)
             # Below the horizon the model is black; the distant ground there is given the
             # colour of the horizon above it, darker (a stand-in, not a ground model).
