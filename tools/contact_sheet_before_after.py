@@ -1,10 +1,15 @@
-"""Before/after contact sheet of a recipe: the same frames (same recipe, seed and indices)
-rendered before and after a change, side by side with the after frame's NIR reflectance.
+"""Before/after contact sheets: the same frames (same recipe, seed and indices) rendered before
+and after a change.
 
     python tools/contact_sheet_before_after.py BEFORE_DATASET AFTER_DATASET OUT.png [--width 200]
+    python tools/contact_sheet_before_after.py --overview BEFORE_ROOT AFTER_ROOT OUT.png \
+        --recipes indoor_room,office,kitchen,street,tabletop [--frames 3] [--width 160]
 
-Columns: before ``rgb.png`` | after ``rgb.png`` | after ``nir_reflectance.exr`` (0..1 as grey);
-one row per frame present in both datasets. Panels are downscaled with area averaging.
+One recipe: columns before ``rgb.png`` | after ``rgb.png`` | after ``nir_reflectance.exr`` (0..1
+as grey), one row per frame present in both datasets. ``--overview``: one row per recipe (the
+datasets ``ROOT/<recipe>``), its first ``--frames`` frames before, then the same frames after; a
+recipe that did not exist before gets grey "new recipe" panels. Panels are downscaled with area
+averaging.
 """
 
 from __future__ import annotations
@@ -64,14 +69,55 @@ def sheet(before: Path, after: Path, width: int = 200) -> np.ndarray:
     return np.concatenate([x for r in rows for x in (r, gap)][:-1], axis=0)
 
 
+def _frames(dataset: Path, count: int) -> list[Path]:
+    return sorted(p.parent for p in dataset.glob("*/rgb.png"))[:count]
+
+
+def overview(before_root: Path, after_root: Path, recipes: list[str], count: int = 3, width: int = 160):
+    """One row per recipe: ``count`` frames before | the same frames after (see the module doc)."""
+    rows = []
+    for recipe in recipes:
+        after = _frames(after_root / recipe, count)
+        if not after:
+            raise SystemExit(f"{after_root / recipe}: no frame with rgb.png")
+        panels = []
+        for k, folder in enumerate(after):
+            old = before_root / recipe / folder.name / "rgb.png"
+            tag = f"{recipe + ' ' if k == 0 else ''}before {int(folder.name)}"
+            if old.is_file():
+                panels.append(_label(_panel(read_rgb(old), width), tag))
+            else:
+                size = read_rgb(folder / "rgb.png").shape
+                grey = np.full((round(size[0] * width / size[1]), width, 3), 128, np.uint8)
+                panels.append(_label(grey, f"{recipe}: new recipe"))
+        panels += [_label(_panel(read_rgb(f / "rgb.png"), width), f"after {int(f.name)}") for f in after]
+        h = max(p.shape[0] for p in panels)
+        row = np.full((h, len(panels) * (width + GAP) - GAP, 3), 255, np.uint8)
+        for k, p in enumerate(panels):
+            row[: p.shape[0], k * (width + GAP) : k * (width + GAP) + width] = p
+        rows.append(row)
+    w = max(r.shape[1] for r in rows)
+    rows = [np.pad(r, ((0, 0), (0, w - r.shape[1]), (0, 0)), constant_values=255) for r in rows]
+    gap = np.full((GAP, w, 3), 255, np.uint8)
+    return np.concatenate([x for r in rows for x in (r, gap)][:-1], axis=0)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("before", type=Path)
+    ap.add_argument("before", type=Path, help="dataset (or, with --overview, the folder of datasets)")
     ap.add_argument("after", type=Path)
     ap.add_argument("out", type=Path)
-    ap.add_argument("--width", type=int, default=200, help="panel width, pixels")
+    ap.add_argument("--overview", action="store_true", help="one row per recipe of --recipes")
+    ap.add_argument("--recipes", default="indoor_room,office,kitchen,street,tabletop")
+    ap.add_argument("--frames", type=int, default=3, help="frames per recipe and side (--overview)")
+    ap.add_argument("--width", type=int, default=None, help="panel width, pixels (200; 160 with --overview)")
     args = ap.parse_args(argv)
-    write_rgb(args.out, sheet(args.before, args.after, args.width))
+    if args.overview:
+        recipes = [r for r in args.recipes.split(",") if r]
+        img = overview(args.before, args.after, recipes, args.frames, args.width or 160)
+    else:
+        img = sheet(args.before, args.after, args.width or 200)
+    write_rgb(args.out, img)
     print(args.out)
     return 0
 

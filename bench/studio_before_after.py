@@ -1,0 +1,169 @@
+"""Seconds per frame of the studio before and after a change, on the same machine, interleaved.
+
+    git worktree add ../before 85a7519          # the tree to compare with
+    python -m bench.studio_before_after --before-tree ../before --out renders/speed \\
+        [--recipes indoor_room,street,tabletop,office,kitchen] [--frames 20] [--step 5] \\
+        [--width 640] [--height 480] [--threads 2]
+
+Renders the first ``--frames`` frames (seed 0, default quality, Mitsuba export on: what ``dtof
+render`` does by default) of each recipe with this tree into ``OUT/after/<recipe>`` and with the
+before tree (its own ``studio/render.py`` and ``scenes/<recipe>.toml``, this interpreter) into
+``OUT/before/<recipe>``. Batches of ``--step`` frames alternate between the two trees, so that
+both see the same machine load over the run (on a shared machine sequential timings drift by
+10-20 %); batches resume, so running it again only summarises. A recipe the before tree does not
+have is rendered after only.
+
+Timings are the per-frame ``timings_s`` of each dataset's ``manifest.jsonl``: ``total`` (sampling,
+build, both renders, writes, export), ``render`` (the Cycles RGB render, denoiser included),
+``build``, ``export`` (Mitsuba export with texture bakes), ``ground_truth_render`` and ``write``.
+The same seed gives other scenes before and after when the sampler changed, so a ratio compares
+the recipes' scene distributions, not frame for frame. Writes ``OUT/speed.json`` and prints a
+Markdown table (means over frames; ratio = after / before).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+STAGES = ("total", "render", "build", "export", "ground_truth_render", "write")
+RECIPES = ("indoor_room", "street", "tabletop", "office", "kitchen")
+
+
+def render_batch(tree: Path, recipe: str, out: Path, count: int, args) -> None:
+    """Render frames ``0..count-1`` of ``recipe`` with ``tree`` into ``out`` (resuming)."""
+    out.parent.mkdir(parents=True, exist_ok=True)
+    cmd = [
+        sys.executable,
+        str(tree / "studio" / "render.py"),
+        "--recipe",
+        str(tree / "scenes" / f"{recipe}.toml"),
+        "--count",
+        str(count),
+        "--seed",
+        "0",
+        "--out",
+        str(out),
+        "--width",
+        str(args.width),
+        "--height",
+        str(args.height),
+        "--threads",
+        str(args.threads),
+    ]
+    env = {**os.environ, "PYTHONPATH": str(tree), "PYTHONUNBUFFERED": "1"}
+    with open(out.parent / f"{recipe}.log", "a") as log:
+        proc = subprocess.run(cmd, cwd=tree, env=env, stdout=log, stderr=subprocess.STDOUT)
+    if proc.returncode != 0:
+        raise SystemExit(f"{tree}: {recipe} frames 0..{count - 1} failed (log: {out.parent / recipe}.log)")
+
+
+def frame_timings(dataset: Path) -> list[dict]:
+    """The ``timings_s`` of every frame rendered ok in ``dataset`` (last record per frame)."""
+    manifest = dataset / "manifest.jsonl"
+    if not manifest.is_file():
+        return []
+    last = {}
+    for line in manifest.read_text().splitlines():
+        if line.strip():
+            record = json.loads(line)
+            last[int(record["index"])] = record
+    return [last[i]["timings_s"] for i in sorted(last) if last[i].get("status") == "ok"]
+
+
+def summarise(timings: list[dict], frames: int) -> dict | None:
+    timings = timings[:frames]
+    if not timings:
+        return None
+    out = {"frames": len(timings)}
+    for stage in STAGES:
+        values = [t.get(stage, 0.0) for t in timings]
+        out[f"{stage}_mean_s"] = round(statistics.mean(values), 3)
+        out[f"{stage}_median_s"] = round(statistics.median(values), 3)
+    return out
+
+
+def table(results: dict) -> str:
+    lines = [
+        "| recipe | frames | s/frame before | s/frame after | ratio | render before / after (ratio) "
+        "| build + export + GT + write before / after |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for recipe, r in results.items():
+        a, b = r["after"], r["before"]
+
+        def fixed(s):
+            return sum(s[f"{k}_mean_s"] for k in ("build", "export", "ground_truth_render", "write"))
+
+        if b is None:
+            lines.append(
+                f"| {recipe} | {a['frames']} | (new recipe) | {a['total_mean_s']:.2f} | | "
+                f"- / {a['render_mean_s']:.2f} | - / {fixed(a):.2f} |"
+            )
+            continue
+        lines.append(
+            f"| {recipe} | {a['frames']} | {b['total_mean_s']:.2f} | {a['total_mean_s']:.2f} | "
+            f"{r['ratio_total']:.2f} | {b['render_mean_s']:.2f} / {a['render_mean_s']:.2f} "
+            f"({r['ratio_render']:.2f}) | {fixed(b):.2f} / {fixed(a):.2f} |"
+        )
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--before-tree", type=Path, required=True, help="checkout of the tree to compare with")
+    ap.add_argument("--out", type=Path, required=True, help="folder of the renders and speed.json")
+    ap.add_argument("--recipes", default=",".join(RECIPES))
+    ap.add_argument("--frames", type=int, default=20)
+    ap.add_argument("--step", type=int, default=5, help="frames per batch before switching trees")
+    ap.add_argument("--width", type=int, default=640)
+    ap.add_argument("--height", type=int, default=480)
+    ap.add_argument("--threads", type=int, default=2)
+    args = ap.parse_args(argv)
+    before_tree = args.before_tree.resolve()
+    if not (before_tree / "studio" / "render.py").is_file():
+        raise SystemExit(f"--before-tree {args.before_tree}: no studio/render.py there")
+    if args.frames < 1 or args.step < 1:
+        raise SystemExit("--frames and --step must be >= 1")
+    recipes = [r for r in args.recipes.split(",") if r]
+    for recipe in recipes:
+        if not (ROOT / "scenes" / f"{recipe}.toml").is_file():
+            raise SystemExit(f"--recipes: {ROOT / 'scenes' / recipe}.toml does not exist")
+    results = {}
+    for recipe in recipes:
+        has_before = (before_tree / "scenes" / f"{recipe}.toml").is_file()
+        t0 = time.perf_counter()
+        for count in [*range(args.step, args.frames, args.step), args.frames]:
+            if has_before:
+                render_batch(before_tree, recipe, args.out / "before" / recipe, count, args)
+            render_batch(ROOT, recipe, args.out / "after" / recipe, count, args)
+            print(f"{recipe}: {count}/{args.frames} frames ({time.perf_counter() - t0:.0f} s)", flush=True)
+        after = summarise(frame_timings(args.out / "after" / recipe), args.frames)
+        before = summarise(frame_timings(args.out / "before" / recipe), args.frames) if has_before else None
+        entry = {"before": before, "after": after}
+        if before:
+            entry["ratio_total"] = round(after["total_mean_s"] / before["total_mean_s"], 3)
+            entry["ratio_render"] = round(after["render_mean_s"] / before["render_mean_s"], 3)
+        results[recipe] = entry
+    summary = {
+        "before_tree": str(before_tree),
+        "after_tree": str(ROOT),
+        "size": [args.width, args.height],
+        "threads": args.threads,
+        "recipes": results,
+    }
+    (args.out / "speed.json").write_text(json.dumps(summary, indent=1) + "\n")
+    print(table(results))
+    print(f"\n{args.out / 'speed.json'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,62 @@
+"""bench/studio_before_after.py: its summary of manifest timings (no rendering here)."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from bench import studio_before_after as sba
+
+
+def _manifest(folder, totals, status="ok"):
+    folder.mkdir(parents=True)
+    lines = []
+    for i, total in enumerate(totals):
+        t = {
+            "total": total,
+            "render": total - 1.0,
+            "build": 0.25,
+            "export": 0.25,
+            "ground_truth_render": 0.25,
+        }
+        t["write"] = 0.25
+        lines.append(json.dumps({"index": i, "frame": f"{i:06d}", "status": status, "timings_s": t}))
+    (folder / "manifest.jsonl").write_text("\n".join(lines) + "\n")
+
+
+@pytest.mark.core
+def test_summary_uses_the_last_record_per_frame_and_only_ok_frames(tmp_path):
+    _manifest(tmp_path / "a", [10.0, 20.0, 30.0])
+    with open(tmp_path / "a" / "manifest.jsonl", "a") as f:  # frame 1 re-rendered, frame 2 failed later
+        f.write(json.dumps({"index": 1, "status": "ok", "timings_s": {"total": 12.0, "render": 11.0}}) + "\n")
+        f.write(json.dumps({"index": 2, "status": "failed", "timings_s": {}}) + "\n")
+    timings = sba.frame_timings(tmp_path / "a")
+    assert [t["total"] for t in timings] == [10.0, 12.0]
+    s = sba.summarise(timings, frames=20)
+    assert s["frames"] == 2 and s["total_mean_s"] == 11.0 and s["build_mean_s"] == 0.125
+    assert sba.summarise(timings, frames=1)["total_mean_s"] == 10.0
+    assert sba.frame_timings(tmp_path / "missing") == [] and sba.summarise([], 5) is None
+
+
+@pytest.mark.core
+def test_table_gives_ratios_and_marks_new_recipes(tmp_path):
+    _manifest(tmp_path / "before", [10.0, 10.0])
+    _manifest(tmp_path / "after", [13.0, 15.0])
+    b = sba.summarise(sba.frame_timings(tmp_path / "before"), 20)
+    a = sba.summarise(sba.frame_timings(tmp_path / "after"), 20)
+    rows = {
+        "old": {"before": b, "after": a, "ratio_total": 1.4, "ratio_render": 1.444},
+        "new": {"before": None, "after": a},
+    }
+    text = sba.table(rows)
+    assert "| old | 2 | 10.00 | 14.00 | 1.40 | 9.00 / 13.00 (1.44) | 1.00 / 1.00 |" in text
+    assert "| new | 2 | (new recipe) | 14.00 |" in text
+
+
+@pytest.mark.core
+def test_bad_arguments_name_the_value(tmp_path):
+    with pytest.raises(SystemExit, match="no studio/render.py"):
+        sba.main(["--before-tree", str(tmp_path), "--out", str(tmp_path / "o")])
+    with pytest.raises(SystemExit, match="nosuch"):
+        sba.main(["--before-tree", str(sba.ROOT), "--out", str(tmp_path / "o"), "--recipes", "nosuch"])

@@ -1,0 +1,82 @@
+"""The measuring scripts of tools/: flatness figures and the before/after contact sheets, on
+hand-made frame folders (numpy + OpenCV, no renderer)."""
+
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+import pytest
+
+from frameio import read_rgb, write_rgb
+from studio.testing import ROOT
+
+sys.path.insert(0, str(ROOT / "tools"))
+
+import contact_sheet_before_after as sheets  # noqa: E402
+import measure_flatness  # noqa: E402
+
+
+def _dataset(root, recipe, frames, value, h=48, w=64):
+    for k in range(frames):
+        folder = root / recipe / f"{k:06d}"
+        folder.mkdir(parents=True)
+        write_rgb(folder / "rgb.png", np.full((h, w, 3), value + k, np.uint8))
+
+
+@pytest.mark.core
+def test_overview_has_a_row_per_recipe_and_grey_panels_for_new_recipes(tmp_path):
+    before, after = tmp_path / "before", tmp_path / "after"
+    _dataset(before, "old", 3, 10)
+    _dataset(after, "old", 3, 200)
+    _dataset(after, "new", 3, 100)
+    img = sheets.overview(before, after, ["old", "new"], count=2, width=32)
+    panel_h = 24  # 48 x 64 at width 32
+    assert img.shape == (2 * panel_h + sheets.GAP, 4 * 32 + 3 * sheets.GAP, 3)
+    row_old, row_new = img[:panel_h], img[panel_h + sheets.GAP :]
+    # below the label, each panel is its frame's flat colour (before frames, then after frames)
+    for k, value in enumerate((10, 11, 200, 201)):
+        x = k * (32 + sheets.GAP)
+        assert np.all(row_old[20:, x + 2 : x + 30] == value), k
+    for k, value in enumerate((128, 128, 100, 101)):  # "new recipe" panels are grey
+        x = k * (32 + sheets.GAP)
+        assert np.all(row_new[20:, x + 2 : x + 30] == value), k
+    out = tmp_path / "sheet.png"
+    assert (
+        sheets.main(
+            [
+                "--overview",
+                str(before),
+                str(after),
+                str(out),
+                "--recipes",
+                "old,new",
+                "--frames",
+                "2",
+                "--width",
+                "32",
+            ]
+        )
+        == 0
+    )
+    assert read_rgb(out).shape == img.shape
+
+
+@pytest.mark.core
+def test_overview_names_a_recipe_without_frames(tmp_path):
+    (tmp_path / "after" / "empty").mkdir(parents=True)
+    with pytest.raises(SystemExit, match="empty"):
+        sheets.overview(tmp_path / "before", tmp_path / "after", ["empty"])
+
+
+@pytest.mark.core
+def test_flat_blocks_count_the_uniform_blocks(tmp_path):
+    rng = np.random.default_rng(0)
+    img = np.full((64, 64, 3), 120, np.uint8)
+    img[:, 32:] = rng.integers(0, 255, (64, 32, 3), dtype=np.uint8)  # right half: noise
+    stats = measure_flatness.measure(img, None)
+    assert stats["flat_blocks"] == pytest.approx(0.5)
+    assert 0.0 < stats["canny_density"] < 1.0 and "depth_edge_share" not in stats
+    depth = np.ones((64, 64))
+    depth[:, 32:] = 2.0  # a depth step where the noise begins: some edges lie on it
+    assert 0.0 < measure_flatness.measure(img, depth)["depth_edge_share"] < 1.0
