@@ -31,7 +31,7 @@ ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from studio.testing import run_render  # noqa: E402
+from studio.testing import batch_args, run_render  # noqa: E402
 
 RECIPES = ("indoor_room", "office", "kitchen", "street", "tabletop")
 
@@ -39,21 +39,7 @@ RECIPES = ("indoor_room", "office", "kitchen", "street", "tabletop")
 def _batch(
     out: Path, recipe: str, count: int, width: int, height: int, extra: list[str] | None = None
 ) -> list[dict]:
-    args = [
-        "--recipe",
-        str(ROOT / "scenes" / f"{recipe}.toml"),
-        "--count",
-        str(count),
-        "--seed",
-        "0",
-        "--out",
-        str(out),
-        "--width",
-        str(width),
-        "--height",
-        str(height),
-        *(extra or []),
-    ]
+    args = [*batch_args(ROOT / "scenes" / f"{recipe}.toml", out, count, 0, width, height), *(extra or [])]
     proc = run_render(args, timeout_s=3600)
     if proc.returncode != 0:
         raise RuntimeError(f"{recipe} {width}x{height}: render failed\n{proc.stderr[-2000:]}")

@@ -33,6 +33,11 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+from studio.testing import batch_args  # noqa: E402
+
 STAGES = ("total", "render", "build", "export", "ground_truth_render", "write")
 RECIPES = ("indoor_room", "street", "tabletop", "office", "kitchen")
 
@@ -43,18 +48,7 @@ def render_batch(tree: Path, recipe: str, out: Path, count: int, args) -> None:
     cmd = [
         sys.executable,
         str(tree / "studio" / "render.py"),
-        "--recipe",
-        str(tree / "scenes" / f"{recipe}.toml"),
-        "--count",
-        str(count),
-        "--seed",
-        "0",
-        "--out",
-        str(out),
-        "--width",
-        str(args.width),
-        "--height",
-        str(args.height),
+        *batch_args(tree / "scenes" / f"{recipe}.toml", out, count, 0, args.width, args.height),
         "--threads",
         str(args.threads),
     ]

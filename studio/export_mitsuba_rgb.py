@@ -54,8 +54,7 @@ EXT_IOR = 1.000277
 """Air."""
 SKY_TO_WORLD = ((0.0, 0.0, 1.0, 0.0), (1.0, 0.0, 0.0, 0.0), (0.0, 1.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0))
 """``envmap`` to_world of the baked sky (row-major): the map's pole (local +y) is world +z, local
-+z is world +x (same matrix as ``studio.bake.SKY_TO_WORLD``, which this bpy-free module cannot
-import)."""
++z is world +x (``studio.build.sky_radiance`` renders its image in this convention)."""
 
 
 def _f(x: float) -> str:

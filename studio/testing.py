@@ -38,12 +38,12 @@ def run_render(
     )
 
 
-def dataset_args(
-    out: Path, recipe: str, count: int, seed: int, width: int, height: int, samples: int
-) -> list[str]:
+def batch_args(recipe_path: Path, out: Path, count: int, seed: int, width: int, height: int) -> list[str]:
+    """``studio/render.py`` arguments of a batch: frames ``0..count-1`` of the recipe file at
+    ``width`` x ``height`` into ``out`` (default quality unless more arguments are appended)."""
     return [
         "--recipe",
-        str(ROOT / "scenes" / f"{recipe}.toml"),
+        str(recipe_path),
         "--count",
         str(count),
         "--seed",
@@ -54,6 +54,27 @@ def dataset_args(
         str(width),
         "--height",
         str(height),
+    ]
+
+
+def run_python(code: str, *args: str, timeout_s: float = 300.0) -> subprocess.CompletedProcess:
+    """``python -c CODE ARGS`` in the repository with only the repository on ``PYTHONPATH`` (for
+    tests that drive bpy directly, in a process of its own)."""
+    return subprocess.run(
+        [sys.executable, "-c", code, *args],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=timeout_s,
+        env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"},
+    )
+
+
+def dataset_args(
+    out: Path, recipe: str, count: int, seed: int, width: int, height: int, samples: int
+) -> list[str]:
+    return [
+        *batch_args(ROOT / "scenes" / f"{recipe}.toml", out, count, seed, width, height),
         "--samples",
         str(samples),
         "--no-denoise",

@@ -80,17 +80,17 @@ def overview(before_root: Path, after_root: Path, recipes: list[str], count: int
         after = _frames(after_root / recipe, count)
         if not after:
             raise SystemExit(f"{after_root / recipe}: no frame with rgb.png")
+        images = [read_rgb(f / "rgb.png") for f in after]
         panels = []
-        for k, folder in enumerate(after):
+        for k, (folder, img) in enumerate(zip(after, images)):
             old = before_root / recipe / folder.name / "rgb.png"
             tag = f"{recipe + ' ' if k == 0 else ''}before {int(folder.name)}"
             if old.is_file():
                 panels.append(_label(_panel(read_rgb(old), width), tag))
             else:
-                size = read_rgb(folder / "rgb.png").shape
-                grey = np.full((round(size[0] * width / size[1]), width, 3), 128, np.uint8)
+                grey = np.full((round(img.shape[0] * width / img.shape[1]), width, 3), 128, np.uint8)
                 panels.append(_label(grey, f"{recipe}: new recipe"))
-        panels += [_label(_panel(read_rgb(f / "rgb.png"), width), f"after {int(f.name)}") for f in after]
+        panels += [_label(_panel(img, width), f"after {int(f.name)}") for f, img in zip(after, images)]
         h = max(p.shape[0] for p in panels)
         row = np.full((h, len(panels) * (width + GAP) - GAP, 3), 255, np.uint8)
         for k, p in enumerate(panels):

@@ -16,7 +16,7 @@ from scenes.materials import PATTERNS, sample_pattern
 from scenes.recipe import Dist, load_recipe
 from scenes.sample import sample
 from scenes.spec import spec_from_json, spec_to_json
-from studio.testing import ROOT, run_render
+from studio.testing import ROOT, run_python, run_render
 
 RECIPES = {path.stem: path for path in sorted((ROOT / "scenes").glob("*.toml"))}
 """Every shipped recipe (scenes/*.toml): each test below runs on all of them, new ones included."""
@@ -277,17 +277,7 @@ def test_beauty_render_has_no_aovs_and_ground_truth_keeps_them_frame_after_frame
     """The beauty render drops the albedo/NIR AOVs (they made Cycles evaluate every pattern at
     every bounce); the ground-truth render after it, and the next frame's, still has textured
     albedo and NIR (the shaders compiled without the AOV outputs are recompiled)."""
-    import subprocess
-    import sys
-
-    proc = subprocess.run(
-        [sys.executable, "-c", _AOV_SCRIPT, str(tmp_path), str(ROOT / "tests" / "helpers")],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        timeout=300,
-        env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"},
-    )
+    proc = run_python(_AOV_SCRIPT, str(tmp_path), str(ROOT / "tests" / "helpers"))
     assert proc.returncode == 0, proc.stderr[-3000:]
     report = json.loads(proc.stdout.strip().splitlines()[-1])
     assert len(report) == 2

@@ -18,7 +18,7 @@ import pytest
 from frameio import list_frames, load_frame, read_exr
 from scenes.spec import rotation_matrix_deg, spec_from_json
 from studio.export_mitsuba_rgb import SKY_TO_WORLD
-from studio.testing import ROOT, ensure_dataset
+from studio.testing import ROOT, ensure_dataset, run_python
 
 
 @pytest.fixture(scope="module")
@@ -105,14 +105,7 @@ json.dump(sky.tolist(), sys.stdout)
 @pytest.mark.blender
 @pytest.mark.parametrize("azimuth", [30.0, 200.0])
 def test_baked_sky_glows_towards_the_sun(azimuth):
-    proc = subprocess.run(
-        [sys.executable, "-c", _SKY_SCRIPT, str(azimuth)],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        timeout=300,
-        env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"},
-    )
+    proc = run_python(_SKY_SCRIPT, str(azimuth))
     assert proc.returncode == 0, proc.stderr[-2000:]
     sky = np.array(json.loads(proc.stdout.strip().splitlines()[-1]))
     assert sky.shape == (64, 128, 3)
