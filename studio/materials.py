@@ -61,9 +61,11 @@ class _ReplayNodes(_RecordingNodes):
     def __init__(self, nodes, names):
         super().__init__(nodes)
         self._order = iter(names)
+        # one pass over the copy: a lookup by name in a bpy collection scans it (~0.17 ms each)
+        self._by_name = {node.name: node for node in nodes}
 
     def new(self, kind):
-        node = self._nodes[next(self._order)]
+        node = self._by_name[next(self._order)]
         if node.bl_idname != kind:
             raise RuntimeError(f"material template out of step: {node.name} is {node.bl_idname}, not {kind}")
         return node
