@@ -41,6 +41,7 @@ from frameio import (
     frame_dir,
     frame_name,
     is_finished_frame,
+    read_exr,
     read_rgb,
     read_spec,
     stale_temp_dirs,
@@ -68,7 +69,7 @@ from studio.imaging import (
     warp_bilinear,
     warp_ground_truth,
 )
-from studio.mitsuba_renderer import MITSUBA_VIEW_TRANSFORMS, MitsubaSettings
+from studio.mitsuba_renderer import MITSUBA_LINEAR_RGB, MITSUBA_VIEW_TRANSFORMS, MitsubaSettings
 from studio.mitsuba_renderer import render_folder as mitsuba_render_folder
 from studio.passes import (
     RenderSettings,
@@ -227,8 +228,8 @@ def camera_json(spec, versions: dict, photo: dict | None = None) -> dict:
 
 def _render_rgb(scene, spec, folder: Path, cfg: BatchConfig, lens) -> dict | None:
     """rgb.png: the plain Cycles render, or (lens distortion / [photo]) the linear render warped by
-    the lens and developed by :mod:`studio.imaging`, then saved through Blender's view transform
-    and optionally JPEG round-tripped. Returns the photo record for camera.json (None if no photo)."""
+    the lens and developed by :func:`develop_photo`. Returns the photo record for camera.json
+    (None if no photo)."""
     seed = spec.frame_entropy[0] ^ spec.index
     png = folder / "rgb.png"
     if lens is None and not spec.photo.active:
@@ -241,24 +242,31 @@ def _render_rgb(scene, spec, folder: Path, cfg: BatchConfig, lens) -> dict | Non
     exr.unlink()
     if lens is not None:
         rgb = warp_bilinear(rgb, lens[0], lens[1])
-    record = None
-    if spec.photo.active:
-        rgb, record = develop(rgb, spec.photo)
+    if not spec.photo.active:
+        save_view_transformed(scene, rgb, png)
+        return None
+    return develop_photo(scene, rgb, spec.photo, png)
+
+
+def develop_photo(scene, rgb_linear, photo, png: Path) -> dict:
+    """The [photo] pipeline on a linear Rec.709 render (HxWx3, either renderer's): exposure, noise
+    and white balance (:func:`studio.imaging.develop`), Blender's view transform of ``scene`` into
+    ``png``, then the optional JPEG round trip. Returns the photo record for camera.json."""
+    rgb, record = develop(rgb_linear, photo)
     save_view_transformed(scene, rgb, png)
-    if spec.photo.jpeg_quality:
-        write_rgb(png, jpeg_roundtrip(read_rgb(png), spec.photo.jpeg_quality))
+    if photo.jpeg_quality:
+        write_rgb(png, jpeg_roundtrip(read_rgb(png), photo.jpeg_quality))
     return record
 
 
-_LENS_PHOTO_MITSUBA = (
-    "lens distortion and [photo] effects are rendered by --renderer cycles only "
-    "(the Mitsuba renderer has a pinhole sensor and no photo pipeline)"
+_LENS_MITSUBA = (
+    "lens distortion is rendered by --renderer cycles only (the Mitsuba renderer has a pinhole sensor)"
 )
 
 
-def _refuse_lens_photo_mitsuba(spec) -> None:
-    if is_distorted(spec.camera.distortion) or spec.photo.active:
-        raise ValueError(f"frame {spec.index}: {_LENS_PHOTO_MITSUBA}")
+def _refuse_lens_mitsuba(spec) -> None:
+    if is_distorted(spec.camera.distortion):
+        raise ValueError(f"frame {spec.index}: {_LENS_MITSUBA}")
 
 
 def render_frame(scene, spec, base_dir: Path, folder: Path, cfg: BatchConfig, versions: dict) -> dict:
@@ -269,7 +277,7 @@ def render_frame(scene, spec, base_dir: Path, folder: Path, cfg: BatchConfig, ve
     objects = build_scene(scene, spec, base_dir, bump=cfg.bump)
     t["build"] = time.perf_counter() - t0
     if cfg.renderer == "mitsuba":
-        _refuse_lens_photo_mitsuba(spec)
+        _refuse_lens_mitsuba(spec)
         return _render_frame_mitsuba(scene, spec, objects, folder, cfg, versions, t)
     geometry = render_geometry(spec.camera)
     lens = lens_map(spec.camera, geometry) if is_distorted(spec.camera.distortion) else None
@@ -304,7 +312,9 @@ def _render_frame_mitsuba(
     scene, spec, objects, folder: Path, cfg: BatchConfig, versions: dict, t: dict
 ) -> dict:
     """The Mitsuba path of :func:`render_frame`: export, then the Mitsuba renderer in a subprocess
-    writes rgb.png and the ground-truth maps into the (temporary) frame folder."""
+    writes rgb.png and the ground-truth maps into the (temporary) frame folder. With [photo] it
+    also writes its linear render, which :func:`develop_photo` turns into rgb.png here, as for
+    Cycles (camera.json is written again with the photo record)."""
     t0 = time.perf_counter()
     write_camera(folder, camera_json(spec, versions))
     write_spec(folder, spec)
@@ -314,10 +324,21 @@ def _render_frame_mitsuba(
     t["export"] = time.perf_counter() - t0
     _check_stop()
     result = mitsuba_render_folder(
-        folder, cfg.mitsuba, cfg.render.view_transform, seed=spec.frame_entropy[0] ^ spec.index
+        folder,
+        cfg.mitsuba,
+        cfg.render.view_transform,
+        seed=spec.frame_entropy[0] ^ spec.index,
+        linear_exr=spec.photo.active,
     )
     _check_stop()
     mt = result["timings_s"]
+    if spec.photo.active:
+        t0 = time.perf_counter()
+        linear = folder / MITSUBA_LINEAR_RGB
+        record = develop_photo(scene, read_exr(linear)[..., :3], spec.photo, folder / "rgb.png")
+        linear.unlink()
+        write_camera(folder, camera_json(spec, versions, record))
+        t["photo"] = time.perf_counter() - t0
     t["render"] = mt["process"]  # the whole Mitsuba process: start-up, RGB render, ray cast, writes
     t["mitsuba_render"] = mt["render"]
     t["mitsuba_ground_truth"] = mt.get("ground_truth", 0.0)
@@ -362,10 +383,10 @@ def run_batch(
     if cfg.renderer == "mitsuba":
         _refuse_cycles_only(cfg.render)
         if recipe is not None:
-            _refuse_lens_photo_recipe(recipe)
+            _refuse_lens_recipe(recipe)
         for path, spec in zip(spec_paths or [], replay.values()):  # replay keeps the order of spec_paths
-            if is_distorted(spec.camera.distortion) or spec.photo.active:
-                raise ConfigError(f"{path}: {_LENS_PHOTO_MITSUBA}")
+            if is_distorted(spec.camera.distortion):
+                raise ConfigError(f"{path}: {_LENS_MITSUBA}")
     scene = bpy.context.scene
     backend = configure(scene, cfg.render)
     versions = {
@@ -443,21 +464,13 @@ def _refuse_cycles_only(render: RenderSettings) -> None:
         )
 
 
-def _refuse_lens_photo_recipe(recipe: Recipe) -> None:
-    """``--renderer mitsuba`` with a recipe that turns on lens distortion or a photo effect: refused
-    before any frame, naming the key."""
-    cam, photo = recipe.sections["camera"], recipe.sections["photo"]
+def _refuse_lens_recipe(recipe: Recipe) -> None:
+    """``--renderer mitsuba`` with a recipe that turns on lens distortion: refused before any
+    frame, naming the keys."""
+    cam = recipe.sections["camera"]
     keys = [f"camera.{k}" for k in ("k1", "k2", "k3", "p1", "p2") if cam[k].support() != (0.0, 0.0)]
-    keys += [f"photo.{k}" for k in ("auto_exposure", "jpeg") if photo[k]]
-    neutral = {
-        "noise_shot": 0.0,
-        "noise_read": 0.0,
-        "exposure_compensation_ev": 0.0,
-        "white_balance_kelvin": 6504.0,
-    }
-    keys += [f"photo.{k}" for k, v in neutral.items() if photo[k].support() != (v, v)]
     if keys:
-        raise ConfigError(f"{recipe.path}: {', '.join(keys)}: {_LENS_PHOTO_MITSUBA}")
+        raise ConfigError(f"{recipe.path}: {', '.join(keys)}: {_LENS_MITSUBA}")
 
 
 def _read_replay(spec_paths: list[str], recipe: Recipe | None, cfg: BatchConfig) -> tuple[dict, dict]:

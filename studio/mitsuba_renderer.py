@@ -21,6 +21,9 @@ from frameio.errors import ConfigError
 
 ROOT = Path(__file__).resolve().parent.parent
 MITSUBA_VIEW_TRANSFORMS = ("Standard", "AgX", "Raw")
+MITSUBA_LINEAR_RGB = "rgb_linear.exr"
+"""The linear render ``sensors.mitsuba.camera_render --linear-exr`` writes beside rgb.png (HxWx3
+linear Rec.709; the [photo] pipeline develops it, then the batch deletes it)."""
 """View transforms the Mitsuba renderer reproduces (AgX through an analytic fit, docs/studio.md)."""
 
 
@@ -79,7 +82,12 @@ def resolve_mitsuba_python(requested: str | None = None) -> str:
 
 
 def camera_render_command(
-    folder: Path, settings: MitsubaSettings, view_transform: str, seed: int, timings_json: Path
+    folder: Path,
+    settings: MitsubaSettings,
+    view_transform: str,
+    seed: int,
+    timings_json: Path,
+    linear_exr: bool = False,
 ) -> list[str]:
     cmd = [
         settings.python,
@@ -99,12 +107,17 @@ def camera_render_command(
     ]
     if settings.variant:
         cmd += ["--variant", settings.variant]
+    if linear_exr:
+        cmd.append("--linear-exr")
     return cmd
 
 
-def render_folder(folder: Path, settings: MitsubaSettings, view_transform: str, seed: int) -> dict:
+def render_folder(
+    folder: Path, settings: MitsubaSettings, view_transform: str, seed: int, linear_exr: bool = False
+) -> dict:
     """Run the Mitsuba camera renderer on ``folder``; returns its record (variant, timings_s, ...)
-    with ``timings_s["process"]`` = the subprocess' wall time. Raises RuntimeError with its stderr."""
+    with ``timings_s["process"]`` = the subprocess' wall time. Raises RuntimeError with its stderr.
+    ``linear_exr``: also write the linear render, ``folder / MITSUBA_LINEAR_RGB``."""
     if view_transform not in MITSUBA_VIEW_TRANSFORMS:
         raise ConfigError(
             f"--view-transform {view_transform}: the Mitsuba renderer supports {MITSUBA_VIEW_TRANSFORMS}"
@@ -116,7 +129,7 @@ def render_folder(folder: Path, settings: MitsubaSettings, view_transform: str, 
     }
     t0 = time.perf_counter()
     proc = subprocess.run(
-        camera_render_command(folder, settings, view_transform, seed % (2**31), timings_json),
+        camera_render_command(folder, settings, view_transform, seed % (2**31), timings_json, linear_exr),
         cwd=ROOT,
         env=env,
         capture_output=True,

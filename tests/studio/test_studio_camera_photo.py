@@ -191,7 +191,7 @@ def test_jpeg_adds_8x8_block_edges(frames):
     assert read_json(frames / "a" / "000004" / "camera.json")["photo"]["jpeg_quality"] == 15
 
 
-def test_mitsuba_renderer_refuses_lens_and_photo_recipes(tmp_path):
+def test_mitsuba_renderer_refuses_lens_recipes_and_specs(tmp_path):
     recipe = (ROOT / "scenes" / "tabletop.toml").read_text().replace("[camera]\n", "[camera]\nk1 = -0.1\n", 1)
     path = tmp_path / "lens.toml"
     path.write_text(recipe + "\n[photo]\njpeg = true\n")
@@ -199,12 +199,39 @@ def test_mitsuba_renderer_refuses_lens_and_photo_recipes(tmp_path):
         ["--recipe", str(path), "--count", "1", "--out", str(tmp_path / "out"), "--renderer", "mitsuba"]
     )
     assert proc.returncode == 2, proc.stderr[-2000:]
-    assert "camera.k1, photo.jpeg" in proc.stderr and "--renderer cycles" in proc.stderr
+    assert "lens.toml: camera.k1: lens distortion" in proc.stderr and "--renderer cycles" in proc.stderr
+    assert "photo.jpeg" not in proc.stderr  # the photo pipeline runs for Mitsuba renders too
     assert not list((tmp_path / "out").glob("0*"))  # refused before any frame
     spec = tmp_path / "distorted.json"
     spec.write_text(spec_to_json(SPECS[1]))
     proc = run_render(["--spec", str(spec), "--out", str(tmp_path / "out2"), "--renderer", "mitsuba"])
     assert proc.returncode == 2 and "distorted.json: lens distortion" in proc.stderr, proc.stderr[-2000:]
+
+
+def test_mitsuba_renderer_develops_photo_effects_like_cycles(tmp_path):
+    """Auto exposure, + noise, + JPEG through ``--renderer mitsuba``: the photo record lands in
+    camera.json, the linear render is not left in the frame, the metered exposure matches Cycles'
+    on the same scene within 0.5 EV, and noise and JPEG change the developed image (all three
+    frames share the Mitsuba sampler seed, so their difference is the photo effect alone)."""
+    paths = []
+    for k in (2, 3, 4):
+        p = tmp_path / f"spec{k}.json"
+        p.write_text(spec_to_json(SPECS[k]))
+        paths.append(str(p))
+    common = ["--spec", *paths, "--view-transform", "Standard", "--threads", "2"]
+    mi, cy = tmp_path / "mi", tmp_path / "cy"
+    proc = run_render([*common, "--out", str(mi), "--renderer", "mitsuba", "--mitsuba-spp", "16"])
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    proc = run_render([*common, "--out", str(cy), "--samples", "8", "--no-mitsuba"])
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert not list(mi.glob("*/rgb_linear.exr"))
+    auto, noisy, jpeg = (read_json(mi / f"{k:06d}" / "camera.json")["photo"] for k in (2, 3, 4))
+    cycles_auto = read_json(cy / "000002" / "camera.json")["photo"]
+    assert abs(auto["exposure_ev"] - cycles_auto["exposure_ev"]) < 0.5, (auto, cycles_auto)
+    assert noisy["exposure_ev"] == pytest.approx(auto["exposure_ev"], abs=1e-6) and jpeg["jpeg_quality"] == 15
+    rgb = {k: read_rgb(mi / f"{k:06d}" / "rgb.png").astype(np.float64) for k in (2, 3, 4)}
+    assert (rgb[3] - rgb[2]).std() > 2.0  # shot 0.03 + read 0.01: several code values
+    assert 0.3 < np.abs(rgb[4] - rgb[2]).mean() < 10.0  # JPEG q15: blocks, same picture
 
 
 def test_recipe_with_lens_and_photo_same_seed_same_frame(tmp_path):
