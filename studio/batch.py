@@ -32,6 +32,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import bpy
+import numpy as np
 
 import studio
 from frameio import (
@@ -42,6 +43,8 @@ from frameio import (
     frame_name,
     is_finished_frame,
     read_exr,
+    read_mask,
+    read_png16,
     read_rgb,
     read_spec,
     stale_temp_dirs,
@@ -60,7 +63,8 @@ from scenes.spec import SPEC_VERSION
 from studio import compat
 from studio.assets import check_assets
 from studio.build import blender_matrix_world, build_scene, reset_scene
-from studio.export_mitsuba import export_scene
+from studio.export_mitsuba import export_scene, sensor_xml
+from studio.export_mitsuba_rgb import rgb_sensor_xml
 from studio.imaging import (
     develop,
     jpeg_roundtrip,
@@ -259,16 +263,6 @@ def develop_photo(scene, rgb_linear, photo, png: Path) -> dict:
     return record
 
 
-_LENS_MITSUBA = (
-    "lens distortion is rendered by --renderer cycles only (the Mitsuba renderer has a pinhole sensor)"
-)
-
-
-def _refuse_lens_mitsuba(spec) -> None:
-    if is_distorted(spec.camera.distortion):
-        raise ValueError(f"frame {spec.index}: {_LENS_MITSUBA}")
-
-
 def render_frame(scene, spec, base_dir: Path, folder: Path, cfg: BatchConfig, versions: dict) -> dict:
     """Render one spec into ``folder`` (which must be a fresh temporary folder); returns timings."""
     t = {}
@@ -277,7 +271,6 @@ def render_frame(scene, spec, base_dir: Path, folder: Path, cfg: BatchConfig, ve
     objects = build_scene(scene, spec, base_dir, bump=cfg.bump)
     t["build"] = time.perf_counter() - t0
     if cfg.renderer == "mitsuba":
-        _refuse_lens_mitsuba(spec)
         return _render_frame_mitsuba(scene, spec, objects, folder, cfg, versions, t)
     geometry = render_geometry(spec.camera)
     lens = lens_map(spec.camera, geometry) if is_distorted(spec.camera.distortion) else None
@@ -312,9 +305,14 @@ def _render_frame_mitsuba(
     scene, spec, objects, folder: Path, cfg: BatchConfig, versions: dict, t: dict
 ) -> dict:
     """The Mitsuba path of :func:`render_frame`: export, then the Mitsuba renderer in a subprocess
-    writes rgb.png and the ground-truth maps into the (temporary) frame folder. With [photo] it
-    also writes its linear render, which :func:`develop_photo` turns into rgb.png here, as for
-    Cycles (camera.json is written again with the photo record)."""
+    writes rgb.png and the ground-truth maps into the (temporary) frame folder.
+
+    With [photo] or lens distortion it also writes its linear render, which is finished here with
+    the Cycles path's code: a distorted frame is rendered as the same wider pinhole image Cycles
+    renders (:func:`studio.imaging.render_geometry`; camera.json and the sensor of
+    scene/scene_rgb.xml say so only while the Mitsuba process runs), then its RGB and ground truth
+    are warped by the lens (:func:`studio.imaging.warp_ground_truth`); the image is developed
+    (:func:`develop_photo`) or saved through Blender's view transform."""
     t0 = time.perf_counter()
     write_camera(folder, camera_json(spec, versions))
     write_spec(folder, spec)
@@ -323,22 +321,33 @@ def _render_frame_mitsuba(
     export_scene(spec, objects, folder / "scene", scene=scene, bake_px=cfg.bake_px, bump=cfg.bump)
     t["export"] = time.perf_counter() - t0
     _check_stop()
-    result = mitsuba_render_folder(
-        folder,
-        cfg.mitsuba,
-        cfg.render.view_transform,
-        seed=spec.frame_entropy[0] ^ spec.index,
-        linear_exr=spec.photo.active,
-    )
+    distorted = is_distorted(spec.camera.distortion)
+    geometry = render_geometry(spec.camera) if distorted else None
+    with _pinhole_render_view(folder, spec, versions, geometry):
+        result = mitsuba_render_folder(
+            folder,
+            cfg.mitsuba,
+            cfg.render.view_transform,
+            seed=spec.frame_entropy[0] ^ spec.index,
+            linear_exr=spec.photo.active or distorted,
+        )
     _check_stop()
     mt = result["timings_s"]
-    if spec.photo.active:
+    if spec.photo.active or distorted:
         t0 = time.perf_counter()
-        linear = folder / MITSUBA_LINEAR_RGB
-        record = develop_photo(scene, read_exr(linear)[..., :3], spec.photo, folder / "rgb.png")
-        linear.unlink()
+        linear_path = folder / MITSUBA_LINEAR_RGB
+        rgb = read_exr(linear_path)[..., :3]
+        if distorted:
+            lens = lens_map(spec.camera, geometry)
+            rgb = warp_bilinear(rgb, lens[0], lens[1])
+            write_maps(folder, warp_ground_truth(_read_ground_truth(folder), *lens))
+        png = folder / "rgb.png"
+        record = develop_photo(scene, rgb, spec.photo, png) if spec.photo.active else None
+        if record is None:
+            save_view_transformed(scene, rgb, png)
+        linear_path.unlink()
         write_camera(folder, camera_json(spec, versions, record))
-        t["photo"] = time.perf_counter() - t0
+        t["photo_lens"] = time.perf_counter() - t0
     t["render"] = mt["process"]  # the whole Mitsuba process: start-up, RGB render, ray cast, writes
     t["mitsuba_render"] = mt["render"]
     t["mitsuba_ground_truth"] = mt.get("ground_truth", 0.0)
@@ -346,6 +355,49 @@ def _render_frame_mitsuba(
     t["mitsuba_write"] = mt["write"]
     t["_mitsuba"] = {k: result[k] for k in ("variant", "spp", "max_depth", "view_transform", "versions")}
     return t
+
+
+@contextlib.contextmanager
+def _pinhole_render_view(folder: Path, spec, versions: dict, geometry):
+    """While the Mitsuba process renders a distorted frame: camera.json and the sensor of
+    scene/scene_rgb.xml describe the wider pinhole render ``geometry``; restored afterwards, so
+    the frame's scene/ is what the Cycles path exports. No-op for ``geometry`` None."""
+    if geometry is None:
+        yield
+        return
+    camera = dataclasses.replace(
+        spec.camera,
+        width=geometry.width,
+        height=geometry.height,
+        hfov_deg=geometry.hfov_deg,
+        distortion=(0.0,) * len(spec.camera.distortion),
+    )
+    render_spec = dataclasses.replace(spec, camera=camera)
+    xml_path = folder / "scene" / "scene_rgb.xml"
+    xml = xml_path.read_text(encoding="utf-8")
+    frame_sensor = rgb_sensor_xml(sensor_xml(spec))
+    if xml.count(frame_sensor) != 1:
+        raise RuntimeError(f"{xml_path}: the frame's sensor block was not found once")
+    xml_path.write_text(xml.replace(frame_sensor, rgb_sensor_xml(sensor_xml(render_spec))), encoding="utf-8")
+    write_camera(folder, camera_json(render_spec, versions))
+    try:
+        yield
+    finally:
+        xml_path.write_text(xml, encoding="utf-8")
+        write_camera(folder, camera_json(spec, versions))
+
+
+def _read_ground_truth(folder: Path) -> dict:
+    """The ground-truth maps the Mitsuba process wrote into ``folder``, as
+    :func:`studio.passes.ground_truth_maps` returns them."""
+    maps = {
+        name: read_exr(folder / f"{name}.exr")
+        for name in ("z_depth", "ray_distance", "normal", "albedo", "nir_reflectance")
+    }
+    maps["instance"] = read_png16(folder / "instance.png")
+    maps["material_id"] = read_png16(folder / "material_id.png")
+    maps["mask"] = np.where(read_mask(folder / "mask.png"), 255, 0).astype(np.uint8)
+    return maps
 
 
 def run_batch(
@@ -382,11 +434,6 @@ def run_batch(
         )
     if cfg.renderer == "mitsuba":
         _refuse_cycles_only(cfg.render)
-        if recipe is not None:
-            _refuse_lens_recipe(recipe)
-        for path, spec in zip(spec_paths or [], replay.values()):  # replay keeps the order of spec_paths
-            if is_distorted(spec.camera.distortion):
-                raise ConfigError(f"{path}: {_LENS_MITSUBA}")
     scene = bpy.context.scene
     backend = configure(scene, cfg.render)
     versions = {
@@ -462,15 +509,6 @@ def _refuse_cycles_only(render: RenderSettings) -> None:
             f"{', '.join(changed)}: Cycles-only setting(s), not used by --renderer mitsuba (its noise is set "
             "by --mitsuba-spp, its path length by --max-bounces, its device by --mitsuba-variant); drop them"
         )
-
-
-def _refuse_lens_recipe(recipe: Recipe) -> None:
-    """``--renderer mitsuba`` with a recipe that turns on lens distortion: refused before any
-    frame, naming the keys."""
-    cam = recipe.sections["camera"]
-    keys = [f"camera.{k}" for k in ("k1", "k2", "k3", "p1", "p2") if cam[k].support() != (0.0, 0.0)]
-    if keys:
-        raise ConfigError(f"{recipe.path}: {', '.join(keys)}: {_LENS_MITSUBA}")
 
 
 def _read_replay(spec_paths: list[str], recipe: Recipe | None, cfg: BatchConfig) -> tuple[dict, dict]:

@@ -171,7 +171,8 @@ def mitsuba_to_world(world_from_camera) -> np.ndarray:
     return M
 
 
-def _sensor_xml(spec: SceneSpec) -> str:
+def sensor_xml(spec: SceneSpec) -> str:
+    """The Mitsuba ``perspective`` sensor block of the frame camera (both scene files share it)."""
     cam = spec.camera
     to_world = _matrix(mitsuba_to_world(cam.world_from_camera))
     return "".join(
@@ -295,7 +296,7 @@ def export_scene(
     mesh_dir = out_dir / "meshes"
     mesh_dir.mkdir(parents=True, exist_ok=True)
     textures = bake_textures(scene or bpy.context.scene, spec, out_dir, bake_px) if bake_px > 0 else {}
-    sensor = _sensor_xml(spec)
+    sensor = sensor_xml(spec)
     shape_parts, rgb_shapes, n_tris = _shapes_xml(spec, objects, mesh_dir, depsgraph, textures)
     emitters = _nir_emitters_xml(spec)
     parts = [

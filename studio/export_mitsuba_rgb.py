@@ -244,6 +244,15 @@ def _envmap_xml(spec: SceneSpec, filename: str) -> str:
     )
 
 
+def rgb_sensor_xml(sensor_xml: str) -> str:
+    """The RGB scene's ``<sensor>``: scene.xml's (``studio.export_mitsuba.sensor_xml``) with the
+    Gaussian pixel filter that matches Cycles' Blackman-Harris instead of the box filter."""
+    return sensor_xml.replace(
+        '<rfilter type="box"/>',
+        f'<rfilter type="gaussian"><float name="stddev" value="{_f(BLACKMAN_HARRIS_STDDEV_PX)}"/></rfilter>',
+    )
+
+
 def rgb_scene_xml(
     spec: SceneSpec,
     shapes: list[tuple[str, int, bool, bool]],
@@ -270,11 +279,7 @@ def rgb_scene_xml(
         "lights mapped as in studio/export_mitsuba_rgb.py. -->\n",
         '<scene version="3.0.0">\n',
         '  <default name="spp" value="64"/>\n  <default name="max_depth" value="8"/>\n',
-        sensor_xml.replace(
-            '<rfilter type="box"/>',
-            '<rfilter type="gaussian">'
-            f'<float name="stddev" value="{_f(BLACKMAN_HARRIS_STDDEV_PX)}"/></rfilter>',
-        ),
+        rgb_sensor_xml(sensor_xml),
         '  <integrator type="path"><integer name="max_depth" value="$max_depth"/></integrator>\n',
     ]
     for mid, thin in sorted(used):

@@ -191,21 +191,36 @@ def test_jpeg_adds_8x8_block_edges(frames):
     assert read_json(frames / "a" / "000004" / "camera.json")["photo"]["jpeg_quality"] == 15
 
 
-def test_mitsuba_renderer_refuses_lens_recipes_and_specs(tmp_path):
-    recipe = (ROOT / "scenes" / "tabletop.toml").read_text().replace("[camera]\n", "[camera]\nk1 = -0.1\n", 1)
-    path = tmp_path / "lens.toml"
-    path.write_text(recipe + "\n[photo]\njpeg = true\n")
-    proc = run_render(
-        ["--recipe", str(path), "--count", "1", "--out", str(tmp_path / "out"), "--renderer", "mitsuba"]
-    )
-    assert proc.returncode == 2, proc.stderr[-2000:]
-    assert "lens.toml: camera.k1: lens distortion" in proc.stderr and "--renderer cycles" in proc.stderr
-    assert "photo.jpeg" not in proc.stderr  # the photo pipeline runs for Mitsuba renders too
-    assert not list((tmp_path / "out").glob("0*"))  # refused before any frame
+def test_mitsuba_renderer_renders_lens_distortion_like_cycles(tmp_path):
+    """A distorted spec through ``--renderer mitsuba``: the frame has the frame's size and
+    distortion, its z_depth agrees with Cycles' distorted render (the same wider pinhole render
+    and lens warp), and scene/ is what the Cycles path exports (the pinhole render view is undone)."""
     spec = tmp_path / "distorted.json"
     spec.write_text(spec_to_json(SPECS[1]))
-    proc = run_render(["--spec", str(spec), "--out", str(tmp_path / "out2"), "--renderer", "mitsuba"])
-    assert proc.returncode == 2 and "distorted.json: lens distortion" in proc.stderr, proc.stderr[-2000:]
+    common = ["--spec", str(spec), "--view-transform", "Standard", "--threads", "2"]
+    mi, cy = tmp_path / "mi", tmp_path / "cy"
+    proc = run_render([*common, "--out", str(mi), "--renderer", "mitsuba", "--mitsuba-spp", "16"])
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    proc = run_render([*common, "--out", str(cy), "--samples", "8"])
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    m, c = mi / "000001", cy / "000001"
+    assert not (m / "rgb_linear.exr").exists()
+    assert read_camera(m).distortion.tolist() == pytest.approx(list(DISTORTION))
+    assert read_rgb(m / "rgb.png").shape == (H, W, 3)
+    assert (m / "scene" / "scene_rgb.xml").read_bytes() == (c / "scene" / "scene_rgb.xml").read_bytes()
+    assert read_json(m / "camera.json")["width"] == W
+    zm, zc = read_exr(m / "z_depth.exr"), read_exr(c / "z_depth.exr")
+    assert zm.shape == (H, W)
+    both = (zm > 0) & (zc > 0)
+    assert both.mean() > 0.9
+    assert np.median(np.abs(zm[both] - zc[both]) / zc[both]) < 1e-3
+    # warping happened: the distorted z_depth is not the pinhole one
+    pinhole = tmp_path / "pinhole.json"
+    pinhole.write_text(spec_to_json(SPECS[0]))
+    proc = run_render(["--spec", str(pinhole), *common[2:], "--out", str(mi), "--renderer", "mitsuba"])
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    z0 = read_exr(mi / "000000" / "z_depth.exr")
+    assert np.median(np.abs(z0 - zm)[both & (z0 > 0)]) > 1e-4
 
 
 def test_mitsuba_renderer_develops_photo_effects_like_cycles(tmp_path):
