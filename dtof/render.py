@@ -34,7 +34,7 @@ def _shard(text: str) -> tuple[int, int]:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from studio.passes_defaults import DEFAULTS
+    from studio.passes_defaults import DEFAULTS, DENOISE_PREFILTERS, DENOISE_QUALITIES
 
     parser.add_argument("--recipe", help="recipe TOML, e.g. scenes/indoor_room.toml (optional with --spec)")
     parser.add_argument(
@@ -72,6 +72,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--no-denoise", action="store_true", help="disable OpenImageDenoise on the RGB render"
+    )
+    parser.add_argument(
+        "--denoise-quality",
+        type=str.upper,
+        choices=DENOISE_QUALITIES,
+        default=DEFAULTS["denoise_quality"],
+        help="OpenImageDenoise network: HIGH, BALANCED or FAST (default %(default)s; cheaper ones "
+        "cost 0.4-1 dB PSNR, docs/studio.md)",
+    )
+    parser.add_argument(
+        "--denoise-prefilter",
+        type=str.upper,
+        choices=DENOISE_PREFILTERS,
+        default=DEFAULTS["denoise_prefilter"],
+        help="cleaning of the denoiser's albedo/normal guides: ACCURATE, FAST or NONE (default %(default)s)",
     )
     parser.add_argument(
         "--max-bounces",
@@ -174,6 +189,8 @@ def config_from_args(args):
         samples=DEFAULTS["samples"] if args.samples is None else args.samples,
         adaptive_threshold=args.adaptive_threshold,
         denoise=not args.no_denoise,
+        denoise_quality=args.denoise_quality,
+        denoise_prefilter=args.denoise_prefilter,
         max_bounces=args.max_bounces,
         diffuse_bounces=args.diffuse_bounces,
         glossy_bounces=args.glossy_bounces,

@@ -487,6 +487,8 @@ def run_batch(
 CYCLES_ONLY = {
     "adaptive_threshold": "--adaptive-threshold",
     "denoise": "--no-denoise",
+    "denoise_quality": "--denoise-quality",
+    "denoise_prefilter": "--denoise-prefilter",
     "diffuse_bounces": "--diffuse-bounces",
     "glossy_bounces": "--glossy-bounces",
     "transmission_bounces": "--transmission-bounces",

@@ -53,6 +53,10 @@ class RenderSettings:
     """Adaptive sampling noise threshold (0 disables adaptive sampling)."""
     denoise: bool = True
     """Denoise the beauty pass (OpenImageDenoise on CPU)."""
+    denoise_quality: str = DEFAULTS["denoise_quality"]
+    """OpenImageDenoise quality: ``HIGH``, ``BALANCED`` or ``FAST`` (smaller networks, faster)."""
+    denoise_prefilter: str = DEFAULTS["denoise_prefilter"]
+    """Cleaning of the albedo/normal guides: ``ACCURATE`` (denoised first), ``FAST`` or ``NONE``."""
     max_bounces: int = DEFAULTS["max_bounces"]
     """Total light path bounces, 0..1024."""
     diffuse_bounces: int = DEFAULTS["diffuse_bounces"]
@@ -134,6 +138,8 @@ def render_beauty(scene, settings: RenderSettings, png_path: Path, seed: int, li
     if settings.denoise:
         c.denoiser = "OPENIMAGEDENOISE"
         c.denoising_input_passes = "RGB_ALBEDO_NORMAL"
+        c.denoising_quality = settings.denoise_quality
+        c.denoising_prefilter = settings.denoise_prefilter
     c.max_bounces = settings.max_bounces
     c.diffuse_bounces = settings.diffuse_bounces
     c.glossy_bounces = settings.glossy_bounces

@@ -11,7 +11,15 @@ DEFAULTS = {
     "glossy_bounces": 8,
     "transmission_bounces": 12,
     "view_transform": "AgX",
+    # OpenImageDenoise: cheaper settings lose 0.4-1 dB or more against a 512-spp reference for
+    # 1-2 s of a 640x480 frame (docs/studio.md, "Why street cannot reach 1.3x").
+    "denoise_quality": "HIGH",
+    "denoise_prefilter": "ACCURATE",
     # Baked textures of the Mitsuba export, pixels per pattern period (studio/bake.py): the bake
     # costs ~linear in texels (40 materials at 128 px ~ 4 s on 2 busy cores, at 64 px ~ 1.5 s).
     "bake_px": 64,
 }
+DENOISE_QUALITIES = ("HIGH", "BALANCED", "FAST")
+"""OpenImageDenoise network sizes (Cycles' ``denoising_quality``)."""
+DENOISE_PREFILTERS = ("ACCURATE", "FAST", "NONE")
+"""How the albedo and normal guides are cleaned before denoising (Cycles' ``denoising_prefilter``)."""

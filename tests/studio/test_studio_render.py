@@ -352,6 +352,25 @@ def test_manifest_lines(dataset_a):
         assert set(r["timings_s"]) >= {"build", "render", "ground_truth_render", "write", "export", "total"}
 
 
+def test_denoiser_settings_reach_cycles_and_the_manifest(geometry, tmp_path):
+    """--denoise-quality / --denoise-prefilter: recorded in the manifest, and they change the
+    denoised image of the same 2-sample render (same seed), so Cycles got them."""
+    spec = geometry[0].parent / "good.json"
+    common = ["--spec", str(spec), "--samples", "2", "--threads", "2", "--no-mitsuba"]
+    outs = {}
+    for name, extra in (("high", []), ("fast", ["--denoise-quality", "fast", "--denoise-prefilter", "NONE"])):
+        proc = run_render([*common, "--out", str(tmp_path / name), *extra])
+        assert proc.returncode == 0, proc.stderr[-2000:]
+        outs[name] = tmp_path / name
+    record = json.loads((outs["fast"] / "manifest.jsonl").read_text().splitlines()[-1])
+    assert record["render"]["denoise_quality"] == "FAST" and record["render"]["denoise_prefilter"] == "NONE"
+    default = json.loads((outs["high"] / "manifest.jsonl").read_text().splitlines()[-1])["render"]
+    assert (default["denoise_quality"], default["denoise_prefilter"]) == ("HIGH", "ACCURATE")
+    frame = list_frames(outs["high"])[0].name
+    a, b = (load_frame(outs[n] / frame, ("rgb",)).rgb.astype(int) for n in ("high", "fast"))
+    assert np.abs(a - b).mean() > 0.05
+
+
 # --------------------------------------------------------------------------- batches
 
 

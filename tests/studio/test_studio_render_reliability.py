@@ -260,6 +260,16 @@ RENDER_CASES = [
         ],
         ["--no-denoise", "--glossy-bounces", "Cycles-only"],
     ),
+    (
+        "mitsuba-denoiser-flag",
+        ["--recipe", "{recipe}", "--count", "1", "--renderer", "mitsuba", "--denoise-quality", "fast"],
+        ["--denoise-quality", "Cycles-only"],
+    ),
+    (
+        "bad-denoise-quality",
+        ["--recipe", "{recipe}", "--count", "1", "--denoise-quality", "slow"],
+        ["--denoise-quality", "SLOW"],
+    ),
     ("out-is-file", ["--recipe", "{recipe}", "--count", "1", "--out", "{bad_json}"], ["bad.json"]),
 ]
 

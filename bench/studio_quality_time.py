@@ -1,0 +1,172 @@
+"""Render time against image quality for the RGB render's sampling and denoiser settings.
+
+    python -m bench.studio_quality_time --out renders/quality [--recipes street,indoor_room] \\
+        [--frame 0] [--repeats 2] [--reference-spp 512] [--width 640] [--height 480]
+
+Renders frame ``--frame`` (seed 0) of each recipe with every configuration of ``CONFIGS`` (the
+default quality, fewer and more samples, cheaper OpenImageDenoise settings), ``--repeats`` times
+in alternating order so that every configuration sees the same machine load, and once as a
+reference (``--reference-spp`` samples, adaptive sampling off, denoised). All renders are
+``--no-mitsuba`` and the same scene (same seed and frame). For each configuration it reports the
+median beauty render time (``timings_s.render``: Cycles path tracing and denoising) and the PSNR
+of rgb.png (8-bit, all channels) against the reference.
+
+Writes ``OUT/quality_time.json``, ``OUT/quality_time.png`` (render s against PSNR per recipe) and
+prints a Markdown table. Finished renders are reused when run again.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+from studio.testing import batch_args  # noqa: E402
+
+CONFIGS = {
+    "16 spp, HIGH / ACCURATE (default)": [],
+    "12 spp": ["--samples", "12"],
+    "10 spp": ["--samples", "10"],
+    "24 spp": ["--samples", "24"],
+    "16 spp, BALANCED": ["--denoise-quality", "BALANCED"],
+    "16 spp, FAST prefilter": ["--denoise-prefilter", "FAST"],
+    "12 spp, BALANCED": ["--samples", "12", "--denoise-quality", "BALANCED"],
+}
+"""Configuration label -> extra ``studio/render.py`` arguments."""
+
+
+def render(recipe: str, frame: int, out: Path, extra: list[str], args) -> dict:
+    """The manifest record of frame ``frame`` of ``recipe`` rendered into ``out`` (reused if there)."""
+    manifest = out / "manifest.jsonl"
+    if not manifest.is_file():
+        cmd = [
+            sys.executable,
+            str(ROOT / "studio" / "render.py"),
+            *batch_args(ROOT / "scenes" / f"{recipe}.toml", out, frame + 1, 0, args.width, args.height),
+            "--frames",
+            str(frame),
+            "--no-mitsuba",
+            *extra,
+        ]
+        proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
+        if proc.returncode != 0:
+            raise SystemExit(f"{recipe} {' '.join(extra)}: render failed\n{proc.stderr[-2000:]}")
+    records = [json.loads(line) for line in manifest.read_text().splitlines() if line.strip()]
+    return [r for r in records if r.get("status") == "ok"][-1]
+
+
+def psnr(a: np.ndarray, b: np.ndarray) -> float:
+    """PSNR in dB of two 8-bit images (inf when equal)."""
+    mse = float(np.mean((a.astype(np.float64) - b.astype(np.float64)) ** 2))
+    return float("inf") if mse == 0 else 10.0 * np.log10(255.0**2 / mse)
+
+
+def measure(args) -> dict:
+    from frameio import read_rgb
+
+    results = {}
+    for recipe in args.recipes:
+        base = args.out / recipe
+        ref_dir = base / f"reference_{args.reference_spp}spp"
+        ref_extra = ["--samples", str(args.reference_spp), "--adaptive-threshold", "0"]
+        render(recipe, args.frame, ref_dir, ref_extra, args)
+        ref = read_rgb(ref_dir / f"{args.frame:06d}" / "rgb.png")
+        times = {label: [] for label in CONFIGS}
+        quality = {}
+        for rep in range(args.repeats):
+            labels = list(CONFIGS) if rep % 2 == 0 else list(reversed(CONFIGS))
+            for label in labels:
+                out = base / f"{_slug(label)}_r{rep}"
+                rec = render(recipe, args.frame, out, CONFIGS[label], args)
+                times[label].append(rec["timings_s"]["render"])
+                quality[label] = psnr(read_rgb(out / f"{args.frame:06d}" / "rgb.png"), ref)
+        results[recipe] = {
+            label: {
+                "render_s": round(statistics.median(times[label]), 3),
+                "render_s_runs": times[label],
+                "psnr_db": round(quality[label], 2),
+            }
+            for label in CONFIGS
+        }
+    return results
+
+
+def _slug(label: str) -> str:
+    return "".join(c if c.isalnum() else "_" for c in label).strip("_").lower()
+
+
+def table(results: dict) -> str:
+    """Markdown table: one row per configuration, render s / PSNR dB per recipe."""
+    recipes = list(results)
+    lines = [
+        "| configuration | " + " | ".join(f"{r} render s / PSNR dB" for r in recipes) + " |",
+        "|---|" + "---|" * len(recipes),
+    ]
+    for label in CONFIGS:
+        cells = [f"{results[r][label]['render_s']:.2f} / {results[r][label]['psnr_db']:.2f}" for r in recipes]
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def plot(results: dict, path: Path) -> None:
+    """Render time against PSNR, one panel per recipe, each configuration labelled."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(results), figsize=(5.5 * len(results), 4.2), squeeze=False)
+    for ax, (recipe, rows) in zip(axes[0], results.items()):
+        default = rows[next(iter(CONFIGS))]
+        for i, (label, row) in enumerate(rows.items()):
+            is_default = row is default
+            ax.scatter(row["render_s"], row["psnr_db"], s=40, c="C3" if is_default else "C0", zorder=3)
+            ax.annotate(  # alternate above/below so that neighbouring labels do not overlap
+                label,
+                (row["render_s"], row["psnr_db"]),
+                fontsize=7,
+                xytext=(5, 4 if i % 2 == 0 else -10),
+                textcoords="offset points",
+            )
+        ax.axvline(default["render_s"], color="0.7", lw=0.8, ls="--")
+        ax.set_title(f"{recipe}: beauty render, 640x480 frame")
+        ax.set_xlabel("render time, s (median)")
+        ax.set_ylabel("PSNR vs reference, dB")
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--out", type=Path, required=True, help="output folder (renders, json, plot)")
+    parser.add_argument("--recipes", type=lambda s: s.split(","), default=["street", "indoor_room"])
+    parser.add_argument("--frame", type=int, default=0, help="frame index (seed 0), default 0")
+    parser.add_argument("--repeats", type=int, default=2, help="timed renders per configuration")
+    parser.add_argument("--reference-spp", type=int, default=512)
+    parser.add_argument("--width", type=int, default=640)
+    parser.add_argument("--height", type=int, default=480)
+    args = parser.parse_args(argv)
+    for recipe in args.recipes:
+        if not (ROOT / "scenes" / f"{recipe}.toml").is_file():
+            parser.error(f"--recipes: no scenes/{recipe}.toml")
+    args.out.mkdir(parents=True, exist_ok=True)
+    results = measure(args)
+    (args.out / "quality_time.json").write_text(json.dumps(results, indent=1) + "\n")
+    plot(results, args.out / "quality_time.png")
+    print(table(results))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
