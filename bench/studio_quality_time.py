@@ -40,6 +40,7 @@ CONFIGS = {
     "16 spp, BALANCED": ["--denoise-quality", "BALANCED"],
     "16 spp, FAST prefilter": ["--denoise-prefilter", "FAST"],
     "12 spp, BALANCED": ["--samples", "12", "--denoise-quality", "BALANCED"],
+    "10 spp, BALANCED": ["--samples", "10", "--denoise-quality", "BALANCED"],
 }
 """Configuration label -> extra ``studio/render.py`` arguments."""
 
