@@ -69,7 +69,8 @@ def _summary(records: list[dict]) -> dict:
     }
 
 
-def _psnr(a: np.ndarray, b: np.ndarray) -> float:
+def psnr(a: np.ndarray, b: np.ndarray) -> float:
+    """PSNR in dB of two 8-bit images (inf when equal)."""
     mse = float(np.mean((a.astype(np.float64) - b.astype(np.float64)) ** 2))
     return float("inf") if mse == 0 else 10 * np.log10(255.0**2 / mse)
 
@@ -94,7 +95,7 @@ def _quality_sweep(tmp: Path, samples=(8, 16, 32, 64), reference: int = 1024) ->
             d = tmp / f"q_{recipe}_{spp}"
             rec = _batch(d, recipe, 1, 320, 240, ["--samples", str(spp), "--no-mitsuba"])[-1]
             rows[str(spp)] = {
-                "psnr_db": round(_psnr(read_rgb(d / "000000" / "rgb.png"), ref), 2),
+                "psnr_db": round(psnr(read_rgb(d / "000000" / "rgb.png"), ref), 2),
                 "render_s": rec["timings_s"]["render"],
             }
         out[recipe] = rows

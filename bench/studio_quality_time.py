@@ -9,7 +9,9 @@ in alternating order so that every configuration sees the same machine load, and
 reference (``--reference-spp`` samples, adaptive sampling off, denoised). All renders are
 ``--no-mitsuba`` and the same scene (same seed and frame). For each configuration it reports the
 median beauty render time (``timings_s.render``: Cycles path tracing and denoising) and the PSNR
-of rgb.png (8-bit, all channels) against the reference.
+of rgb.png (8-bit, all channels) against the reference. It extends ``bench.bench_studio``'s
+quality sweep (samples only, 320x240, one run each) with the denoiser settings, the 640x480 the
+speed target is about, and interleaved repeats.
 
 Writes ``OUT/quality_time.json``, ``OUT/quality_time.png`` (render s against PSNR per recipe) and
 prints a Markdown table. Finished renders are reused when run again.
@@ -20,17 +22,15 @@ from __future__ import annotations
 import argparse
 import json
 import statistics
-import subprocess
 import sys
 from pathlib import Path
-
-import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from studio.testing import batch_args  # noqa: E402
+from bench.bench_studio import psnr  # noqa: E402
+from studio.testing import batch_args, run_render  # noqa: E402
 
 CONFIGS = {
     "16 spp, HIGH / ACCURATE (default)": [],
@@ -49,26 +49,20 @@ def render(recipe: str, frame: int, out: Path, extra: list[str], args) -> dict:
     """The manifest record of frame ``frame`` of ``recipe`` rendered into ``out`` (reused if there)."""
     manifest = out / "manifest.jsonl"
     if not manifest.is_file():
-        cmd = [
-            sys.executable,
-            str(ROOT / "studio" / "render.py"),
-            *batch_args(ROOT / "scenes" / f"{recipe}.toml", out, frame + 1, 0, args.width, args.height),
-            "--frames",
-            str(frame),
-            "--no-mitsuba",
-            *extra,
-        ]
-        proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
+        proc = run_render(
+            [
+                *batch_args(ROOT / "scenes" / f"{recipe}.toml", out, frame + 1, 0, args.width, args.height),
+                "--frames",
+                str(frame),
+                "--no-mitsuba",
+                *extra,
+            ],
+            timeout_s=3600,
+        )
         if proc.returncode != 0:
             raise SystemExit(f"{recipe} {' '.join(extra)}: render failed\n{proc.stderr[-2000:]}")
     records = [json.loads(line) for line in manifest.read_text().splitlines() if line.strip()]
     return [r for r in records if r.get("status") == "ok"][-1]
-
-
-def psnr(a: np.ndarray, b: np.ndarray) -> float:
-    """PSNR in dB of two 8-bit images (inf when equal)."""
-    mse = float(np.mean((a.astype(np.float64) - b.astype(np.float64)) ** 2))
-    return float("inf") if mse == 0 else 10.0 * np.log10(255.0**2 / mse)
 
 
 def measure(args) -> dict:

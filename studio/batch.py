@@ -232,8 +232,8 @@ def camera_json(spec, versions: dict, photo: dict | None = None) -> dict:
 
 def _render_rgb(scene, spec, folder: Path, cfg: BatchConfig, lens) -> dict | None:
     """rgb.png: the plain Cycles render, or (lens distortion / [photo]) the linear render warped by
-    the lens and developed by :func:`develop_photo`. Returns the photo record for camera.json
-    (None if no photo)."""
+    the lens and finished by :func:`finish_rgb`. Returns the photo record for camera.json (None if
+    no photo)."""
     seed = spec.frame_entropy[0] ^ spec.index
     png = folder / "rgb.png"
     if lens is None and not spec.photo.active:
@@ -246,18 +246,18 @@ def _render_rgb(scene, spec, folder: Path, cfg: BatchConfig, lens) -> dict | Non
     exr.unlink()
     if lens is not None:
         rgb = warp_bilinear(rgb, lens[0], lens[1])
-    if not spec.photo.active:
-        save_view_transformed(scene, rgb, png)
-        return None
-    return develop_photo(scene, rgb, spec.photo, png)
+    return finish_rgb(scene, rgb, spec.photo, png)
 
 
-def develop_photo(scene, rgb_linear, photo, png: Path) -> dict:
-    """The [photo] pipeline on a linear Rec.709 render (HxWx3, either renderer's): exposure, noise
-    and white balance (:func:`studio.imaging.develop`), Blender's view transform of ``scene`` into
-    ``png``, then the optional JPEG round trip. Returns the photo record for camera.json."""
-    rgb, record = develop(rgb_linear, photo)
-    save_view_transformed(scene, rgb, png)
+def finish_rgb(scene, rgb_linear, photo, png: Path) -> dict | None:
+    """rgb.png from a linear Rec.709 render (HxWx3, either renderer's): with [photo] effects on,
+    exposure, noise and white balance (:func:`studio.imaging.develop`) first and the JPEG round
+    trip last; in between Blender's view transform of ``scene``. Returns the photo record for
+    camera.json (None without photo effects)."""
+    record = None
+    if photo.active:
+        rgb_linear, record = develop(rgb_linear, photo)
+    save_view_transformed(scene, rgb_linear, png)
     if photo.jpeg_quality:
         write_rgb(png, jpeg_roundtrip(read_rgb(png), photo.jpeg_quality))
     return record
@@ -311,8 +311,8 @@ def _render_frame_mitsuba(
     the Cycles path's code: a distorted frame is rendered as the same wider pinhole image Cycles
     renders (:func:`studio.imaging.render_geometry`; camera.json and the sensor of
     scene/scene_rgb.xml say so only while the Mitsuba process runs), then its RGB and ground truth
-    are warped by the lens (:func:`studio.imaging.warp_ground_truth`); the image is developed
-    (:func:`develop_photo`) or saved through Blender's view transform."""
+    are warped by the lens (:func:`studio.imaging.warp_ground_truth`); :func:`finish_rgb` writes
+    rgb.png."""
     t0 = time.perf_counter()
     write_camera(folder, camera_json(spec, versions))
     write_spec(folder, spec)
@@ -321,30 +321,26 @@ def _render_frame_mitsuba(
     export_scene(spec, objects, folder / "scene", scene=scene, bake_px=cfg.bake_px, bump=cfg.bump)
     t["export"] = time.perf_counter() - t0
     _check_stop()
-    distorted = is_distorted(spec.camera.distortion)
-    geometry = render_geometry(spec.camera) if distorted else None
+    geometry = render_geometry(spec.camera) if is_distorted(spec.camera.distortion) else None
     with _pinhole_render_view(folder, spec, versions, geometry):
         result = mitsuba_render_folder(
             folder,
             cfg.mitsuba,
             cfg.render.view_transform,
             seed=spec.frame_entropy[0] ^ spec.index,
-            linear_exr=spec.photo.active or distorted,
+            linear_exr=spec.photo.active or geometry is not None,
         )
     _check_stop()
     mt = result["timings_s"]
-    if spec.photo.active or distorted:
+    if spec.photo.active or geometry is not None:
         t0 = time.perf_counter()
         linear_path = folder / MITSUBA_LINEAR_RGB
         rgb = read_exr(linear_path)[..., :3]
-        if distorted:
+        if geometry is not None:
             lens = lens_map(spec.camera, geometry)
             rgb = warp_bilinear(rgb, lens[0], lens[1])
             write_maps(folder, warp_ground_truth(_read_ground_truth(folder), *lens))
-        png = folder / "rgb.png"
-        record = develop_photo(scene, rgb, spec.photo, png) if spec.photo.active else None
-        if record is None:
-            save_view_transformed(scene, rgb, png)
+        record = finish_rgb(scene, rgb, spec.photo, folder / "rgb.png")
         linear_path.unlink()
         write_camera(folder, camera_json(spec, versions, record))
         t["photo_lens"] = time.perf_counter() - t0
@@ -388,12 +384,11 @@ def _pinhole_render_view(folder: Path, spec, versions: dict, geometry):
 
 
 def _read_ground_truth(folder: Path) -> dict:
-    """The ground-truth maps the Mitsuba process wrote into ``folder``, as
-    :func:`studio.passes.ground_truth_maps` returns them."""
-    maps = {
-        name: read_exr(folder / f"{name}.exr")
-        for name in ("z_depth", "ray_distance", "normal", "albedo", "nir_reflectance")
-    }
+    """The ground-truth maps the Mitsuba process wrote into ``folder`` that
+    :func:`studio.imaging.warp_ground_truth` resamples, as :func:`studio.passes.ground_truth_maps`
+    returns them (``ray_distance`` is not read: the warp derives it from z_depth)."""
+    names = ("z_depth", "normal", "albedo", "nir_reflectance")
+    maps = {name: read_exr(folder / f"{name}.exr") for name in names}
     maps["instance"] = read_png16(folder / "instance.png")
     maps["material_id"] = read_png16(folder / "material_id.png")
     maps["mask"] = np.where(read_mask(folder / "mask.png"), 255, 0).astype(np.uint8)

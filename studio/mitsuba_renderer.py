@@ -21,10 +21,10 @@ from frameio.errors import ConfigError
 
 ROOT = Path(__file__).resolve().parent.parent
 MITSUBA_VIEW_TRANSFORMS = ("Standard", "AgX", "Raw")
+"""View transforms the Mitsuba renderer reproduces (AgX through an analytic fit, docs/studio.md)."""
 MITSUBA_LINEAR_RGB = "rgb_linear.exr"
 """The linear render ``sensors.mitsuba.camera_render --linear-exr`` writes beside rgb.png (HxWx3
-linear Rec.709; the [photo] pipeline develops it, then the batch deletes it)."""
-"""View transforms the Mitsuba renderer reproduces (AgX through an analytic fit, docs/studio.md)."""
+linear Rec.709; the batch finishes it with the lens warp and [photo] effects, then deletes it)."""
 
 
 @dataclasses.dataclass(frozen=True)

@@ -42,6 +42,23 @@ def _label(img: np.ndarray, text: str) -> np.ndarray:
     return out
 
 
+def _row(panels: list[np.ndarray], width: int) -> np.ndarray:
+    """Panels of ``width`` pixels side by side, ``GAP`` white pixels apart, top-aligned on white."""
+    h = max(p.shape[0] for p in panels)
+    row = np.full((h, len(panels) * (width + GAP) - GAP, 3), 255, np.uint8)
+    for k, p in enumerate(panels):
+        row[: p.shape[0], k * (width + GAP) : k * (width + GAP) + width] = p
+    return row
+
+
+def _stack(rows: list[np.ndarray]) -> np.ndarray:
+    """Rows one under the other, ``GAP`` white pixels apart, padded on the right to the widest."""
+    w = max(r.shape[1] for r in rows)
+    rows = [np.pad(r, ((0, 0), (0, w - r.shape[1]), (0, 0)), constant_values=255) for r in rows]
+    gap = np.full((GAP, w, 3), 255, np.uint8)
+    return np.concatenate([x for r in rows for x in (r, gap)][:-1], axis=0)
+
+
 def sheet(before: Path, after: Path, width: int = 200) -> np.ndarray:
     names = sorted(
         p.parent.name for p in after.glob("*/rgb.png") if (before / p.parent.name / "rgb.png").is_file()
@@ -60,13 +77,8 @@ def sheet(before: Path, after: Path, width: int = 200) -> np.ndarray:
             _label(_panel(a, width), "after"),
             _label(_panel(nir8, width), "after NIR"),
         ]
-        h = panels[0].shape[0]
-        row = np.full((h, 3 * width + 2 * GAP, 3), 255, np.uint8)
-        for k, p in enumerate(panels):
-            row[:, k * (width + GAP) : k * (width + GAP) + width] = p
-        rows.append(row)
-    gap = np.full((GAP, rows[0].shape[1], 3), 255, np.uint8)
-    return np.concatenate([x for r in rows for x in (r, gap)][:-1], axis=0)
+        rows.append(_row(panels, width))
+    return _stack(rows)
 
 
 def _frames(dataset: Path, count: int) -> list[Path]:
@@ -91,15 +103,8 @@ def overview(before_root: Path, after_root: Path, recipes: list[str], count: int
                 grey = np.full((round(img.shape[0] * width / img.shape[1]), width, 3), 128, np.uint8)
                 panels.append(_label(grey, f"{recipe}: new recipe"))
         panels += [_label(_panel(img, width), f"after {int(f.name)}") for f, img in zip(after, images)]
-        h = max(p.shape[0] for p in panels)
-        row = np.full((h, len(panels) * (width + GAP) - GAP, 3), 255, np.uint8)
-        for k, p in enumerate(panels):
-            row[: p.shape[0], k * (width + GAP) : k * (width + GAP) + width] = p
-        rows.append(row)
-    w = max(r.shape[1] for r in rows)
-    rows = [np.pad(r, ((0, 0), (0, w - r.shape[1]), (0, 0)), constant_values=255) for r in rows]
-    gap = np.full((GAP, w, 3), 255, np.uint8)
-    return np.concatenate([x for r in rows for x in (r, gap)][:-1], axis=0)
+        rows.append(_row(panels, width))
+    return _stack(rows)
 
 
 def main(argv=None) -> int:
