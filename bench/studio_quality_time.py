@@ -41,6 +41,9 @@ CONFIGS = {
     "16 spp, FAST prefilter": ["--denoise-prefilter", "FAST"],
     "12 spp, BALANCED": ["--samples", "12", "--denoise-quality", "BALANCED"],
     "10 spp, BALANCED": ["--samples", "10", "--denoise-quality", "BALANCED"],
+    "16 spp, blue noise": ["--sampling-pattern", "BLUE_NOISE"],
+    "14 spp, blue noise": ["--samples", "14", "--sampling-pattern", "BLUE_NOISE"],
+    "12 spp, blue noise": ["--samples", "12", "--sampling-pattern", "BLUE_NOISE"],
 }
 """Configuration label -> extra ``studio/render.py`` arguments."""
 
@@ -75,10 +78,11 @@ def measure(args) -> dict:
         ref_extra = ["--samples", str(args.reference_spp), "--adaptive-threshold", "0"]
         render(recipe, args.frame, ref_dir, ref_extra, args)
         ref = read_rgb(ref_dir / f"{args.frame:06d}" / "rgb.png")
-        times = {label: [] for label in CONFIGS}
+        configs = getattr(args, "configs", None) or list(CONFIGS)
+        times = {label: [] for label in configs}
         quality = {}
         for rep in range(args.repeats):
-            labels = list(CONFIGS) if rep % 2 == 0 else list(reversed(CONFIGS))
+            labels = list(configs) if rep % 2 == 0 else list(reversed(configs))
             for label in labels:
                 out = base / f"{_slug(label)}_r{rep}"
                 rec = render(recipe, args.frame, out, CONFIGS[label], args)
@@ -90,7 +94,7 @@ def measure(args) -> dict:
                 "render_s_runs": times[label],
                 "psnr_db": round(quality[label], 2),
             }
-            for label in CONFIGS
+            for label in configs
         }
     return results
 
@@ -106,7 +110,7 @@ def table(results: dict) -> str:
         "| configuration | " + " | ".join(f"{r} render s / PSNR dB" for r in recipes) + " |",
         "|---|" + "---|" * len(recipes),
     ]
-    for label in CONFIGS:
+    for label in results[recipes[0]]:
         cells = [f"{results[r][label]['render_s']:.2f} / {results[r][label]['psnr_db']:.2f}" for r in recipes]
         lines.append(f"| {label} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
@@ -121,7 +125,7 @@ def plot(results: dict, path: Path) -> None:
 
     fig, axes = plt.subplots(1, len(results), figsize=(5.5 * len(results), 4.2), squeeze=False)
     for ax, (recipe, rows) in zip(axes[0], results.items()):
-        default = rows[next(iter(CONFIGS))]
+        default = rows.get(next(iter(CONFIGS)))
         for i, (label, row) in enumerate(rows.items()):
             is_default = row is default
             ax.scatter(row["render_s"], row["psnr_db"], s=40, c="C3" if is_default else "C0", zorder=3)
@@ -132,7 +136,8 @@ def plot(results: dict, path: Path) -> None:
                 xytext=(5, 4 if i % 2 == 0 else -10),
                 textcoords="offset points",
             )
-        ax.axvline(default["render_s"], color="0.7", lw=0.8, ls="--")
+        if default is not None:
+            ax.axvline(default["render_s"], color="0.7", lw=0.8, ls="--")
         ax.set_title(f"{recipe}: beauty render, 640x480 frame")
         ax.set_xlabel("render time, s (median)")
         ax.set_ylabel("PSNR vs reference, dB")
@@ -148,6 +153,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--recipes", type=lambda s: s.split(","), default=["street", "indoor_room"])
     parser.add_argument("--frame", type=int, default=0, help="frame index (seed 0), default 0")
     parser.add_argument("--repeats", type=int, default=2, help="timed renders per configuration")
+    parser.add_argument(
+        "--configs",
+        type=lambda s: s.split(","),
+        default=None,
+        help="comma-separated slugs of the CONFIGS to run (e.g. 16_spp__blue_noise), default all",
+    )
     parser.add_argument("--reference-spp", type=int, default=512)
     parser.add_argument("--width", type=int, default=640)
     parser.add_argument("--height", type=int, default=480)
@@ -155,6 +166,14 @@ def main(argv: list[str] | None = None) -> int:
     for recipe in args.recipes:
         if not (ROOT / "scenes" / f"{recipe}.toml").is_file():
             parser.error(f"--recipes: no scenes/{recipe}.toml")
+    slugs = {_slug(label): label for label in CONFIGS}
+    if args.configs is None:
+        args.configs = list(CONFIGS)
+    else:
+        unknown = [c for c in args.configs if c not in slugs]
+        if unknown:
+            parser.error(f"--configs {','.join(unknown)}: not among {', '.join(slugs)}")
+        args.configs = [slugs[c] for c in args.configs]
     args.out.mkdir(parents=True, exist_ok=True)
     results = measure(args)
     (args.out / "quality_time.json").write_text(json.dumps(results, indent=1) + "\n")

@@ -34,7 +34,7 @@ def _shard(text: str) -> tuple[int, int]:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from studio.passes_defaults import DEFAULTS, DENOISE_PREFILTERS, DENOISE_QUALITIES
+    from studio.passes_defaults import DEFAULTS, DENOISE_PREFILTERS, DENOISE_QUALITIES, SAMPLING_PATTERNS
 
     parser.add_argument("--recipe", help="recipe TOML, e.g. scenes/indoor_room.toml (optional with --spec)")
     parser.add_argument(
@@ -88,6 +88,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         choices=DENOISE_PREFILTERS,
         default=DEFAULTS["denoise_prefilter"],
         help="cleaning of the denoiser's albedo/normal guides: ACCURATE, FAST or NONE (default %(default)s)",
+    )
+    parser.add_argument(
+        "--sampling-pattern",
+        type=str.upper,
+        choices=SAMPLING_PATTERNS,
+        default=DEFAULTS["sampling_pattern"],
+        help="Cycles' sampling pattern: TABULATED_SOBOL, BLUE_NOISE (Sobol dithered across pixels) "
+        "or AUTOMATIC (default %(default)s)",
     )
     parser.add_argument(
         "--max-bounces",
@@ -192,6 +200,7 @@ def config_from_args(args):
         denoise=not args.no_denoise,
         denoise_quality=args.denoise_quality,
         denoise_prefilter=args.denoise_prefilter,
+        sampling_pattern=args.sampling_pattern,
         max_bounces=args.max_bounces,
         diffuse_bounces=args.diffuse_bounces,
         glossy_bounces=args.glossy_bounces,

@@ -78,6 +78,7 @@ _EXPORTS: dict[str, str] = {
     "parse_frame_selection": "frameio.selection",
     "pinhole_K": "frameio.camera",
     "probe_writable": "frameio.atomic",
+    "run_writes": "frameio.atomic",
     "read_camera": "frameio.camera",
     "read_depth_file": "frameio.depth",
     "read_exr": "frameio.exr",

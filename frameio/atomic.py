@@ -16,7 +16,8 @@ import io
 import json
 import os
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
+from concurrent.futures import ThreadPoolExecutor, wait
 from pathlib import Path
 
 import numpy as np
@@ -144,6 +145,50 @@ def load_npy(path: str | os.PathLike) -> np.ndarray:
         return np.load(path, allow_pickle=False)
     except Exception as exc:
         raise FrameError(f"{path}: not a readable .npy file ({exc})") from None
+
+
+def run_writes(writes: Iterable[Callable[[], object]], workers: int = 2) -> None:
+    """Run independent writes (calls without arguments, e.g. ``functools.partial(write_exr, path,
+    array)``) on up to ``workers`` threads: zlib, numpy and file I/O release the GIL, so the five
+    EXR maps and three PNGs of a 640x480 frame take ~0.25 instead of ~0.36 s on 2 cores.
+
+    Returns once every write has ended, also when one fails or the caller is interrupted: no write
+    outlives the call (so a discarded frame folder is not recreated behind its removal). Then
+    raises the first failure in the order given; the others' files are complete or absent (each
+    writer is atomic)."""
+    writes = list(writes)
+    if workers <= 1 or len(writes) <= 1:
+        for write in writes:
+            write()
+        return
+    pool = ThreadPoolExecutor(max_workers=min(workers, len(writes)), thread_name_prefix="frameio-write")
+    futures = []
+    try:
+        for write in writes:
+            futures.append(pool.submit(write))
+    finally:
+        try:
+            _wait_all(futures)
+        finally:
+            pool.shutdown(wait=True)  # the writers are done: only idle threads are left to end
+    for future in futures:
+        future.result()
+
+
+def _wait_all(futures: list) -> None:
+    """Wait until every future is done, through interrupts (a signal handler's exception,
+    ``KeyboardInterrupt``), and re-raise the first interrupt then. (Waiting on the futures, not
+    joining the threads: a ``Thread.join`` interrupted in Python 3.11 marks a running thread as
+    ended, bpo-45274, so a second join would return early.)"""
+    interrupted = None
+    while True:
+        try:
+            wait(futures)
+            break
+        except BaseException as exc:  # noqa: BLE001 - re-raised below, once the writers ended
+            interrupted = interrupted or exc
+    if interrupted is not None:
+        raise interrupted
 
 
 def append_line(path: str | os.PathLike, line: str) -> None:

@@ -481,6 +481,7 @@ CYCLES_ONLY = {
     "denoise": "--no-denoise",
     "denoise_quality": "--denoise-quality",
     "denoise_prefilter": "--denoise-prefilter",
+    "sampling_pattern": "--sampling-pattern",
     "diffuse_bounces": "--diffuse-bounces",
     "glossy_bounces": "--glossy-bounces",
     "transmission_bounces": "--transmission-bounces",

@@ -29,18 +29,23 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+from functools import partial
 from pathlib import Path
 
 import bpy
 import numpy as np
 
-from frameio import read_exr_channels, write_exr, write_png
+from frameio import read_exr_channels, run_writes, write_exr, write_png
 from scenes.spec import SceneSpec
 from studio import compat
 from studio.build import AOV_ALBEDO, AOV_NIR, BUMP_NODE
 from studio.materials import NORMAL_MAP_NODE
 from studio.passes_defaults import DEFAULTS
 
+MAP_EXRS = ("z_depth", "ray_distance", "normal", "albedo", "nir_reflectance")
+"""The float ground-truth maps of a frame (``NAME.exr``)."""
+MAP_PNGS = ("instance", "material_id", "mask")
+"""The integer ground-truth maps of a frame (``NAME.png``)."""
 NO_HIT_Z = 1e9  # Cycles writes 1e10 where the camera ray escapes
 
 
@@ -58,6 +63,8 @@ class RenderSettings:
     """OpenImageDenoise quality: ``HIGH``, ``BALANCED`` or ``FAST`` (smaller networks, faster)."""
     denoise_prefilter: str = DEFAULTS["denoise_prefilter"]
     """Cleaning of the albedo/normal guides: ``ACCURATE`` (denoised first), ``FAST`` or ``NONE``."""
+    sampling_pattern: str = DEFAULTS["sampling_pattern"]
+    """Cycles' sampling pattern, one of ``studio.passes_defaults.SAMPLING_PATTERNS``."""
     max_bounces: int = DEFAULTS["max_bounces"]
     """Total light path bounces, 0..1024."""
     diffuse_bounces: int = DEFAULTS["diffuse_bounces"]
@@ -132,6 +139,7 @@ def render_beauty(scene, settings: RenderSettings, png_path: Path, seed: int, li
     multilayer EXR of the linear scene-referred Combined pass (for :mod:`studio.imaging`)."""
     c = scene.cycles
     c.samples = settings.samples
+    c.sampling_pattern = settings.sampling_pattern
     c.use_adaptive_sampling = settings.adaptive_threshold > 0
     if settings.adaptive_threshold > 0:
         c.adaptive_threshold = settings.adaptive_threshold
@@ -243,6 +251,7 @@ def _lights_off(scene):
 def _render_ground_truth(scene, exr_path: Path) -> None:
     c = scene.cycles
     c.samples = 1
+    c.sampling_pattern = "TABULATED_SOBOL"  # the one sample's place does not follow the beauty's pattern
     c.use_adaptive_sampling = False
     c.use_denoising = False
     c.max_bounces = 0
@@ -304,7 +313,8 @@ def ground_truth_maps(exr_path: Path, spec: SceneSpec, K: np.ndarray | None = No
 
 
 def write_maps(folder: Path, maps: dict[str, np.ndarray]) -> None:
-    for name in ("z_depth", "ray_distance", "normal", "albedo", "nir_reflectance"):
-        write_exr(folder / f"{name}.exr", maps[name])
-    for name in ("instance", "material_id", "mask"):
-        write_png(folder / f"{name}.png", maps[name])
+    """The frame's ground-truth files (docs/format.md), written concurrently (:func:`frameio.run_writes`)."""
+    run_writes(
+        [partial(write_exr, folder / f"{n}.exr", maps[n]) for n in MAP_EXRS]
+        + [partial(write_png, folder / f"{n}.png", maps[n]) for n in MAP_PNGS]
+    )

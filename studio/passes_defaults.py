@@ -15,6 +15,8 @@ DEFAULTS = {
     # 1-2 s of a 640x480 frame (docs/studio.md, "Why street cannot reach 1.3x").
     "denoise_quality": "HIGH",
     "denoise_prefilter": "ACCURATE",
+    # Cycles' sampling pattern (where each pixel's samples fall in the path space).
+    "sampling_pattern": "TABULATED_SOBOL",
     # Baked textures of the Mitsuba export, pixels per pattern period (studio/bake.py): the bake
     # costs ~linear in texels (40 materials at 128 px ~ 4 s on 2 busy cores, at 64 px ~ 1.5 s).
     "bake_px": 64,
@@ -23,3 +25,7 @@ DENOISE_QUALITIES = ("HIGH", "BALANCED", "FAST")
 """OpenImageDenoise network sizes (Cycles' ``denoising_quality``)."""
 DENOISE_PREFILTERS = ("ACCURATE", "FAST", "NONE")
 """How the albedo and normal guides are cleaned before denoising (Cycles' ``denoising_prefilter``)."""
+SAMPLING_PATTERNS = ("TABULATED_SOBOL", "BLUE_NOISE", "AUTOMATIC")
+"""Cycles' ``sampling_pattern``: the Sobol sequence per pixel, or Sobol dithered by a blue-noise mask
+across pixels (the per-pixel error is as large, but spread as high-frequency noise between
+neighbours, which a denoiser removes better); AUTOMATIC lets Cycles choose."""

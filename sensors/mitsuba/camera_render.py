@@ -31,6 +31,7 @@ import json
 import sys
 import time
 import warnings
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -39,6 +40,7 @@ from frameio import (
     FrameError,
     read_camera,
     read_json,
+    run_writes,
     write_exr,
     write_json,
     write_mask,
@@ -301,11 +303,16 @@ def srgb_decode(encoded: np.ndarray) -> np.ndarray:
 
 
 def write_ground_truth(folder: Path, maps: dict[str, np.ndarray]) -> None:
-    for name in ("z_depth", "ray_distance", "normal", "albedo", "nir_reflectance"):
-        write_exr(folder / f"{name}.exr", maps[name])
-    write_png16(folder / "instance.png", maps["instance"])
-    write_png16(folder / "material_id.png", maps["material_id"])
-    write_mask(folder / "mask.png", maps["mask"])
+    """The frame's ground-truth files (docs/format.md), written concurrently (:func:`frameio.run_writes`)."""
+    names = ("z_depth", "ray_distance", "normal", "albedo", "nir_reflectance")
+    run_writes(
+        [partial(write_exr, folder / f"{name}.exr", maps[name]) for name in names]
+        + [
+            partial(write_png16, folder / "instance.png", maps["instance"]),
+            partial(write_png16, folder / "material_id.png", maps["material_id"]),
+            partial(write_mask, folder / "mask.png", maps["mask"]),
+        ]
+    )
 
 
 def render_frame_folder(

@@ -26,7 +26,7 @@ from frameio import (
     write_json,
 )
 from frameio import locks as locks_mod
-from frameio.atomic import append_line, probe_writable
+from frameio.atomic import append_line, probe_writable, run_writes
 
 pytestmark = pytest.mark.core
 
@@ -184,6 +184,82 @@ def test_other_os_errors_stay_internal(tmp_path, monkeypatch):
     with pytest.raises(OSError) as info:
         atomic_write(tmp_path / "x.bin", broken)
     assert not isinstance(info.value, UserError) and info.value.errno == errno.EIO
+
+
+# --------------------------------------------------------------------------- concurrent writes
+
+
+def test_concurrent_writes_give_the_same_files_as_sequential_ones(tmp_path):
+    import functools
+
+    import numpy as np
+
+    from frameio import write_exr, write_png
+
+    rng = np.random.default_rng(0)
+    maps = {f"m{i}": rng.random((48, 64, 3)).astype(np.float32) for i in range(5)}
+    ids = rng.integers(0, 65535, (48, 64)).astype(np.uint16)
+    for folder, workers in (("seq", 1), ("par", 2)):
+        out = tmp_path / folder
+        run_writes(
+            [functools.partial(write_exr, out / f"{k}.exr", v) for k, v in maps.items()]
+            + [functools.partial(write_png, out / "ids.png", ids)],
+            workers=workers,
+        )
+    names = sorted(p.name for p in (tmp_path / "seq").iterdir())
+    assert names == ["ids.png", *(f"m{i}.exr" for i in range(5))]
+    assert names == sorted(p.name for p in (tmp_path / "par").iterdir())
+    for name in names:
+        assert (tmp_path / "seq" / name).read_bytes() == (tmp_path / "par" / name).read_bytes(), name
+
+
+def test_a_failing_write_is_raised_after_every_other_write_ended(tmp_path):
+    import threading
+    import time
+
+    ended = []
+
+    def slow(name):
+        time.sleep(0.3)
+        atomic_write_text(tmp_path / name, name)
+        ended.append(name)
+
+    def broken():
+        raise ValueError(f"{tmp_path / 'bad.exr'}: refusing to write NaN/inf")
+
+    with pytest.raises(ValueError, match=r"bad\.exr: refusing"):
+        run_writes([broken, lambda: slow("a.txt"), lambda: slow("b.txt")], workers=2)
+    # no writer outlives the call: both slow files are complete, no thread is left, no temp file
+    assert sorted(ended) == ["a.txt", "b.txt"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.txt", "b.txt"]
+    assert not [t for t in threading.enumerate() if t.name.startswith("frameio-write")]
+
+
+def test_an_interrupt_while_waiting_still_waits_for_the_writers(tmp_path):
+    import signal
+    import threading
+    import time
+
+    ended = []
+
+    def slow(name):
+        time.sleep(0.5)
+        atomic_write_text(tmp_path / name, name)
+        ended.append(name)
+
+    def interrupt(signum, frame):
+        raise KeyboardInterrupt
+
+    old = signal.signal(signal.SIGALRM, interrupt)
+    try:
+        signal.setitimer(signal.ITIMER_REAL, 0.1)  # arrives while the main thread joins the writers
+        with pytest.raises(KeyboardInterrupt):
+            run_writes([lambda: slow("a.txt"), lambda: slow("b.txt")], workers=2)
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, old)
+    assert sorted(ended) == ["a.txt", "b.txt"]
+    assert not [t for t in threading.enumerate() if t.name.startswith("frameio-write")]
 
 
 @pytest.fixture

@@ -352,13 +352,18 @@ def test_manifest_lines(dataset_a):
         assert set(r["timings_s"]) >= {"build", "render", "ground_truth_render", "write", "export", "total"}
 
 
-def test_denoiser_settings_reach_cycles_and_the_manifest(geometry, tmp_path):
-    """--denoise-quality / --denoise-prefilter: recorded in the manifest, and they change the
-    denoised image of the same 2-sample render (same seed), so Cycles got them."""
+def test_denoiser_and_sampling_settings_reach_cycles_and_the_manifest(geometry, tmp_path):
+    """--denoise-quality / --denoise-prefilter / --sampling-pattern: recorded in the manifest, and
+    they change the denoised image of the same 2-sample render (same seed), so Cycles got them;
+    the ground truth does not follow the beauty's sampling pattern."""
     spec = geometry[0].parent / "good.json"
     common = ["--spec", str(spec), "--samples", "2", "--threads", "2", "--no-mitsuba"]
     outs = {}
-    for name, extra in (("high", []), ("fast", ["--denoise-quality", "fast", "--denoise-prefilter", "NONE"])):
+    for name, extra in (
+        ("high", []),
+        ("fast", ["--denoise-quality", "fast", "--denoise-prefilter", "NONE"]),
+        ("blue", ["--sampling-pattern", "blue_noise"]),
+    ):
         proc = run_render([*common, "--out", str(tmp_path / name), *extra])
         assert proc.returncode == 0, proc.stderr[-2000:]
         outs[name] = tmp_path / name
@@ -366,9 +371,19 @@ def test_denoiser_settings_reach_cycles_and_the_manifest(geometry, tmp_path):
     assert record["render"]["denoise_quality"] == "FAST" and record["render"]["denoise_prefilter"] == "NONE"
     default = json.loads((outs["high"] / "manifest.jsonl").read_text().splitlines()[-1])["render"]
     assert (default["denoise_quality"], default["denoise_prefilter"]) == ("HIGH", "ACCURATE")
+    assert default["sampling_pattern"] == "TABULATED_SOBOL"
+    blue = json.loads((outs["blue"] / "manifest.jsonl").read_text().splitlines()[-1])["render"]
+    assert blue["sampling_pattern"] == "BLUE_NOISE"
     frame = list_frames(outs["high"])[0].name
-    a, b = (load_frame(outs[n] / frame, ("rgb",)).rgb.astype(int) for n in ("high", "fast"))
+    a, b, c = (load_frame(outs[n] / frame, ("rgb",)).rgb.astype(int) for n in ("high", "fast", "blue"))
     assert np.abs(a - b).mean() > 0.05
+    assert np.abs(a - c).mean() > 0.05
+    for name in ("z_depth.exr", "ray_distance.exr", "albedo.exr", "instance.png"):
+        assert (outs["high"] / frame / name).read_bytes() == (outs["blue"] / frame / name).read_bytes(), name
+    # normals differ between runs by a float32 rounding in a few pixels (also between "high" and
+    # "fast", whose ground truth renders the same): equal to 1e-6
+    normals = [load_frame(outs[n] / frame, ("normal",)).normal for n in ("high", "blue")]
+    assert np.abs(normals[0] - normals[1]).max() < 1e-6
 
 
 # --------------------------------------------------------------------------- batches

@@ -270,6 +270,11 @@ RENDER_CASES = [
         ["--recipe", "{recipe}", "--count", "1", "--denoise-quality", "slow"],
         ["--denoise-quality", "SLOW"],
     ),
+    (
+        "bad-sampling-pattern",
+        ["--recipe", "{recipe}", "--count", "1", "--sampling-pattern", "sobol"],
+        ["--sampling-pattern", "SOBOL"],
+    ),
     ("out-is-file", ["--recipe", "{recipe}", "--count", "1", "--out", "{bad_json}"], ["bad.json"]),
 ]
 

@@ -54,3 +54,24 @@ def test_measure_reuses_renders_and_reports_median_time_and_psnr(tmp_path):
     assert len(text.splitlines()) == 2 + len(sqt.CONFIGS)
     sqt.plot(results, tmp_path / "plot.png")
     assert read_rgb(tmp_path / "plot.png").shape[2] == 3
+
+
+@pytest.mark.core
+def test_configs_selects_a_subset_and_unknown_slugs_are_refused(tmp_path, capsys):
+    rng = np.random.default_rng(1)
+    ref = rng.integers(0, 256, (12, 16, 3)).astype(np.uint8)
+    base = tmp_path / "street"
+    _fake_render(base / "reference_64spp", 0, ref, 100.0)
+    chosen = ["16 spp, blue noise", "12 spp"]
+    for label in chosen:
+        for rep in range(2):
+            _fake_render(base / f"{sqt._slug(label)}_r{rep}", 0, ref, 1.0 + rep)
+    args = types.SimpleNamespace(
+        recipes=["street"], out=tmp_path, frame=0, repeats=2, reference_spp=64, configs=chosen
+    )
+    rows = sqt.measure(args)["street"]
+    assert list(rows) == chosen  # only the chosen ones were looked for (no others exist)
+    assert len(sqt.table({"street": rows}).splitlines()) == 2 + len(chosen)
+    with pytest.raises(SystemExit) as info:
+        sqt.main(["--out", str(tmp_path), "--configs", "16_spp__blue_noise,no_such_config"])
+    assert info.value.code == 2 and "no_such_config" in capsys.readouterr().err
