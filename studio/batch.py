@@ -68,6 +68,7 @@ from studio.imaging import (
     develop,
     jpeg_roundtrip,
     lens_map,
+    render_camera,
     render_geometry,
     warp_bilinear,
     warp_ground_truth,
@@ -370,14 +371,7 @@ def _pinhole_render_view(folder: Path, spec, versions: dict, geometry):
     if geometry is None:
         yield
         return
-    camera = dataclasses.replace(
-        spec.camera,
-        width=geometry.width,
-        height=geometry.height,
-        hfov_deg=geometry.hfov_deg,
-        distortion=(0.0,) * len(spec.camera.distortion),
-    )
-    render_spec = dataclasses.replace(spec, camera=camera)
+    render_spec = dataclasses.replace(spec, camera=render_camera(spec.camera, geometry))
     xml_path = folder / "scene" / "scene_rgb.xml"
     xml = xml_path.read_text(encoding="utf-8")
     frame_sensor = rgb_sensor_xml(sensor_xml(spec))

@@ -21,7 +21,7 @@ from frameio import read_exr
 from scenes.materials import IMAGE_PATTERN
 from scenes.spec import LightSpec, MaterialSpec, ObjectSpec, SceneSpec, WorldSpec
 from studio import compat
-from studio.imaging import render_geometry
+from studio.imaging import render_camera
 from studio.materials import (
     Nodes,
     TreeProxy,
@@ -662,14 +662,12 @@ def blender_matrix_world(world_from_camera) -> list[list[float]]:
 def _camera(scene, spec: SceneSpec):
     """The render camera: the frame's pinhole, or with lens distortion the wider pinhole image of
     ``studio.imaging.render_geometry`` (same focal length, margins on every side)."""
-    c = spec.camera
-    geometry = render_geometry(c)
+    c = render_camera(spec.camera)
     cam = bpy.data.cameras.new("camera")
     cam.type = "PERSP"
     cam.sensor_fit = "HORIZONTAL"
     cam.sensor_width = 36.0
-    hfov = c.hfov_deg if geometry.width == c.width else geometry.hfov_deg  # bit-identical pinhole frames
-    cam.lens = 36.0 / (2.0 * math.tan(math.radians(hfov) / 2.0))
+    cam.lens = 36.0 / (2.0 * math.tan(math.radians(c.hfov_deg) / 2.0))
     cam.shift_x = cam.shift_y = 0.0
     cam.clip_start, cam.clip_end = c.clip_start_m, c.clip_end_m
     obj = bpy.data.objects.new("camera", cam)
@@ -678,7 +676,7 @@ def _camera(scene, spec: SceneSpec):
 
     obj.matrix_world = Matrix(blender_matrix_world(c.world_from_camera))
     scene.camera = obj
-    scene.render.resolution_x, scene.render.resolution_y = geometry.width, geometry.height
+    scene.render.resolution_x, scene.render.resolution_y = c.width, c.height
     scene.render.resolution_percentage = 100
     scene.render.pixel_aspect_x = scene.render.pixel_aspect_y = 1.0
     return obj

@@ -102,6 +102,22 @@ def render_geometry(camera) -> RenderGeometry:
     return RenderGeometry(Wr, Hr, Kr, pad_x, pad_y)
 
 
+def render_camera(camera, geometry: RenderGeometry | None = None):
+    """The pinhole camera (a ``scenes.spec.CameraSpec``) that renders ``camera``'s frame: the
+    camera itself without distortion, else the wider pinhole image of :func:`render_geometry`
+    (same pose and focal length, no distortion). Both renderers render this one."""
+    if not is_distorted(camera.distortion):
+        return camera  # bit-identical pinhole frames: the spec's own hfov, not one recomputed from K
+    geometry = render_geometry(camera) if geometry is None else geometry
+    return dataclasses.replace(
+        camera,
+        width=geometry.width,
+        height=geometry.height,
+        hfov_deg=geometry.hfov_deg,
+        distortion=(0.0,) * len(camera.distortion),
+    )
+
+
 def lens_map(camera, geometry: RenderGeometry) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """For every pixel centre of the distorted frame: its position ``(u, v)`` in the render and its
     undistorted normalised ray ``(x, y)`` (four HxW float64 arrays)."""

@@ -15,6 +15,7 @@ from studio.imaging import (
     lens_map,
     luminance,
     meter,
+    render_camera,
     render_geometry,
     warp_ground_truth,
     white_balance_gains,
@@ -34,6 +35,19 @@ def _smooth_image(h=48, w=64) -> np.ndarray:
     v, u = np.mgrid[0:h, 0:w] / np.array([h, w])[:, None, None]
     base = 0.1 + 0.5 * u + 0.2 * np.exp(-((u - 0.6) ** 2 + (v - 0.4) ** 2) / 0.05)
     return np.stack([base, 0.8 * base + 0.02, 0.6 * base + 0.05 * v], axis=-1)
+
+
+def test_render_camera_is_the_frame_or_its_wider_pinhole():
+    """The camera both renderers render: the frame's own spec when undistorted (so its hfov is not
+    recomputed from K), else the wider pinhole of render_geometry with the same pose and focal length."""
+    plain = _camera()
+    assert render_camera(plain) is plain
+    lens = _camera((-0.2, 0.03, 0.0, 0.0, 0.0))
+    wide, geometry = render_camera(lens), render_geometry(lens)
+    assert (wide.width, wide.height) == (geometry.width, geometry.height) > (lens.width, lens.height)
+    assert wide.distortion == (0.0,) * 5 and wide.world_from_camera == lens.world_from_camera
+    np.testing.assert_allclose(wide.K(), geometry.K, atol=1e-9)  # same focal length, centred margins
+    assert render_camera(lens, geometry) == wide
 
 
 @pytest.mark.parametrize("coeffs", [(-0.2, 0.03, 0.0, 0.0, 0.0), (0.1, 0.0, 0.003, -0.002, 0.0)])
