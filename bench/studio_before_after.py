@@ -18,7 +18,8 @@ build, both renders, writes, export), ``render`` (the Cycles RGB render, denoise
 ``build``, ``export`` (Mitsuba export with texture bakes), ``ground_truth_render`` and ``write``.
 The same seed gives other scenes before and after when the sampler changed, so a ratio compares
 the recipes' scene distributions, not frame for frame. Writes ``OUT/speed.json`` and prints a
-Markdown table (means over frames; ratio = after / before).
+Markdown table (means over frames; ratio = after / before) and ``OUT/speed.png`` (stacked seconds per
+stage, before and after, with the 1.3x mark).
 """
 
 from __future__ import annotations
@@ -110,6 +111,69 @@ def table(results: dict) -> str:
     return "\n".join(lines)
 
 
+PHASES = (
+    ("render", "RGB render (Cycles + denoiser)"),
+    ("ground_truth_render", "ground-truth render"),
+    ("export", "Mitsuba export + bakes"),
+    ("build", "build"),
+    ("write", "writes"),
+)
+"""Stages of a frame drawn by :func:`plot`, in bar order; ``total`` minus their sum is "other"."""
+
+
+def plot(results: dict, path: Path, target: float = 1.3) -> None:
+    """One row per recipe: stacked mean seconds per stage, before and after, the after bar labelled
+    with its ratio, and a tick at ``target`` times the before total."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    recipes = list(results)
+    fig, ax = plt.subplots(figsize=(9.0, 1.6 + 0.85 * len(recipes)))
+    colours = [f"C{i}" for i in range(len(PHASES) + 1)]
+    labels, y = [], 0.0
+    ticks = []
+    for recipe in reversed(recipes):
+        r = results[recipe]
+        for which in ("after", "before"):
+            s = r[which]
+            ticks.append((y, f"{recipe} {which}"))
+            if s is not None:
+                left = 0.0
+                parts = [s[f"{k}_mean_s"] for k, _ in PHASES]
+                parts.append(max(0.0, s["total_mean_s"] - sum(parts)))
+                for i, width in enumerate(parts):
+                    name = PHASES[i][1] if i < len(PHASES) else "other (sampling, checks)"
+                    ax.barh(
+                        y,
+                        width,
+                        left=left,
+                        color=colours[i],
+                        height=0.8,
+                        label=name if name not in labels else None,
+                    )
+                    labels.append(name)
+                    left += width
+                text = f"{s['total_mean_s']:.2f} s"
+                if which == "after" and r.get("ratio_total"):
+                    text += f"  ({r['ratio_total']:.2f}x)"
+                limit = target * r["before"]["total_mean_s"] if r["before"] is not None else 0.0
+                ax.text(max(left, limit if which == "after" else 0.0) + 0.1, y, text, va="center", fontsize=8)
+            y += 1.0
+        if r["before"] is not None:
+            limit = target * r["before"]["total_mean_s"]
+            ax.plot([limit, limit], [y - 2.4, y - 1.6], color="k", lw=1.5)
+        y += 0.6
+    ax.set_yticks([t for t, _ in ticks], [name for _, name in ticks], fontsize=8)
+    ax.set_xlabel(f"seconds per frame (mean); black tick: {target:g}x the before total")
+    ax.legend(fontsize=7, loc="lower center", bbox_to_anchor=(0.5, 1.0), ncol=3, frameon=False)
+    ax.grid(axis="x", alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--before-tree", type=Path, required=True, help="checkout of the tree to compare with")
@@ -155,8 +219,9 @@ def main(argv: list[str] | None = None) -> int:
         "recipes": results,
     }
     (args.out / "speed.json").write_text(json.dumps(summary, indent=1) + "\n")
+    plot(results, args.out / "speed.png")
     print(table(results))
-    print(f"\n{args.out / 'speed.json'}")
+    print(f"\n{args.out / 'speed.json'}\n{args.out / 'speed.png'}")
     return 0
 
 

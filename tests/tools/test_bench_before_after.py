@@ -80,3 +80,18 @@ def test_a_relative_out_folder_is_the_same_for_both_trees(tmp_path, monkeypatch)
     assert seen and all(p.is_absolute() and p.is_relative_to(tmp_path / "speed") for p in seen)
     summary = json.loads((tmp_path / "speed" / "speed.json").read_text())
     assert summary["recipes"]["tabletop"]["ratio_total"] == 1.0
+
+
+@pytest.mark.core
+def test_plot_draws_every_recipe_before_and_after(tmp_path):
+    from frameio import read_rgb
+
+    _manifest(tmp_path / "before", [10.0, 10.0])
+    _manifest(tmp_path / "after", [13.0, 15.0])
+    b = sba.summarise(sba.frame_timings(tmp_path / "before"), 20)
+    a = sba.summarise(sba.frame_timings(tmp_path / "after"), 20)
+    rows = {"old": {"before": b, "after": a, "ratio_total": 1.4}, "new": {"before": None, "after": a}}
+    sba.plot(rows, tmp_path / "speed.png")
+    image = read_rgb(tmp_path / "speed.png")
+    assert image.shape[2] == 3 and image.shape[0] > 200
+    assert (image < 200).any(axis=2).mean() > 0.1  # bars, not a blank canvas (axes and text: < 0.05)
