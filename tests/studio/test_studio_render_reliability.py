@@ -266,6 +266,11 @@ RENDER_CASES = [
         ["--denoise-quality", "Cycles-only"],
     ),
     (
+        "mitsuba-sampling-pattern-flag",
+        ["--recipe", "{recipe}", "--count", "1", "--renderer", "mitsuba", "--sampling-pattern", "blue_noise"],
+        ["--sampling-pattern", "Cycles-only"],
+    ),
+    (
         "bad-denoise-quality",
         ["--recipe", "{recipe}", "--count", "1", "--denoise-quality", "slow"],
         ["--denoise-quality", "SLOW"],
