@@ -13,7 +13,8 @@ of rgb.png (8-bit, all channels) against the reference. It extends ``bench.bench
 quality sweep (samples only, 320x240, one run each) with the denoiser settings, the 640x480 the
 speed target is about, and interleaved repeats.
 
-Writes ``OUT/quality_time.json``, ``OUT/quality_time.png`` (render s against PSNR per recipe) and
+Writes ``OUT/quality_time.json``, ``OUT/quality_time.png`` (render s against PSNR per recipe),
+``OUT/error_maps.png`` (each configuration's rgb.png and its error against the reference) and
 prints a Markdown table. Finished renders are reused when run again.
 """
 
@@ -24,6 +25,8 @@ import json
 import statistics
 import sys
 from pathlib import Path
+
+import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
@@ -147,6 +150,60 @@ def plot(results: dict, path: Path) -> None:
     plt.close(fig)
 
 
+ERROR_GAIN = 16.0
+"""Error maps show ``ERROR_GAIN`` x |rgb - reference| (mean over channels, 8-bit units / 255)."""
+
+
+def abs_error(rgb: np.ndarray, ref: np.ndarray) -> np.ndarray:
+    """HxW mean over channels of |rgb - ref| of two 8-bit images, in 0..1 (1 = 255 code values)."""
+    return np.abs(rgb.astype(np.float64) - np.asarray(ref, dtype=np.float64)).mean(axis=2) / 255.0
+
+
+def error_maps(args, results: dict, path: Path, crop: int = 160, dpi: int = 100) -> None:
+    """For each recipe, one row per configuration: the rgb.png of its first repeat, its error map
+    against the reference (``ERROR_GAIN`` x mean |difference|, grey scale), and a ``crop`` x ``crop``
+    px close-up of that error where the default's error is largest; titles give the PSNR."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from frameio import read_rgb
+
+    rows = [(recipe, label) for recipe in results for label in results[recipe]]
+    fig, axes = plt.subplots(len(rows), 3, figsize=(10.5, 2.6 * len(rows)), squeeze=False)
+    spots = {}
+    for (recipe, label), ax in zip(rows, axes):
+        base = args.out / recipe
+        frame = f"{args.frame:06d}"
+        ref = read_rgb(base / f"reference_{args.reference_spp}spp" / frame / "rgb.png").astype(float)
+        rgb = read_rgb(base / f"{_slug(label)}_r0" / frame / "rgb.png")
+        err = abs_error(rgb, ref)
+        if recipe not in spots:  # the close-up follows the first configuration's worst block
+            h, w = err.shape
+            c = min(crop, h, w)
+            blocks = err[: h - h % c, : w - w % c].reshape(h // c, c, w // c, c).mean(axis=(1, 3))
+            by, bx = np.unravel_index(np.argmax(blocks), blocks.shape)
+            spots[recipe] = (by * c, bx * c, c)
+        y, x, c = spots[recipe]
+        shown = np.clip(err * ERROR_GAIN, 0.0, 1.0)
+        ax[0].imshow(rgb)
+        ax[0].add_patch(plt.Rectangle((x, y), c, c, fill=False, edgecolor="r", lw=1))
+        ax[1].imshow(shown, cmap="gray", vmin=0, vmax=1)
+        ax[2].imshow(shown[y : y + c, x : x + c], cmap="gray", vmin=0, vmax=1, interpolation="nearest")
+        psnr_db = results[recipe][label]["psnr_db"]
+        ax[0].set_title(f"{recipe}: {label}", fontsize=8)
+        ax[1].set_title(
+            f"{ERROR_GAIN:g} x |error| vs {args.reference_spp} spp, PSNR {psnr_db:.2f} dB", fontsize=8
+        )
+        ax[2].set_title("close-up (red box)", fontsize=8)
+        for a in ax:
+            a.axis("off")
+    fig.tight_layout()
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", type=Path, required=True, help="output folder (renders, json, plot)")
@@ -178,6 +235,7 @@ def main(argv: list[str] | None = None) -> int:
     results = measure(args)
     (args.out / "quality_time.json").write_text(json.dumps(results, indent=1) + "\n")
     plot(results, args.out / "quality_time.png")
+    error_maps(args, results, args.out / "error_maps.png")
     print(table(results))
     return 0
 

@@ -75,3 +75,31 @@ def test_configs_selects_a_subset_and_unknown_slugs_are_refused(tmp_path, capsys
     with pytest.raises(SystemExit) as info:
         sqt.main(["--out", str(tmp_path), "--configs", "16_spp__blue_noise,no_such_config"])
     assert info.value.code == 2 and "no_such_config" in capsys.readouterr().err
+
+
+@pytest.mark.core
+def test_error_maps_show_each_configuration_against_the_reference(tmp_path):
+    rng = np.random.default_rng(2)
+    ref = rng.integers(0, 256, (48, 64, 3)).astype(np.uint8)
+    noisy = ref.copy()
+    noisy[10:20, 30:40] = 255 - noisy[10:20, 30:40]  # one bad patch
+    err = sqt.abs_error(noisy, ref)
+    assert err[:10].max() == 0 and err[10:20, 30:40].min() > 0 and err.max() <= 1.0
+    assert err[10:20, 30:40].mean() == pytest.approx(
+        np.abs(255 - 2 * ref[10:20, 30:40].astype(float)).mean() / 255
+    )
+    labels = ["16 spp, blue noise", "12 spp"]
+    sheets = []
+    for name, second in (("clean", ref), ("noisy", noisy)):
+        base = tmp_path / name / "street"
+        _fake_render(base / "reference_64spp", 0, ref, 100.0)
+        for label, image in zip(labels, (ref, second)):
+            _fake_render(base / f"{sqt._slug(label)}_r0", 0, image, 1.0)
+        results = {"street": {label: {"psnr_db": 40.0} for label in labels}}
+        args = types.SimpleNamespace(out=tmp_path / name, reference_spp=64, frame=0)
+        sqt.error_maps(args, results, tmp_path / f"{name}.png", crop=16)
+        sheets.append(read_rgb(tmp_path / f"{name}.png"))
+    assert (
+        sheets[0].shape == sheets[1].shape and sheets[0].shape[0] > 0.4 * sheets[0].shape[1]
+    )  # 2 x 3 panels
+    assert (sheets[0] != sheets[1]).any(axis=2).mean() > 0.002  # the bad patch shows in the error panels
