@@ -235,30 +235,37 @@ def test_a_failing_write_is_raised_after_every_other_write_ended(tmp_path):
     assert not [t for t in threading.enumerate() if t.name.startswith("frameio-write")]
 
 
-def test_an_interrupt_while_waiting_still_waits_for_the_writers(tmp_path):
+def test_interrupts_while_waiting_still_wait_for_the_writers(tmp_path):
+    """Three KeyboardInterrupts (0.2, 0.3, 0.4 s) while two 0.6 s writers run: both files are complete
+    when the first interrupt comes out, and no writer thread is left. (A second interrupt landing
+    in a thread join would, on Python 3.11, mark a running writer as ended: bpo-45274.)"""
     import signal
     import threading
     import time
 
-    ended = []
+    ended, fired = [], []
 
     def slow(name):
-        time.sleep(0.5)
+        time.sleep(0.6)
         atomic_write_text(tmp_path / name, name)
         ended.append(name)
 
     def interrupt(signum, frame):
-        raise KeyboardInterrupt
+        if len(fired) < 3:
+            fired.append(signum)
+            raise KeyboardInterrupt
 
     old = signal.signal(signal.SIGALRM, interrupt)
     try:
-        signal.setitimer(signal.ITIMER_REAL, 0.1)  # arrives while the main thread joins the writers
+        signal.setitimer(signal.ITIMER_REAL, 0.2, 0.1)  # arrive while the main thread waits for the writers
         with pytest.raises(KeyboardInterrupt):
             run_writes([lambda: slow("a.txt"), lambda: slow("b.txt")], workers=2)
     finally:
         signal.setitimer(signal.ITIMER_REAL, 0)
         signal.signal(signal.SIGALRM, old)
+    assert len(fired) == 3
     assert sorted(ended) == ["a.txt", "b.txt"]
+    assert sorted(p.read_text() for p in tmp_path.iterdir()) == ["a.txt", "b.txt"]
     assert not [t for t in threading.enumerate() if t.name.startswith("frameio-write")]
 
 
