@@ -79,6 +79,7 @@ _EXPORTS: dict[str, str] = {
     "pinhole_K": "frameio.camera",
     "probe_writable": "frameio.atomic",
     "run_writes": "frameio.atomic",
+    "write_fields": "frameio.frame",
     "read_camera": "frameio.camera",
     "read_depth_file": "frameio.depth",
     "read_exr": "frameio.exr",

@@ -150,7 +150,7 @@ def load_npy(path: str | os.PathLike) -> np.ndarray:
 def run_writes(writes: Iterable[Callable[[], object]], workers: int = 2) -> None:
     """Run independent writes (calls without arguments, e.g. ``functools.partial(write_exr, path,
     array)``) on up to ``workers`` threads: zlib, numpy and file I/O release the GIL, so the five
-    EXR maps and three PNGs of a 640x480 frame take ~0.25 instead of ~0.36 s on 2 cores.
+    EXR maps and three PNGs of a 640x480 frame take ~0.20 instead of ~0.34 s on 2 cores.
 
     Returns once every write has ended, also when one fails or the caller is interrupted: no write
     outlives the call (so a discarded frame folder is not recreated behind its removal). Then

@@ -49,6 +49,7 @@ from frameio import (
     stale_temp_dirs,
     temp_frame_dir,
     write_camera,
+    write_fields,
     write_rgb,
     write_spec,
 )
@@ -83,7 +84,6 @@ from studio.passes import (
     render_beauty,
     render_ground_truth,
     save_view_transformed,
-    write_maps,
 )
 from studio.passes_defaults import DEFAULTS
 
@@ -290,7 +290,7 @@ def render_frame(scene, spec, base_dir: Path, folder: Path, cfg: BatchConfig, ve
     gt_path.unlink()
     if lens is not None:
         maps = warp_ground_truth(maps, *lens)
-    write_maps(folder, maps)
+    write_fields(folder, maps)
     write_camera(folder, camera_json(spec, versions, photo))
     write_spec(folder, spec)
     t["write"] = time.perf_counter() - t0
@@ -343,7 +343,7 @@ def _render_frame_mitsuba(
             rgb = warp_bilinear(rgb, lens[0], lens[1])
             maps = {field: getattr(wide, field) for field in _WARPED_FIELDS}
             maps["mask"] = np.where(maps["mask"], 255, 0).astype(np.uint8)
-            write_maps(folder, warp_ground_truth(maps, *lens))
+            write_fields(folder, warp_ground_truth(maps, *lens))
         record = finish_rgb(scene, rgb, spec.photo, folder / "rgb.png")
         linear_path.unlink()
         if record is not None:  # without photo effects camera.json is already the frame's

@@ -29,23 +29,18 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-from functools import partial
 from pathlib import Path
 
 import bpy
 import numpy as np
 
-from frameio import read_exr_channels, run_writes, write_exr, write_png
+from frameio import read_exr_channels
 from scenes.spec import SceneSpec
 from studio import compat
 from studio.build import AOV_ALBEDO, AOV_NIR, BUMP_NODE
 from studio.materials import NORMAL_MAP_NODE
 from studio.passes_defaults import DEFAULTS
 
-MAP_EXRS = ("z_depth", "ray_distance", "normal", "albedo", "nir_reflectance")
-"""The float ground-truth maps of a frame (``NAME.exr``)."""
-MAP_PNGS = ("instance", "material_id", "mask")
-"""The integer ground-truth maps of a frame (``NAME.png``)."""
 NO_HIT_Z = 1e9  # Cycles writes 1e10 where the camera ray escapes
 
 
@@ -310,11 +305,3 @@ def ground_truth_maps(exr_path: Path, spec: SceneSpec, K: np.ndarray | None = No
         "material_id": np.where(mask, np.clip(mat, 0, 65535), 0).astype(np.uint16),
         "mask": np.where(mask, 255, 0).astype(np.uint8),
     }
-
-
-def write_maps(folder: Path, maps: dict[str, np.ndarray]) -> None:
-    """The frame's ground-truth files (docs/format.md), written concurrently (:func:`frameio.run_writes`)."""
-    run_writes(
-        [partial(write_exr, folder / f"{n}.exr", maps[n]) for n in MAP_EXRS]
-        + [partial(write_png, folder / f"{n}.png", maps[n]) for n in MAP_PNGS]
-    )

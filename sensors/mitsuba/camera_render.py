@@ -31,7 +31,6 @@ import json
 import sys
 import time
 import warnings
-from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -40,11 +39,9 @@ from frameio import (
     FrameError,
     read_camera,
     read_json,
-    run_writes,
     write_exr,
+    write_fields,
     write_json,
-    write_mask,
-    write_png16,
     write_rgb,
 )
 from frameio.camera import refuse_distorted
@@ -302,19 +299,6 @@ def srgb_decode(encoded: np.ndarray) -> np.ndarray:
     return np.where(c <= 0.04045, c / 12.92, np.power((c + 0.055) / 1.055, 2.4))
 
 
-def write_ground_truth(folder: Path, maps: dict[str, np.ndarray]) -> None:
-    """The frame's ground-truth files (docs/format.md), written concurrently (:func:`frameio.run_writes`)."""
-    names = ("z_depth", "ray_distance", "normal", "albedo", "nir_reflectance")
-    run_writes(
-        [partial(write_exr, folder / f"{name}.exr", maps[name]) for name in names]
-        + [
-            partial(write_png16, folder / "instance.png", maps["instance"]),
-            partial(write_png16, folder / "material_id.png", maps["material_id"]),
-            partial(write_mask, folder / "mask.png", maps["mask"]),
-        ]
-    )
-
-
 def render_frame_folder(
     folder: str | Path,
     variant: str | None = None,
@@ -367,7 +351,7 @@ def render_frame_folder(
     if linear_exr:
         write_exr(folder / "rgb_linear.exr", linear)
     if maps is not None:
-        write_ground_truth(folder, maps)
+        write_fields(folder, maps)  # the ground-truth maps, concurrently
     t["write"] = time.perf_counter() - t0
     return {
         "variant": name,

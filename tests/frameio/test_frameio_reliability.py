@@ -213,6 +213,36 @@ def test_concurrent_writes_give_the_same_files_as_sequential_ones(tmp_path):
         assert (tmp_path / "seq" / name).read_bytes() == (tmp_path / "par" / name).read_bytes(), name
 
 
+def test_write_fields_writes_each_field_as_its_own_writer_does(tmp_path):
+    import numpy as np
+
+    from frameio import FIELDS, write_exr, write_fields, write_mask, write_png16
+
+    rng = np.random.default_rng(1)
+    hit = rng.random((6, 8)) > 0.3
+    maps = {
+        "z_depth": np.where(hit, rng.random((6, 8)) + 1.0, 0.0).astype(np.float32),
+        "normal": rng.random((6, 8, 3)).astype(np.float32),
+        "instance": rng.integers(0, 65535, (6, 8)).astype(np.uint16),
+        "mask": np.where(hit, 255, 0).astype(np.uint8),  # 0/255 as the studio keeps it, or bool
+    }
+    write_fields(tmp_path / "frame", maps)
+    write_exr(tmp_path / "z.exr", maps["z_depth"])
+    write_exr(tmp_path / "n.exr", maps["normal"])
+    write_png16(tmp_path / "i.png", maps["instance"])
+    write_mask(tmp_path / "m.png", hit)
+    for field, single in (
+        ("z_depth", "z.exr"),
+        ("normal", "n.exr"),
+        ("instance", "i.png"),
+        ("mask", "m.png"),
+    ):
+        assert (tmp_path / "frame" / FIELDS[field][0]).read_bytes() == (tmp_path / single).read_bytes(), field
+    with pytest.raises(ValueError, match=r"unknown frame field\(s\) 'depth'"):
+        write_fields(tmp_path / "other", {"z_depth": maps["z_depth"], "depth": maps["z_depth"]})
+    assert not (tmp_path / "other").exists()  # refused before anything was written
+
+
 def test_a_failing_write_is_raised_after_every_other_write_ended(tmp_path):
     import threading
     import time
