@@ -136,6 +136,7 @@ def plot(results: dict, path: Path, target: float = 1.3) -> None:
     ticks = []
     for recipe in reversed(recipes):
         r = results[recipe]
+        limit = target * r["before"]["total_mean_s"] if r["before"] is not None else None
         for which in ("after", "before"):
             s = r[which]
             ticks.append((y, f"{recipe} {which}"))
@@ -158,11 +159,10 @@ def plot(results: dict, path: Path, target: float = 1.3) -> None:
                 text = f"{s['total_mean_s']:.2f} s"
                 if which == "after" and r.get("ratio_total"):
                     text += f"  ({r['ratio_total']:.2f}x)"
-                limit = target * r["before"]["total_mean_s"] if r["before"] is not None else 0.0
-                ax.text(max(left, limit if which == "after" else 0.0) + 0.1, y, text, va="center", fontsize=8)
+                x_text = max(left, limit) if which == "after" and limit is not None else left
+                ax.text(x_text + 0.1, y, text, va="center", fontsize=8)
             y += 1.0
-        if r["before"] is not None:
-            limit = target * r["before"]["total_mean_s"]
+        if limit is not None:  # on the after bar, drawn two rows up
             ax.plot([limit, limit], [y - 2.4, y - 1.6], color="k", lw=1.5)
         y += 0.6
     ax.set_yticks([t for t, _ in ticks], [name for _, name in ticks], fontsize=8)

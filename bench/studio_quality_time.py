@@ -156,7 +156,7 @@ ERROR_GAIN = 16.0
 
 def abs_error(rgb: np.ndarray, ref: np.ndarray) -> np.ndarray:
     """HxW mean over channels of |rgb - ref| of two 8-bit images, in 0..1 (1 = 255 code values)."""
-    return np.abs(rgb.astype(np.float64) - np.asarray(ref, dtype=np.float64)).mean(axis=2) / 255.0
+    return np.abs(rgb.astype(np.float64) - ref.astype(np.float64)).mean(axis=2) / 255.0
 
 
 def error_maps(args, results: dict, path: Path, crop: int = 160, dpi: int = 100) -> None:
@@ -172,13 +172,14 @@ def error_maps(args, results: dict, path: Path, crop: int = 160, dpi: int = 100)
 
     rows = [(recipe, label) for recipe in results for label in results[recipe]]
     fig, axes = plt.subplots(len(rows), 3, figsize=(10.5, 2.6 * len(rows)), squeeze=False)
+    frame = f"{args.frame:06d}"
+    refs = {
+        r: read_rgb(args.out / r / f"reference_{args.reference_spp}spp" / frame / "rgb.png") for r in results
+    }
     spots = {}
     for (recipe, label), ax in zip(rows, axes):
-        base = args.out / recipe
-        frame = f"{args.frame:06d}"
-        ref = read_rgb(base / f"reference_{args.reference_spp}spp" / frame / "rgb.png").astype(float)
-        rgb = read_rgb(base / f"{_slug(label)}_r0" / frame / "rgb.png")
-        err = abs_error(rgb, ref)
+        rgb = read_rgb(args.out / recipe / f"{_slug(label)}_r0" / frame / "rgb.png")
+        err = abs_error(rgb, refs[recipe])
         if recipe not in spots:  # the close-up follows the first configuration's worst block
             h, w = err.shape
             c = min(crop, h, w)
@@ -223,10 +224,8 @@ def main(argv: list[str] | None = None) -> int:
     for recipe in args.recipes:
         if not (ROOT / "scenes" / f"{recipe}.toml").is_file():
             parser.error(f"--recipes: no scenes/{recipe}.toml")
-    slugs = {_slug(label): label for label in CONFIGS}
-    if args.configs is None:
-        args.configs = list(CONFIGS)
-    else:
+    if args.configs is not None:  # slugs -> labels (measure() takes every configuration without)
+        slugs = {_slug(label): label for label in CONFIGS}
         unknown = [c for c in args.configs if c not in slugs]
         if unknown:
             parser.error(f"--configs {','.join(unknown)}: not among {', '.join(slugs)}")

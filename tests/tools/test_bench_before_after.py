@@ -39,17 +39,21 @@ def test_summary_uses_the_last_record_per_frame_and_only_ok_frames(tmp_path):
     assert sba.frame_timings(tmp_path / "missing") == [] and sba.summarise([], 5) is None
 
 
-@pytest.mark.core
-def test_table_gives_ratios_and_marks_new_recipes(tmp_path):
+def _rows(tmp_path) -> dict:
+    """A recipe with before (10, 10 s) and after (13, 15 s) frames, and a new one (after only)."""
     _manifest(tmp_path / "before", [10.0, 10.0])
     _manifest(tmp_path / "after", [13.0, 15.0])
     b = sba.summarise(sba.frame_timings(tmp_path / "before"), 20)
     a = sba.summarise(sba.frame_timings(tmp_path / "after"), 20)
-    rows = {
+    return {
         "old": {"before": b, "after": a, "ratio_total": 1.4, "ratio_render": 1.444},
         "new": {"before": None, "after": a},
     }
-    text = sba.table(rows)
+
+
+@pytest.mark.core
+def test_table_gives_ratios_and_marks_new_recipes(tmp_path):
+    text = sba.table(_rows(tmp_path))
     assert "| old | 2 | 10.00 | 14.00 | 1.40 | 9.00 / 13.00 (1.44) | 1.00 / 1.00 |" in text
     assert "| new | 2 | (new recipe) | 14.00 |" in text
 
@@ -86,12 +90,7 @@ def test_a_relative_out_folder_is_the_same_for_both_trees(tmp_path, monkeypatch)
 def test_plot_draws_every_recipe_before_and_after(tmp_path):
     from frameio import read_rgb
 
-    _manifest(tmp_path / "before", [10.0, 10.0])
-    _manifest(tmp_path / "after", [13.0, 15.0])
-    b = sba.summarise(sba.frame_timings(tmp_path / "before"), 20)
-    a = sba.summarise(sba.frame_timings(tmp_path / "after"), 20)
-    rows = {"old": {"before": b, "after": a, "ratio_total": 1.4}, "new": {"before": None, "after": a}}
-    sba.plot(rows, tmp_path / "speed.png")
+    sba.plot(_rows(tmp_path), tmp_path / "speed.png")
     image = read_rgb(tmp_path / "speed.png")
     assert image.shape[2] == 3 and image.shape[0] > 200
     assert (image < 200).any(axis=2).mean() > 0.1  # bars, not a blank canvas (axes and text: < 0.05)
