@@ -34,8 +34,8 @@ def _shard(text: str) -> tuple[int, int]:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from studio.passes_defaults import DEFAULTS, DENOISE_PREFILTERS, DENOISE_QUALITIES, SAMPLING_PATTERNS
-
+    """The flags of ``dtof render`` / ``studio/render.py``: what to render, the RGB render's quality
+    (:func:`_add_quality_arguments`), the Mitsuba export and renderer."""
     parser.add_argument("--recipe", help="recipe TOML, e.g. scenes/indoor_room.toml (optional with --spec)")
     parser.add_argument(
         "--count", type=positive_int, help="number of frames in the dataset (required without --spec)"
@@ -57,6 +57,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--width", type=positive_int, help="override the recipe's image width, pixels")
     parser.add_argument("--height", type=positive_int, help="override the recipe's image height, pixels")
+    _add_quality_arguments(parser)
+    _add_mitsuba_arguments(parser)
+    parser.add_argument("--verbose", action="store_true", help="show Cycles' own console output")
+    add_engine_flags(parser)
+
+
+def _add_quality_arguments(parser: argparse.ArgumentParser) -> None:
+    """The Cycles RGB render's quality flags (defaults: ``studio.passes_defaults.DEFAULTS``)."""
+    from studio.passes_defaults import DEFAULTS, DENOISE_PREFILTERS, DENOISE_QUALITIES, SAMPLING_PATTERNS
+
     parser.add_argument(
         "--samples",
         type=positive_int,
@@ -74,29 +84,26 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--no-denoise", action="store_true", help="disable OpenImageDenoise on the RGB render"
     )
-    parser.add_argument(
-        "--denoise-quality",
-        type=str.upper,
-        choices=DENOISE_QUALITIES,
-        default=DEFAULTS["denoise_quality"],
-        help="OpenImageDenoise network: HIGH, BALANCED or FAST (default %(default)s; cheaper ones "
-        "cost 0.4-1 dB PSNR, docs/studio.md)",
-    )
-    parser.add_argument(
-        "--denoise-prefilter",
-        type=str.upper,
-        choices=DENOISE_PREFILTERS,
-        default=DEFAULTS["denoise_prefilter"],
-        help="cleaning of the denoiser's albedo/normal guides: ACCURATE, FAST or NONE (default %(default)s)",
-    )
-    parser.add_argument(
-        "--sampling-pattern",
-        type=str.upper,
-        choices=SAMPLING_PATTERNS,
-        default=DEFAULTS["sampling_pattern"],
-        help="Cycles' sampling pattern: TABULATED_SOBOL, BLUE_NOISE (Sobol dithered across pixels) "
-        "or AUTOMATIC (default %(default)s)",
-    )
+    for key, choices, text in (
+        (
+            "denoise_quality",
+            DENOISE_QUALITIES,
+            "OpenImageDenoise network (cheaper ones cost 0.4-1 dB PSNR, docs/studio.md)",
+        ),
+        ("denoise_prefilter", DENOISE_PREFILTERS, "cleaning of the denoiser's albedo/normal guides"),
+        (
+            "sampling_pattern",
+            SAMPLING_PATTERNS,
+            "Cycles' sampling pattern (BLUE_NOISE: Sobol dithered across pixels)",
+        ),
+    ):
+        parser.add_argument(
+            "--" + key.replace("_", "-"),
+            type=str.upper,
+            choices=choices,
+            default=DEFAULTS[key],
+            help=f"{text}: {', '.join(choices)} (default %(default)s; case-insensitive)",
+        )
     parser.add_argument(
         "--max-bounces",
         type=non_negative_int,
@@ -115,6 +122,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=DEFAULTS["view_transform"],
         help="colour view transform of rgb.png (default %(default)s)",
     )
+
+
+def _add_mitsuba_arguments(parser: argparse.ArgumentParser) -> None:
+    """The Mitsuba export's and the Mitsuba renderer's flags."""
+    from studio.passes_defaults import DEFAULTS
+
     parser.add_argument("--no-mitsuba", action="store_true", help="do not write scene/ (Mitsuba export)")
     parser.add_argument(
         "--bump",
@@ -153,8 +166,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help=f"samples per pixel of the Mitsuba RGB render (no denoiser; default --samples if given, "
         f"else {MITSUBA_SPP})",
     )
-    parser.add_argument("--verbose", action="store_true", help="show Cycles' own console output")
-    add_engine_flags(parser)
 
 
 def frame_indices(args) -> tuple[int, ...] | None:
