@@ -42,6 +42,7 @@ CONFIGS = {
     "24 spp": ["--samples", "24"],
     "16 spp, BALANCED": ["--denoise-quality", "BALANCED"],
     "16 spp, FAST prefilter": ["--denoise-prefilter", "FAST"],
+    "16 spp, no prefilter": ["--denoise-prefilter", "NONE"],
     "12 spp, BALANCED": ["--samples", "12", "--denoise-quality", "BALANCED"],
     "10 spp, BALANCED": ["--samples", "10", "--denoise-quality", "BALANCED"],
     "16 spp, blue noise": ["--sampling-pattern", "BLUE_NOISE"],
