@@ -3,7 +3,7 @@
     git worktree add ../before 85a7519          # the tree to compare with
     python -m bench.studio_before_after --before-tree ../before --out renders/speed \\
         [--recipes indoor_room,street,tabletop,office,kitchen] [--frames 20] [--step 5] \\
-        [--width 640] [--height 480] [--threads 2]
+        [--width 640] [--height 480] [--threads 2] [--after-args "--samples 12"]
 
 Renders the first ``--frames`` frames (seed 0, default quality, Mitsuba export on: what ``dtof
 render`` does by default) of each recipe with this tree into ``OUT/after/<recipe>`` and with the
@@ -11,7 +11,9 @@ before tree (its own ``studio/render.py`` and ``scenes/<recipe>.toml``, this int
 ``OUT/before/<recipe>``. Batches of ``--step`` frames alternate between the two trees, so that
 both see the same machine load over the run (on a shared machine sequential timings drift by
 10-20 %); batches resume, so running it again only summarises. A recipe the before tree does not
-have is rendered after only.
+have is rendered after only. ``--after-args`` appends arguments to this tree's renders only (e.g.
+``"--samples 12"``: what a changed default would measure against the before tree's default); give
+each such study its own ``--out``, the folder's renders are resumed whatever the arguments.
 
 Timings are the per-frame ``timings_s`` of each dataset's ``manifest.jsonl``: ``total`` (sampling,
 build, both renders, writes, export), ``render`` (the Cycles RGB render, denoiser included),
@@ -27,6 +29,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shlex
 import statistics
 import subprocess
 import sys
@@ -43,8 +46,9 @@ STAGES = ("total", "render", "build", "export", "ground_truth_render", "write")
 RECIPES = ("indoor_room", "street", "tabletop", "office", "kitchen")
 
 
-def render_batch(tree: Path, recipe: str, out: Path, count: int, args) -> None:
-    """Render frames ``0..count-1`` of ``recipe`` with ``tree`` into ``out`` (resuming)."""
+def render_batch(tree: Path, recipe: str, out: Path, count: int, args, extra: list[str] = ()) -> None:
+    """Render frames ``0..count-1`` of ``recipe`` with ``tree`` into ``out`` (resuming), with the
+    ``studio/render.py`` arguments ``extra`` appended."""
     out.parent.mkdir(parents=True, exist_ok=True)
     cmd = [
         sys.executable,
@@ -52,6 +56,7 @@ def render_batch(tree: Path, recipe: str, out: Path, count: int, args) -> None:
         *batch_args(tree / "scenes" / f"{recipe}.toml", out, count, 0, args.width, args.height),
         "--threads",
         str(args.threads),
+        *extra,
     ]
     env = {**os.environ, "PYTHONPATH": str(tree), "PYTHONUNBUFFERED": "1"}
     with open(out.parent / f"{recipe}.log", "a") as log:
@@ -121,9 +126,10 @@ PHASES = (
 """Stages of a frame drawn by :func:`plot`, in bar order; ``total`` minus their sum is "other"."""
 
 
-def plot(results: dict, path: Path, target: float = 1.3) -> None:
-    """One row per recipe: stacked mean seconds per stage, before and after, the after bar labelled
-    with its ratio, and a tick at ``target`` times the before total."""
+def plot(results: dict, path: Path, target: float = 1.3, after_label: str = "after") -> None:
+    """One row per recipe: stacked mean seconds per stage, before and after (named ``after_label``
+    on the axis), the after bar labelled with its ratio, and a tick at ``target`` times the before
+    total."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -139,7 +145,7 @@ def plot(results: dict, path: Path, target: float = 1.3) -> None:
         limit = target * r["before"]["total_mean_s"] if r["before"] is not None else None
         for which in ("after", "before"):
             s = r[which]
-            ticks.append((y, f"{recipe} {which}"))
+            ticks.append((y, f"{recipe} {after_label if which == 'after' else which}"))
             if s is not None:
                 left = 0.0
                 parts = [s[f"{k}_mean_s"] for k, _ in PHASES]
@@ -184,7 +190,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--width", type=int, default=640)
     ap.add_argument("--height", type=int, default=480)
     ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument(
+        "--after-args",
+        default="",
+        help='extra studio/render.py arguments for this tree only, one string (e.g. "--samples 12")',
+    )
     args = ap.parse_args(argv)
+    after_extra = shlex.split(args.after_args)
     args.out = args.out.resolve()  # each tree renders with its own working directory
     before_tree = args.before_tree.resolve()
     if not (before_tree / "studio" / "render.py").is_file():
@@ -202,7 +214,7 @@ def main(argv: list[str] | None = None) -> int:
         for count in [*range(args.step, args.frames, args.step), args.frames]:
             if has_before:
                 render_batch(before_tree, recipe, args.out / "before" / recipe, count, args)
-            render_batch(ROOT, recipe, args.out / "after" / recipe, count, args)
+            render_batch(ROOT, recipe, args.out / "after" / recipe, count, args, after_extra)
             print(f"{recipe}: {count}/{args.frames} frames ({time.perf_counter() - t0:.0f} s)", flush=True)
         after = summarise(frame_timings(args.out / "after" / recipe), args.frames)
         before = summarise(frame_timings(args.out / "before" / recipe), args.frames) if has_before else None
@@ -216,10 +228,11 @@ def main(argv: list[str] | None = None) -> int:
         "after_tree": str(ROOT),
         "size": [args.width, args.height],
         "threads": args.threads,
+        "after_args": after_extra,
         "recipes": results,
     }
     (args.out / "speed.json").write_text(json.dumps(summary, indent=1) + "\n")
-    plot(results, args.out / "speed.png")
+    plot(results, args.out / "speed.png", after_label=" ".join(["after", *after_extra]))
     print(table(results))
     print(f"\n{args.out / 'speed.json'}\n{args.out / 'speed.png'}")
     return 0

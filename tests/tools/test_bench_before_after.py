@@ -72,7 +72,7 @@ def test_a_relative_out_folder_is_the_same_for_both_trees(tmp_path, monkeypatch)
     trees' frames where the summary reads them (it once sent the before tree's elsewhere)."""
     seen = []
 
-    def fake_batch(tree, recipe, out, count, args):
+    def fake_batch(tree, recipe, out, count, args, extra=()):
         seen.append(out)
         if not (out / "manifest.jsonl").is_file():
             _manifest(out, [12.0] * count)
@@ -94,3 +94,43 @@ def test_plot_draws_every_recipe_before_and_after(tmp_path):
     image = read_rgb(tmp_path / "speed.png")
     assert image.shape[2] == 3 and image.shape[0] > 200
     assert (image < 200).any(axis=2).mean() > 0.1  # bars, not a blank canvas (axes and text: < 0.05)
+
+
+@pytest.mark.core
+def test_after_args_reach_only_this_trees_renders_and_the_summary(tmp_path, monkeypatch):
+    """``--after-args "--samples 12"``: what a changed default would measure against the before
+    tree's default; the before tree must render with its own defaults."""
+    calls = []
+
+    def fake_batch(tree, recipe, out, count, args, extra=()):
+        calls.append((out.parent.name, list(extra)))
+        if not (out / "manifest.jsonl").is_file():
+            _manifest(out, [12.0] * count)
+
+    monkeypatch.setattr(sba, "render_batch", fake_batch)
+    argv = ["--before-tree", str(sba.ROOT), "--out", str(tmp_path / "o"), "--recipes", "tabletop"]
+    argv += ["--frames", "4", "--step", "2", "--after-args", "--samples 12 --denoise-quality BALANCED"]
+    assert sba.main(argv) == 0
+    extra = ["--samples", "12", "--denoise-quality", "BALANCED"]
+    assert calls == [("before", []), ("after", extra)] * 2
+    assert json.loads((tmp_path / "o" / "speed.json").read_text())["after_args"] == extra
+
+
+@pytest.mark.core
+def test_render_batch_appends_the_extra_arguments(tmp_path, monkeypatch):
+    seen = {}
+
+    class Done:
+        returncode = 0
+
+    def fake_run(cmd, **kw):
+        seen["cmd"] = cmd
+        return Done()
+
+    monkeypatch.setattr(sba.subprocess, "run", fake_run)
+    args = sba.argparse.Namespace(width=64, height=48, threads=1)
+    sba.render_batch(sba.ROOT, "tabletop", tmp_path / "after" / "tabletop", 3, args, ["--samples", "12"])
+    cmd = seen["cmd"]
+    assert cmd[-2:] == ["--samples", "12"] and cmd[cmd.index("--threads") + 1] == "1"
+    sba.render_batch(sba.ROOT, "tabletop", tmp_path / "after" / "tabletop", 3, args)
+    assert seen["cmd"][-2:] == ["--threads", "1"]
