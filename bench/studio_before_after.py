@@ -166,7 +166,7 @@ def plot(results: dict, path: Path, target: float = 1.3, after_label: str = "aft
                 if which == "after" and r.get("ratio_total"):
                     text += f"  ({r['ratio_total']:.2f}x)"
                 x_text = max(left, limit) if which == "after" and limit is not None else left
-                ax.text(x_text + 0.1, y, text, va="center", fontsize=8)
+                ax.text(x_text + (0.3 if x_text > left else 0.1), y, text, va="center", fontsize=8)
             y += 1.0
         if limit is not None:  # on the after bar, drawn two rows up
             ax.plot([limit, limit], [y - 2.4, y - 1.6], color="k", lw=1.5)
