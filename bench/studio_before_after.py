@@ -34,6 +34,7 @@ import statistics
 import subprocess
 import sys
 import time
+from collections.abc import Sequence
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -46,7 +47,7 @@ STAGES = ("total", "render", "build", "export", "ground_truth_render", "write")
 RECIPES = ("indoor_room", "street", "tabletop", "office", "kitchen")
 
 
-def render_batch(tree: Path, recipe: str, out: Path, count: int, args, extra: list[str] = ()) -> None:
+def render_batch(tree: Path, recipe: str, out: Path, count: int, args, extra: Sequence[str] = ()) -> None:
     """Render frames ``0..count-1`` of ``recipe`` with ``tree`` into ``out`` (resuming), with the
     ``studio/render.py`` arguments ``extra`` appended."""
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -63,6 +64,26 @@ def render_batch(tree: Path, recipe: str, out: Path, count: int, args, extra: li
         proc = subprocess.run(cmd, cwd=tree, env=env, stdout=log, stderr=subprocess.STDOUT)
     if proc.returncode != 0:
         raise SystemExit(f"{tree}: {recipe} frames 0..{count - 1} failed (log: {out.parent / recipe}.log)")
+
+
+class _AfterArgsParser(argparse.ArgumentParser):
+    def error(self, message):
+        raise SystemExit(f"--after-args: {message}")
+
+
+def after_arguments(text: str) -> list[str]:
+    """``--after-args`` as a list, checked by this tree's ``studio/render.py`` parser before anything
+    renders (a bad flag would otherwise fail the first after batch, after a before batch)."""
+    try:
+        extra = shlex.split(text)
+    except ValueError as exc:
+        raise SystemExit(f"--after-args {text!r}: {exc}") from None
+    from dtof import render
+
+    parser = _AfterArgsParser(prog="studio/render.py")
+    render.add_arguments(parser)
+    parser.parse_args([*batch_args(ROOT / "scenes" / "tabletop.toml", Path("out"), 1, 0, 64, 48), *extra])
+    return extra
 
 
 def frame_timings(dataset: Path) -> list[dict]:
@@ -196,7 +217,7 @@ def main(argv: list[str] | None = None) -> int:
         help='extra studio/render.py arguments for this tree only, one string (e.g. "--samples 12")',
     )
     args = ap.parse_args(argv)
-    after_extra = shlex.split(args.after_args)
+    after_extra = after_arguments(args.after_args)
     args.out = args.out.resolve()  # each tree renders with its own working directory
     before_tree = args.before_tree.resolve()
     if not (before_tree / "studio" / "render.py").is_file():

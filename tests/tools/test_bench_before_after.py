@@ -134,3 +134,21 @@ def test_render_batch_appends_the_extra_arguments(tmp_path, monkeypatch):
     assert cmd[-2:] == ["--samples", "12"] and cmd[cmd.index("--threads") + 1] == "1"
     sba.render_batch(sba.ROOT, "tabletop", tmp_path / "after" / "tabletop", 3, args)
     assert seen["cmd"][-2:] == ["--threads", "1"]
+
+
+@pytest.mark.core
+@pytest.mark.parametrize(
+    "text, named",
+    [
+        ("--samples", "--samples"),
+        ("--nosuch 3", "--nosuch"),
+        ("--samples 0", "0"),
+        ('"--samples 12', "quotation"),
+    ],
+)
+def test_bad_after_args_are_refused_before_anything_renders(tmp_path, monkeypatch, text, named):
+    monkeypatch.setattr(sba, "render_batch", lambda *a, **k: pytest.fail("rendered despite bad --after-args"))
+    argv = ["--before-tree", str(sba.ROOT), "--out", str(tmp_path / "o"), "--recipes", "tabletop"]
+    with pytest.raises(SystemExit, match="--after-args") as err:
+        sba.main([*argv, f"--after-args={text}"])
+    assert named in str(err.value) and not (tmp_path / "o").exists()
