@@ -82,7 +82,7 @@ def after_arguments(text: str) -> list[str]:
 
     parser = _AfterArgsParser(prog="studio/render.py")
     render.add_arguments(parser)
-    parser.parse_args([*batch_args(ROOT / "scenes" / "tabletop.toml", Path("out"), 1, 0, 64, 48), *extra])
+    parser.parse_args(["--out", "out", *extra])  # --out: the one flag the parser requires
     return extra
 
 

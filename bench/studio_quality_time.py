@@ -76,13 +76,13 @@ def measure(args) -> dict:
     from frameio import read_rgb
 
     results = {}
+    configs = getattr(args, "configs", None) or list(CONFIGS)
     for recipe in args.recipes:
         base = args.out / recipe
         ref_dir = base / f"reference_{args.reference_spp}spp"
         ref_extra = ["--samples", str(args.reference_spp), "--adaptive-threshold", "0"]
         render(recipe, args.frame, ref_dir, ref_extra, args)
         ref = read_rgb(ref_dir / f"{args.frame:06d}" / "rgb.png")
-        configs = getattr(args, "configs", None) or list(CONFIGS)
         times = {label: [] for label in configs}
         quality = {}
         for rep in range(args.repeats):

@@ -32,7 +32,6 @@ from collections.abc import Callable
 from pathlib import Path
 
 import bpy
-import numpy as np
 
 import studio
 from frameio import (
@@ -341,8 +340,7 @@ def _render_frame_mitsuba(
         if geometry is not None:
             lens = lens_map(spec.camera, geometry)
             rgb = warp_bilinear(rgb, lens[0], lens[1])
-            maps = {field: getattr(wide, field) for field in _WARPED_FIELDS}
-            maps["mask"] = np.where(maps["mask"], 255, 0).astype(np.uint8)
+            maps = {field: getattr(wide, field) for field in _WARPED_FIELDS}  # mask: bool, warped as is
             write_fields(folder, warp_ground_truth(maps, *lens))
         record = finish_rgb(scene, rgb, spec.photo, folder / "rgb.png")
         linear_path.unlink()
