@@ -308,7 +308,7 @@ def bake_sky(spec: SceneSpec, out_dir: Path) -> str | None:
     frame with (``studio.build.sky_radiance``: linear RGB radiance in Blender units,
     equirectangular, first row = zenith, 256 x 128, ~0.3 MB). Returns the file name relative to
     ``out_dir``, or None for a uniform sky (the export keeps its ``constant`` emitter). Its
-    Mitsuba ``envmap`` to_world is ``studio.export_mitsuba_rgb.SKY_TO_WORLD``."""
+    Mitsuba ``envmap`` to_world is ``studio.mitsuba.scene_rgb.SKY_TO_WORLD``."""
     if spec.world.sky_model == "uniform":
         return None
     atomic_write_bytes(out_dir / SKY_FILE, encode_exr(sky_radiance(spec.world)))

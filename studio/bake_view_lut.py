@@ -1,11 +1,11 @@
 """Bake a Blender view transform (e.g. AgX) into a 3D LUT that the Mitsuba renderer applies.
 
 Blender's view transforms are OpenColorIO configs that only Blender has; the Mitsuba camera
-renderer (``sensors/mitsuba/camera_render.py``, no bpy) reproduces them from a LUT sampled
+renderer (``studio/mitsuba/camera_render.py``, no bpy) reproduces them from a LUT sampled
 through Blender itself: a lattice of ``size^3`` linear Rec.709 colours, log2-spaced per channel
 over ``[min_ev, max_ev]`` stops (AgX's own log range by default), is written into a float image and
 saved with ``Image.save_render`` under the scene's view transform on the sRGB display (dither 0,
-16-bit PNG), then read back. The result is ``sensors/mitsuba/data/view_<name>.npz`` with
+16-bit PNG), then read back. The result is ``studio/mitsuba/data/view_<name>.npz`` with
 ``lut_u16`` (size x size x size x 3, uint16 display code values / 65535, indexed [r, g, b]),
 ``min_ev``, ``max_ev``, ``view_transform``, ``blender``.
 
@@ -91,7 +91,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--size", type=int, default=41, help="lattice points per channel (default 41)")
     parser.add_argument("--min-ev", type=float, default=AGX_MIN_EV)
     parser.add_argument("--max-ev", type=float, default=AGX_MAX_EV)
-    parser.add_argument("--out", help="output .npz (default sensors/mitsuba/data/view_<name>.npz)")
+    parser.add_argument("--out", help="output .npz (default studio/mitsuba/data/view_<name>.npz)")
     args = parser.parse_args(argv)
     fields = bake(args.view_transform, args.size, args.min_ev, args.max_ev)
     out = (

@@ -586,7 +586,7 @@ def sky_radiance(w: WorldSpec, px: int = SKY_PX) -> np.ndarray:
     spp, box filter) in a scratch scene; first row = zenith; below the horizon (where the model
     is black) the horizon row times ``GROUND_FACTOR``; texel (u, v) looks along
     ``SKY_TO_WORLD @ (sin 2pi u sin pi v, cos pi v, -cos 2pi u sin pi v)`` (Mitsuba's envmap
-    convention, ``studio/export_mitsuba_rgb.py``; checked with a world that emits its own view
+    convention, ``studio/mitsuba/scene_rgb.py``; checked with a world that emits its own view
     direction, error 1e-4). Cached in this process by the sky's parameters (16 entries)."""
     key = repr((w.sun_elevation_deg, w.sun_azimuth_deg, w.aerosol_density, w.sky_strength, px))
     if key not in _SKY_CACHE:

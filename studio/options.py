@@ -228,7 +228,7 @@ def config_from_args(args: argparse.Namespace):
         raise ConfigError("--recipe and --count (or --frames) are required (unless --spec is given)")
     mitsuba = None
     if args.renderer == "mitsuba":
-        from studio.mitsuba_renderer import MitsubaSettings, resolve_mitsuba_python
+        from studio.mitsuba.renderer import MitsubaSettings, resolve_mitsuba_python
 
         spp = args.mitsuba_spp or args.samples or MITSUBA_SPP  # --samples maps when --mitsuba-spp is absent
         if args.mitsuba_spp and args.samples:

@@ -16,8 +16,12 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-# Blender's bundled Python does not know this repository: make `import scenes, studio` work.
-_ROOT = str(Path(__file__).resolve().parent.parent)
+# Blender's bundled Python does not know this repository: make `import scenes, studio` work. And
+# `python studio/render.py` puts this script's folder first on sys.path, where the subpackage
+# `studio/mitsuba` would shadow the real `mitsuba` module: take that folder off.
+_HERE = Path(__file__).resolve().parent
+sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != _HERE]
+_ROOT = str(_HERE.parent)
 if _ROOT not in sys.path:
     sys.path.insert(0, _ROOT)
 

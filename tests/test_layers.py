@@ -50,12 +50,27 @@ FORBIDDEN: dict[str, set[str]] = {
     "frameio": {"bpy", "torch", "mitsuba", "drjit", "mitransient"},
     "scenes": {"bpy", "torch", "mitsuba", "drjit", "mitransient", "cv2"},
     "viz": {"bpy", "torch", "mitsuba", "drjit", "mitransient"},
-    "studio": {"torch", "cv2"},
-    "sensors": {"bpy", "torch"},
+    "studio": {"torch", "cv2", "mitsuba", "drjit", "mitransient"},
+    "studio.mitsuba": {"torch", "mitransient"},
+    "sensors": {"bpy", "torch", "mitsuba", "drjit", "mitransient"},
+    "sensors.mitsuba": {"bpy", "torch"},
     "datasets": {"bpy", "torch", "mitsuba", "drjit", "mitransient"},
     "trainer": {"bpy", "mitsuba", "drjit", "mitransient"},
 }
-"""Third-party modules each room must not import (anywhere in it)."""
+"""Third-party modules each room must not import (anywhere in it). A room is a package or a
+subpackage with its own rules (``studio.mitsuba`` may use Mitsuba and OpenCV, the rest of the
+studio may not; only ``sensors.mitsuba`` of the sensors may use Mitsuba); a module belongs to the
+longest room that contains it."""
+
+
+def room_of(module: str) -> str:
+    """The longest key of :data:`FORBIDDEN` that is ``module`` or a package above it."""
+    parts = module.split(".")
+    for n in range(len(parts), 0, -1):
+        if ".".join(parts[:n]) in FORBIDDEN:
+            return ".".join(parts[:n])
+    return parts[0]
+
 
 FORBIDDEN_AT_IMPORT: dict[str, set[str]] = {"farm": {"bpy", "torch"}}
 """Third-party modules a room must not import at module level (workers import them)."""
@@ -186,6 +201,12 @@ def test_the_scan_sees_every_package_and_every_kind_of_import():
         ("bpy", 11, False),
         ("frameio.errors", 12, False),
     ]
+    assert [room_of(m) for m in ("studio.mitsuba.export", "studio.batch", "sensors.spad", "farm.ray")] == [
+        "studio.mitsuba",
+        "studio",
+        "sensors",
+        "farm",
+    ]
     assert strongly_connected({"a": {"b"}, "b": {"c", "a"}, "c": set(), "d": {"d"}}) == [
         frozenset({"a", "b"}),
         frozenset({"d"}),
@@ -218,11 +239,11 @@ def test_no_package_imports_a_forbidden_backend():
     mods, imports = _scan()
     bad = []
     for module, found in imports.items():
-        pkg = module.split(".")[0]
+        pkg, room = module.split(".")[0], room_of(module)
         for target, line, top in found:
             top_name = target.split(".")[0]
-            if top_name in FORBIDDEN.get(pkg, ()) or (top and top_name in FORBIDDEN_AT_IMPORT.get(pkg, ())):
-                bad.append(f"{mods[module][0].relative_to(ROOT)}:{line}: {pkg} must not import {top_name}")
+            if top_name in FORBIDDEN.get(room, ()) or (top and top_name in FORBIDDEN_AT_IMPORT.get(pkg, ())):
+                bad.append(f"{mods[module][0].relative_to(ROOT)}:{line}: {room} must not import {top_name}")
     assert not bad, "\n".join(bad)
 
 

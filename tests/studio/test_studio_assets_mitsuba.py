@@ -1,6 +1,6 @@
 """The environment map of ``[assets] hdris`` in the Mitsuba export: the background of an
 azimuth/elevation-coded HDRI, rotated by 30 deg, looks the same in Cycles and in Mitsuba's render
-of ``scene/scene_rgb.xml`` (``studio.export_mitsuba_rgb.envmap_to_world``)."""
+of ``scene/scene_rgb.xml`` (``studio.mitsuba.scene_rgb.envmap_to_world``)."""
 
 from __future__ import annotations
 
@@ -36,7 +36,7 @@ def test_envmap_orientation_matches_cycles(tmp_path):
     assert proc.returncode == 0, proc.stderr
     frame, mi_dir = tmp_path / "out" / "000000", tmp_path / "mi"
     shutil.copytree(frame, mi_dir)
-    cmd = [sys.executable, "-m", "sensors.mitsuba.camera_render", str(mi_dir), "--spp", "16"]
+    cmd = [sys.executable, "-m", "studio.mitsuba.camera_render", str(mi_dir), "--spp", "16"]
     cmd += ["--view-transform", "Standard", "--no-ground-truth"]
     done = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr

@@ -57,7 +57,7 @@ def test_new_recipes_render_in_both_renderers(tmp_path, recipe, renderer):
 
 
 def _ply(path: Path) -> np.ndarray:
-    """Vertex positions (N, 3) of a binary PLY written by studio.export_mitsuba.write_ply."""
+    """Vertex positions (N, 3) of a binary PLY written by studio.mitsuba.export.write_ply."""
     data = path.read_bytes()
     end = data.index(b"end_header\n") + len(b"end_header\n")
     header = data[:end].decode("ascii").splitlines()

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from scenes.spec import LightSpec, MaterialSpec
-from sensors.mitsuba.camera_render import agx_approx, srgb_oetf, tone_map
-from studio.export_mitsuba_rgb import _light_xml, bsdf_family, rgb_bsdf_xml
+from studio.mitsuba.camera_render import agx_approx, srgb_oetf, tone_map
+from studio.mitsuba.scene_rgb import _light_xml, bsdf_family, rgb_bsdf_xml
 
 pytestmark = pytest.mark.mitsuba
 

@@ -182,7 +182,7 @@ def test_camera_render_module_rerenders_a_frame_in_place(diffuse, tmp_path):
     (frame / "z_depth.exr").unlink()
     spec = read_json(frame / "spec.json")
     seed = (spec["frame_entropy"][0] ^ spec["index"]) % 2**31
-    cmd = [sys.executable, "-m", "sensors.mitsuba.camera_render", str(frame), "--spp", "128",
+    cmd = [sys.executable, "-m", "studio.mitsuba.camera_render", str(frame), "--spp", "128",
            "--max-depth", str(record["mitsuba"]["max_depth"]), "--seed", str(seed)]  # fmt: skip
     proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
@@ -216,8 +216,8 @@ def _npz(path: Path) -> dict:
 def test_view_lut_bake_reproduces_the_srgb_oetf_and_the_shipped_agx_lut(tmp_path, reference):
     import shutil
 
-    from sensors.mitsuba.camera_render import LUT_DIR, srgb_oetf
     from studio.bake_view_lut import lattice
+    from studio.mitsuba.camera_render import LUT_DIR, srgb_oetf
 
     std = _npz(_bake(tmp_path, "Standard", size=9))
     nodes = lattice(9, float(std["min_ev"]), float(std["max_ev"]))

@@ -17,7 +17,7 @@ import pytest
 
 from frameio import list_frames, load_frame, read_exr
 from scenes.spec import rotation_matrix_deg, spec_from_json
-from studio.export_mitsuba_rgb import SKY_TO_WORLD
+from studio.mitsuba.scene_rgb import SKY_TO_WORLD
 from studio.testing import ROOT, ensure_dataset, run_python
 
 
@@ -43,7 +43,7 @@ def test_street_renders_in_cycles_and_mitsuba_with_the_same_sky(street, tmp_path
     copy = tmp_path / "frame"
     shutil.copytree(folder, copy)
     proc = subprocess.run(
-        [sys.executable, "-m", "sensors.mitsuba.camera_render", str(copy), "--spp", "4"]
+        [sys.executable, "-m", "studio.mitsuba.camera_render", str(copy), "--spp", "4"]
         + ["--view-transform", "AgX", "--no-ground-truth"],
         cwd=ROOT,
         capture_output=True,

@@ -58,7 +58,7 @@ def _cam(clip_start_m: float) -> dict:
 @pytest.mark.parametrize("clip_start, z_expected, instance", [(0.01, 0.5, 1), (1.0, 2.0, 2), (0.49, 0.5, 1)])
 def test_ground_truth_starts_at_the_near_clip_plane(tmp_path, clip_start, z_expected, instance):
     from sensors.mitsuba.backend import use_variant
-    from sensors.mitsuba.camera_render import ground_truth_maps, resolve_rgb_variant
+    from studio.mitsuba.camera_render import ground_truth_maps, resolve_rgb_variant
 
     use_variant(resolve_rgb_variant(None))
     import mitsuba as mi

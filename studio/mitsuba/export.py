@@ -21,7 +21,7 @@
 - ``scene/materials.json``: material id -> full material (RGB and NIR) and object -> ids, for tools
   that need more than the XML says.
 - ``scene/scene_rgb.xml``: the same meshes and camera with the RGB materials and visible lights
-  (``studio/export_mitsuba_rgb.py``), which ``--renderer mitsuba`` renders; a frame lit by an
+  (``studio/mitsuba/scene_rgb.py``), which ``--renderer mitsuba`` renders; a frame lit by an
   environment map gets a copy of it (``scene/textures/envmap.exr``, ``studio/assets.py``) as an
   ``envmap`` emitter there. ``scene.xml`` keeps the constant NIR sky (an RGB map says nothing
   about 905-940 nm). Without an environment map, a physical sky is baked by Cycles into
@@ -43,7 +43,7 @@ from scenes.spec import MaterialSpec, SceneSpec, rotation_matrix_deg
 from studio.assets import export_envmap
 from studio.bake import BAKE_PX, bake_sky, bake_textures
 from studio.build import UV_MAP
-from studio.export_mitsuba_rgb import bitmap, bsdf_family, rgb_scene_xml
+from studio.mitsuba.scene_rgb import bitmap, bsdf_family, rgb_scene_xml
 
 _FLAT_SHAPES = ("box", "plane")
 

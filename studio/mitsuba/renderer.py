@@ -2,7 +2,7 @@
 
 Blender's Python (and the studio room) has no mitsuba, so the batch writes the frame's
 ``camera.json``, ``spec.json`` and ``scene/`` into its temporary folder and then runs
-``<mitsuba python> -m sensors.mitsuba.camera_render <tmp folder> ...``, which writes ``rgb.png`` and
+``<mitsuba python> -m studio.mitsuba.camera_render <tmp folder> ...``, which writes ``rgb.png`` and
 the ground-truth maps there, before the batch renames the folder. Nothing here imports mitsuba.
 """
 
@@ -19,11 +19,12 @@ from pathlib import Path
 
 from frameio.errors import ConfigError
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
+"""The repository root (the folder holding `studio/`), where the renderer subprocess runs."""
 MITSUBA_VIEW_TRANSFORMS = ("Standard", "AgX", "Raw")
 """View transforms the Mitsuba renderer reproduces (AgX through an analytic fit, docs/studio.md)."""
 MITSUBA_LINEAR_RGB = "rgb_linear.exr"
-"""The linear render ``sensors.mitsuba.camera_render --linear-exr`` writes beside rgb.png (HxWx3
+"""The linear render ``studio.mitsuba.camera_render --linear-exr`` writes beside rgb.png (HxWx3
 linear Rec.709; the batch finishes it with the lens warp and [photo] effects, then deletes it)."""
 
 
@@ -92,7 +93,7 @@ def camera_render_command(
     cmd = [
         settings.python,
         "-m",
-        "sensors.mitsuba.camera_render",
+        "studio.mitsuba.camera_render",
         str(folder),
         "--spp",
         str(settings.spp),

@@ -1,4 +1,4 @@
-"""Mitsuba as the frame's RGB renderer and ground-truth source (``python -m sensors.mitsuba.camera_render``).
+"""Mitsuba as the frame's RGB renderer and ground-truth source (``python -m studio.mitsuba.camera_render``).
 
 Given a frame folder written by the studio (``camera.json``, ``scene/scene.xml``,
 ``scene/scene_rgb.xml``, ``scene/materials.json``), this module writes the frame's
@@ -21,7 +21,8 @@ Given a frame folder written by the studio (``camera.json``, ``scene/scene.xml``
   meshes without the RGB scene's emitter rectangles, which Blender's camera does not see either).
 
 The variant is chosen at the entry point (``llvm_ad_rgb`` by default, ``cuda_ad_rgb`` when a CUDA
-device is usable) through :func:`sensors.mitsuba.backend.use_variant`.
+device is usable, :func:`resolve_rgb_variant`). This module needs Mitsuba and the frame contract
+only: the dToF adapter (``sensors.mitsuba``, mitransient) is not involved.
 """
 
 from __future__ import annotations
@@ -38,6 +39,7 @@ import numpy as np
 from frameio import (
     FrameError,
     read_camera,
+    read_image,
     read_json,
     write_exr,
     write_fields,
@@ -131,7 +133,7 @@ def tone_map(linear: np.ndarray, view_transform: str) -> np.ndarray:
     """HxWx3 linear Rec.709 -> HxWx3 uint8 sRGB through the named view transform.
 
     ``Standard``: the sRGB OETF. ``AgX``: Blender's own AgX through the LUT baked from Blender
-    (``sensors/mitsuba/data/view_agx.npz``), or the analytic fit :func:`agx_approx` if that file is
+    (``studio/mitsuba/data/view_agx.npz``), or the analytic fit :func:`agx_approx` if that file is
     missing. ``Raw``: clipped linear."""
     if view_transform == "Standard":
         encoded = srgb_oetf(linear)
@@ -159,12 +161,10 @@ def tone_map(linear: np.ndarray, view_transform: str) -> np.ndarray:
 def resolve_rgb_variant(requested: str | None = None) -> str:
     """``None``/``auto``: ``cuda_ad_rgb`` when a CUDA device is usable, else ``llvm_ad_rgb``;
     ``cuda``/``llvm``: that backend's ``*_ad_rgb``; anything else is used as named (must be ``*_rgb``)."""
-    from sensors.mitsuba.backend import available_variants, cuda_available
+    import mitsuba as mi
 
     if requested in (None, "", "auto"):
-        name = (
-            "cuda_ad_rgb" if ("cuda_ad_rgb" in available_variants() and cuda_available()) else "llvm_ad_rgb"
-        )
+        name = "cuda_ad_rgb" if ("cuda_ad_rgb" in mi.variants() and _cuda_available()) else "llvm_ad_rgb"
     elif requested in ("cuda", "llvm"):
         name = f"{requested}_ad_rgb"
     else:
@@ -173,7 +173,27 @@ def resolve_rgb_variant(requested: str | None = None) -> str:
         raise ConfigError(
             f"Mitsuba variant {name!r}: the camera renderer needs an RGB variant (e.g. llvm_ad_rgb)"
         )
+    if name not in mi.variants():
+        raise ConfigError(f"Mitsuba variant {name!r} is not available; valid: {', '.join(mi.variants())}")
     return name
+
+
+def _cuda_available() -> bool:
+    """True when Dr.Jit can use a CUDA device."""
+    try:
+        import drjit as dr
+
+        return bool(dr.has_backend(dr.JitBackend.CUDA))
+    except Exception:  # noqa: BLE001 - no driver, no device: just not available
+        return False
+
+
+def renderer_versions() -> dict[str, str]:
+    """Versions of the renderer stack, for the frame's provenance."""
+    import drjit as dr
+    import mitsuba as mi
+
+    return {"mitsuba": mi.__version__, "drjit": dr.__version__}
 
 
 # ----------------------------------------------------------------------------- rendering
@@ -270,14 +290,13 @@ def ground_truth_maps(mi, folder: Path, cam: dict) -> dict[str, np.ndarray]:
 
 def _texture(folder: Path, rel: str) -> np.ndarray:
     """A baked texture of ``scene/`` as float 0..1, HxWxC (C = 1 or 3), rows in file order."""
-    import cv2
-
     path = folder / "scene" / rel
-    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-    if img is None:
-        raise FrameError(f"{path}: baked texture missing or unreadable")
+    try:
+        img = read_image(path)
+    except FrameError as exc:
+        raise FrameError(f"baked texture {exc}") from None
     img = img.astype(np.float64) / (65535.0 if img.dtype == np.uint16 else 255.0)
-    return img[..., None] if img.ndim == 2 else img[..., 2::-1]  # BGR -> RGB
+    return img[..., None] if img.ndim == 2 else img[..., :3]
 
 
 def sample_texture(img: np.ndarray, uv: np.ndarray) -> np.ndarray:
@@ -316,8 +335,6 @@ def render_frame_folder(
     ``seed`` the sampler seed (>= 0); ``linear_exr`` also writes ``rgb_linear.exr`` (HxWx3 linear).
     Returns ``{"variant", "timings_s": {"load_variant", "render", "ground_truth", "write"}, ...}``.
     """
-    from sensors.mitsuba.backend import use_variant, versions
-
     folder = Path(folder)
     if view_transform not in VIEW_TRANSFORMS:
         raise ConfigError(
@@ -333,8 +350,10 @@ def render_frame_folder(
         raise FrameError(f"{scene_rgb}: file not found (re-export the frame with this version of the studio)")
     t = {}
     t0 = time.perf_counter()
-    name = use_variant(resolve_rgb_variant(variant))
     import mitsuba as mi
+
+    name = resolve_rgb_variant(variant)
+    mi.set_variant(name)  # no mitransient here: an RGB path tracer and ray casts only
 
     t["load_variant"] = time.perf_counter() - t0
     t0 = time.perf_counter()
@@ -361,14 +380,14 @@ def render_frame_folder(
         "view_transform": view_transform,
         "view_lut": (load_view_lut(view_transform) or {}).get("path", "") if view_transform == "AgX" else "",
         "seed": int(seed),
-        "versions": versions(),
+        "versions": renderer_versions(),
         "timings_s": {k: round(v, 4) for k, v in t.items()},
     }
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
-        prog="python -m sensors.mitsuba.camera_render",
+        prog="python -m studio.mitsuba.camera_render",
         description="Render a studio frame folder's rgb.png and ground truth with Mitsuba 3.",
     )
     parser.add_argument("frame_dir", help="frame folder with camera.json and scene/scene_rgb.xml")

@@ -246,7 +246,7 @@ def _envmap_xml(spec: SceneSpec, filename: str) -> str:
 
 
 def rgb_sensor_xml(sensor_xml: str) -> str:
-    """The RGB scene's ``<sensor>``: scene.xml's (``studio.export_mitsuba.sensor_xml``) with the
+    """The RGB scene's ``<sensor>``: scene.xml's (``studio.mitsuba.export.sensor_xml``) with the
     Gaussian pixel filter that matches Cycles' Blackman-Harris instead of the box filter."""
     return sensor_xml.replace(
         '<rfilter type="box"/>',
@@ -277,7 +277,7 @@ def rgb_scene_xml(
         '<?xml version="1.0" encoding="utf-8"?>\n',
         f"<!-- dtof-studio RGB scene: recipe {spec.recipe}, seed {spec.dataset_seed}, frame {spec.index}. "
         "World = Blender world (z up), metres; linear Rec.709 RGB; Blender's Principled BSDFs and "
-        "lights mapped as in studio/export_mitsuba_rgb.py. -->\n",
+        "lights mapped as in studio/mitsuba/scene_rgb.py. -->\n",
         '<scene version="3.0.0">\n',
         '  <default name="spp" value="64"/>\n  <default name="max_depth" value="8"/>\n',
         rgb_sensor_xml(sensor_xml),
