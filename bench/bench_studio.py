@@ -31,6 +31,7 @@ ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
+from frameio import read_manifest  # noqa: E402
 from studio.testing import batch_args, run_render  # noqa: E402
 
 RECIPES = ("indoor_room", "office", "kitchen", "street", "tabletop")
@@ -43,7 +44,7 @@ def _batch(
     proc = run_render(args, timeout_s=3600)
     if proc.returncode != 0:
         raise RuntimeError(f"{recipe} {width}x{height}: render failed\n{proc.stderr[-2000:]}")
-    return [json.loads(line) for line in (out / "manifest.jsonl").read_text().splitlines() if line.strip()]
+    return [r for _, r in sorted(read_manifest(out, strict=True).items())]
 
 
 def _summary(records: list[dict]) -> dict:

@@ -34,6 +34,7 @@ ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
+from frameio import read_manifest  # noqa: E402
 from studio.testing import run_render  # noqa: E402
 
 RECIPES = ("indoor_room", "office", "kitchen", "street", "tabletop")
@@ -73,8 +74,7 @@ def _render(
     proc = run_render(args, timeout_s=3600)
     if proc.returncode != 0:
         raise RuntimeError(f"{recipe} {renderer} {spp} spp: render failed\n{proc.stderr[-2000:]}")
-    lines = [json.loads(x) for x in (out / "manifest.jsonl").read_text().splitlines() if x.strip()]
-    return lines[-1]
+    return read_manifest(out, strict=True)["000000"]
 
 
 def _rgb(folder: Path) -> np.ndarray:

@@ -21,6 +21,8 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
+sys.path.insert(0, str(ROOT))
+from frameio import write_json  # noqa: E402
 
 
 def discover() -> list[str]:
@@ -78,10 +80,7 @@ def main(argv: list[str] | None = None) -> int:
         },
         "benchmarks": results,
     }
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = args.out.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(doc, indent=2) + "\n")
-    os.replace(tmp, args.out)
+    write_json(args.out, doc)  # atomic: an interrupted bench leaves the previous results
     print(f"[bench] wrote {args.out}")
     failed = [n for n in names if "error" in results[n]]
     if failed:

@@ -41,6 +41,7 @@ ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
+from frameio import read_manifest  # noqa: E402
 from studio.testing import batch_args  # noqa: E402
 
 STAGES = ("total", "render", "build", "export", "ground_truth_render", "write")
@@ -88,15 +89,8 @@ def after_arguments(text: str) -> list[str]:
 
 def frame_timings(dataset: Path) -> list[dict]:
     """The ``timings_s`` of every frame rendered ok in ``dataset`` (last record per frame)."""
-    manifest = dataset / "manifest.jsonl"
-    if not manifest.is_file():
-        return []
-    last = {}
-    for line in manifest.read_text().splitlines():
-        if line.strip():
-            record = json.loads(line)
-            last[int(record["index"])] = record
-    return [last[i]["timings_s"] for i in sorted(last) if last[i].get("status") == "ok"]
+    last = read_manifest(dataset, strict=True)  # {} when there is no manifest yet
+    return [last[name]["timings_s"] for name in sorted(last) if last[name].get("status") == "ok"]
 
 
 def summarise(timings: list[dict], frames: int) -> dict | None:

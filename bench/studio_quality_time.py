@@ -33,6 +33,7 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from bench.bench_studio import psnr  # noqa: E402
+from frameio import frame_name, manifest_path, read_manifest  # noqa: E402
 from studio.testing import batch_args, run_render  # noqa: E402
 
 CONFIGS = {
@@ -54,8 +55,7 @@ CONFIGS = {
 
 def render(recipe: str, frame: int, out: Path, extra: list[str], args) -> dict:
     """The manifest record of frame ``frame`` of ``recipe`` rendered into ``out`` (reused if there)."""
-    manifest = out / "manifest.jsonl"
-    if not manifest.is_file():
+    if not manifest_path(out).is_file():
         proc = run_render(
             [
                 *batch_args(ROOT / "scenes" / f"{recipe}.toml", out, frame + 1, 0, args.width, args.height),
@@ -68,8 +68,10 @@ def render(recipe: str, frame: int, out: Path, extra: list[str], args) -> dict:
         )
         if proc.returncode != 0:
             raise SystemExit(f"{recipe} {' '.join(extra)}: render failed\n{proc.stderr[-2000:]}")
-    records = [json.loads(line) for line in manifest.read_text().splitlines() if line.strip()]
-    return [r for r in records if r.get("status") == "ok"][-1]
+    record = read_manifest(out, strict=True).get(frame_name(frame), {})
+    if record.get("status") != "ok":
+        raise SystemExit(f"{out}: frame {frame_name(frame)} has no finished render record in its manifest")
+    return record
 
 
 def measure(args) -> dict:

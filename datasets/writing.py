@@ -5,7 +5,6 @@ checked and committed atomically (assembled under ``.NNNNNN.tmp-<pid>/``, then r
 from __future__ import annotations
 
 import os
-import shutil
 import time
 import zlib
 from collections.abc import Iterable
@@ -16,14 +15,14 @@ from datasets.records import FrameData, LayoutError, SourceFrame, _check_frame, 
 from datasets.resume import _finished_as
 from frameio import (
     NATIVE_SENSOR,
+    Camera,
     append_record,
     claim_frame,
+    commit_frame_dir,
     frame_dir,
     frame_name,
     save_npz,
     sensor_path,
-    stale_temp_dirs,
-    temp_frame_dir,
     write_camera,
     write_exr,
     write_json,
@@ -35,25 +34,23 @@ from frameio import (
 def write_frame(
     out_dir: Path, index: int, fmt: str, src: SourceFrame, data: FrameData, src_root: str | None = None
 ) -> Path:
-    """Write one frame folder ``out_dir/NNNNNN`` atomically (temporary folder, then rename)."""
-    final = frame_dir(out_dir, index)
-    tmp = temp_frame_dir(out_dir, index)
-    if tmp.exists():
-        shutil.rmtree(tmp)
-    tmp.mkdir(parents=True)
-    try:
+    """Write one frame folder ``out_dir/NNNNNN`` atomically (:func:`frameio.commit_frame_dir`; a
+    folder another process finished first is kept and ours dropped). The caller holds the claim."""
+    with commit_frame_dir(out_dir, index, if_finished="keep") as tmp:
         h, w = data.z_depth.shape
         write_rgb(tmp / "rgb.png", data.rgb)
         write_exr(tmp / "z_depth.exr", data.z_depth)
         write_mask(tmp / "mask.png", data.valid)
-        camera = {
-            "K": data.K.tolist(),
-            "width": int(w),
-            "height": int(h),
-            "world_from_camera": data.world_from_camera.tolist(),
-            "convention": "OpenCV (x right, y down, z forward); pixel centres at integer (u, v)",
-            "versions": {"importer": f"datasets.{fmt}", "importer_version": format_version(fmt)},
-        }
+        camera = Camera(
+            K=data.K,
+            width=int(w),
+            height=int(h),
+            world_from_camera=data.world_from_camera,
+            extra={
+                "convention": "OpenCV (x right, y down, z forward); pixel centres at integer (u, v)",
+                "versions": {"importer": f"datasets.{fmt}", "importer_version": format_version(fmt)},
+            },
+        )
         write_camera(tmp, camera)
         root = Path(src_root) if src_root else None
 
@@ -78,14 +75,7 @@ def write_frame(
         write_json(tmp / "spec.json", spec)
         if data.native is not None:
             save_npz(sensor_path(tmp, NATIVE_SENSOR), **data.native)
-        if final.exists():  # a finished folder of another run raced us: keep it, drop ours
-            shutil.rmtree(tmp)
-            return final
-        os.rename(tmp, final)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-    return final
+    return frame_dir(out_dir, index)
 
 
 def _import_one(fmt_name: str, src: SourceFrame, out_dir: str, index: int, src_root: str) -> dict:
@@ -171,8 +161,6 @@ def import_frames(
                             f"{claim.reclaimed_from.describe()}, which is gone"
                         )
                     if not _finished_as(out, i, fmt_name, f):  # else another process finished it
-                        for stale in stale_temp_dirs(out, i):  # ours is the lock: theirs are dead
-                            shutil.rmtree(stale, ignore_errors=True)
                         records.append(_import_one(fmt_name, f, str(out), i, src_root))
                 except Exception as exc:
                     if not keep_going:

@@ -12,7 +12,6 @@ folders.
 from __future__ import annotations
 
 import os
-import shutil
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -25,8 +24,8 @@ from frameio import (
     frame_name,
     is_finished_frame,
     list_frames,
+    remove_stale_frame_dirs,
     sensor_path,
-    stale_temp_dirs,
 )
 from scenes.spec import read_spec
 
@@ -100,7 +99,7 @@ def render_job(
         split=split,
         is_done=lambda k: is_finished_frame(frame_dir(out, k)),
         on_failed=on_failed,
-        cleanup=lambda k: [shutil.rmtree(p, ignore_errors=True) for p in stale_temp_dirs(out, k)],
+        cleanup=lambda k: remove_stale_frame_dirs(out, k),
         skipped=len(indices) - len(todo),
     )
 
@@ -198,7 +197,7 @@ def import_job(
         split=split,
         is_done=lambda k: is_finished_frame(frame_dir(out, k)),
         on_failed=on_failed,
-        cleanup=lambda k: [shutil.rmtree(p, ignore_errors=True) for p in stale_temp_dirs(out, k)],
+        cleanup=lambda k: remove_stale_frame_dirs(out, k),
         skipped=skipped,
     )
 

@@ -15,14 +15,16 @@ import errno
 import io
 import json
 import os
+import shutil
 import tempfile
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import ThreadPoolExecutor, wait
 from pathlib import Path
 
 import numpy as np
 
 from frameio.errors import ConfigError, FrameError, OutputError, output_error
+from frameio.layout import frame_dir, stale_temp_dirs, temp_frame_dir
 
 
 def atomic_write(path: str | os.PathLike, write: Callable[[str], None], suffix: str = "") -> Path:
@@ -267,3 +269,63 @@ def remove_stale_temps(folder: str | os.PathLike, stem_glob: str) -> list[Path]:
                 tmp.unlink()
                 removed.append(tmp)
     return removed
+
+
+IF_FINISHED = ("error", "keep", "replace")
+"""What :func:`commit_frame_dir` does when the finished frame folder already exists."""
+
+
+def remove_stale_frame_dirs(dataset_dir: str | os.PathLike, index: int) -> list[Path]:
+    """Remove the temporary folders of frame ``index`` (``.NNNNNN.tmp-<pid>``) that runs killed
+    outright left behind. Call it only while no live writer can be assembling this frame (e.g.
+    while holding its claim, :func:`frameio.claim_frame`). Returns what was removed."""
+    stale = stale_temp_dirs(dataset_dir, index)
+    for folder in stale:
+        shutil.rmtree(folder, ignore_errors=True)
+    return stale
+
+
+@contextlib.contextmanager
+def commit_frame_dir(
+    dataset_dir: str | os.PathLike, index: int, if_finished: str = "error"
+) -> Iterator[Path]:
+    """Assemble frame ``index`` of ``dataset_dir`` in a hidden temporary folder and rename it whole.
+
+    ``with commit_frame_dir(out, 7) as tmp:`` yields ``out/.000007.tmp-<pid>`` (created empty; the
+    temporary folders of earlier, killed writers of this frame are removed first, so hold the
+    frame's claim when other processes may write it). When the block ends normally the folder is
+    renamed to ``out/000007``, so a folder under a frame name is always complete (``docs/format.md``);
+    when it raises (an error, ``KeyboardInterrupt``, a graceful stop), the temporary folder is
+    removed and the exception goes on, leaving any finished frame of that name untouched.
+
+    ``if_finished``: what to do when ``out/000007`` exists at the rename: ``"error"`` (raise
+    :class:`FrameError`, keeping both), ``"keep"`` (another writer finished first: drop ours) or
+    ``"replace"`` (remove the old folder, then rename). A folder that cannot be created raises
+    :class:`OutputError` naming it.
+    """
+    if if_finished not in IF_FINISHED:
+        raise ValueError(f"if_finished={if_finished!r}: expected one of {IF_FINISHED}")  # our call, not input
+    final = frame_dir(dataset_dir, index)
+    remove_stale_frame_dirs(dataset_dir, index)
+    tmp = temp_frame_dir(dataset_dir, index)
+    try:
+        # Inside the try: an interrupt right after the mkdir still removes the folder.
+        try:
+            tmp.mkdir(parents=True)
+        except OSError as exc:
+            raise output_error(exc, tmp, "cannot create the frame folder") from None
+        yield tmp
+        if final.exists():
+            if if_finished == "keep":
+                shutil.rmtree(tmp)
+                return
+            if if_finished == "error":
+                raise FrameError(f"{final}: a finished frame folder is already there (not replaced)")
+            shutil.rmtree(final)
+        try:
+            os.rename(tmp, final)
+        except OSError as exc:
+            raise output_error(exc, final, "cannot commit the frame folder") from None
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise

@@ -149,11 +149,11 @@ def read_camera(folder_or_file: str | os.PathLike, required_extra: tuple[str, ..
 
 
 def write_camera(folder: str | os.PathLike, camera: Camera | dict) -> Path:
-    """Write ``<folder>/camera.json`` atomically (validated first, so a bad camera is never written)."""
+    """Write ``<folder>/camera.json`` atomically (validated first, as every reader validates it,
+    so a bad camera is never written). ``camera``: a :class:`Camera` or the same keys as a dict."""
     path = Path(folder) / CAMERA
-    if isinstance(camera, dict):
-        camera = camera_from_dict(camera, path)
-    return write_json(path, camera.to_dict())
+    data = camera.to_dict() if isinstance(camera, Camera) else camera
+    return write_json(path, camera_from_dict(data, path).to_dict())
 
 
 def intrinsics(fx: float, fy: float, cx: float, cy: float) -> np.ndarray:

@@ -23,7 +23,6 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import os
-import shutil
 import sys
 import time
 import traceback
@@ -31,20 +30,21 @@ from collections.abc import Callable
 from pathlib import Path
 
 import bpy
+import numpy as np
 
 import studio
 from frameio import (
+    Camera,
     OutputError,
     append_record,
     claim_frame,
+    commit_frame_dir,
     frame_dir,
     frame_name,
     is_finished_frame,
     load_frame,
     read_exr,
     read_rgb,
-    stale_temp_dirs,
-    temp_frame_dir,
     write_camera,
     write_fields,
     write_rgb,
@@ -61,8 +61,6 @@ from scenes.spec import SPEC_VERSION, read_spec, write_spec
 from studio import compat
 from studio.assets import check_assets
 from studio.build import blender_matrix_world, build_scene, reset_scene
-from studio.export_mitsuba import export_scene, sensor_xml
-from studio.export_mitsuba_rgb import rgb_sensor_xml
 from studio.imaging import (
     develop,
     jpeg_roundtrip,
@@ -72,8 +70,10 @@ from studio.imaging import (
     warp_bilinear,
     warp_ground_truth,
 )
-from studio.mitsuba_renderer import MITSUBA_LINEAR_RGB, MITSUBA_VIEW_TRANSFORMS, MitsubaSettings
-from studio.mitsuba_renderer import render_folder as mitsuba_render_folder
+from studio.mitsuba.export import export_scene, sensor_xml
+from studio.mitsuba.renderer import MITSUBA_LINEAR_RGB, MITSUBA_VIEW_TRANSFORMS, MitsubaSettings
+from studio.mitsuba.renderer import render_folder as mitsuba_render_folder
+from studio.mitsuba.scene_rgb import rgb_sensor_xml
 from studio.passes import (
     RenderSettings,
     configure,
@@ -182,24 +182,28 @@ def _check_stop() -> None:
     _stop.check()
 
 
-def camera_json(spec, versions: dict, photo: dict | None = None) -> dict:
+def frame_camera(spec, versions: dict, photo: dict | None = None) -> Camera:
     """camera.json of a frame; ``photo``: what the photo pipeline did (exposure used, gains, ...)."""
     cam = spec.camera
     extra = {"photo": photo} if photo else {}
-    return {
-        "K": cam.K(),
-        "width": cam.width,
-        "height": cam.height,
-        "world_from_camera": [list(r) for r in cam.world_from_camera],
-        "convention": "OpenCV camera axes (x right, y down, z forward); world = Blender world (z up), metres",
-        "hfov_deg": cam.hfov_deg,
-        "clip_start_m": cam.clip_start_m,
-        "clip_end_m": cam.clip_end_m,
-        "blender_matrix_world": blender_matrix_world(cam.world_from_camera),
-        "distortion": distortion_dict(cam.distortion),
-        "versions": versions,
-        **extra,
-    }
+    return Camera(
+        K=np.asarray(cam.K(), dtype=np.float64),
+        width=cam.width,
+        height=cam.height,
+        world_from_camera=np.asarray(cam.world_from_camera, dtype=np.float64),
+        extra={
+            "convention": (
+                "OpenCV camera axes (x right, y down, z forward); world = Blender world (z up), metres"
+            ),
+            "hfov_deg": cam.hfov_deg,
+            "clip_start_m": cam.clip_start_m,
+            "clip_end_m": cam.clip_end_m,
+            "blender_matrix_world": blender_matrix_world(cam.world_from_camera),
+            "distortion": distortion_dict(cam.distortion),
+            "versions": versions,
+            **extra,
+        },
+    )
 
 
 def _render_rgb(scene, spec, folder: Path, cfg: BatchConfig, lens) -> dict | None:
@@ -263,7 +267,7 @@ def render_frame(scene, spec, base_dir: Path, folder: Path, cfg: BatchConfig, ve
     if lens is not None:
         maps = warp_ground_truth(maps, *lens)
     write_fields(folder, maps)
-    write_camera(folder, camera_json(spec, versions, photo))
+    write_camera(folder, frame_camera(spec, versions, photo))
     write_spec(folder, spec)
     t["write"] = time.perf_counter() - t0
     t0 = time.perf_counter()
@@ -286,7 +290,7 @@ def _render_frame_mitsuba(
     are warped by the lens (:func:`studio.imaging.warp_ground_truth`); :func:`finish_rgb` writes
     rgb.png."""
     t0 = time.perf_counter()
-    write_camera(folder, camera_json(spec, versions))
+    write_camera(folder, frame_camera(spec, versions))
     write_spec(folder, spec)
     t["write"] = time.perf_counter() - t0
     t0 = time.perf_counter()
@@ -318,7 +322,7 @@ def _render_frame_mitsuba(
         record = finish_rgb(scene, rgb, spec.photo, folder / "rgb.png")
         linear_path.unlink()
         if record is not None:  # without photo effects camera.json is already the frame's
-            write_camera(folder, camera_json(spec, versions, record))
+            write_camera(folder, frame_camera(spec, versions, record))
         t["photo_lens"] = time.perf_counter() - t0
     t["render"] = mt["process"]  # the whole Mitsuba process: start-up, RGB render, ray cast, writes
     t["mitsuba_render"] = mt["render"]
@@ -349,12 +353,12 @@ def _pinhole_render_view(folder: Path, spec, versions: dict, geometry):
     if xml.count(frame_sensor) != 1:
         raise RuntimeError(f"{xml_path}: the frame's sensor block was not found once")
     xml_path.write_text(xml.replace(frame_sensor, rgb_sensor_xml(sensor_xml(render_spec))), encoding="utf-8")
-    write_camera(folder, camera_json(render_spec, versions))
+    write_camera(folder, frame_camera(render_spec, versions))
     try:
         yield
     finally:
         xml_path.write_text(xml, encoding="utf-8")
-        write_camera(folder, camera_json(spec, versions))
+        write_camera(folder, frame_camera(spec, versions))
 
 
 def run_batch(
@@ -548,9 +552,6 @@ def _render_claimed(
     """Render frame ``index``, whose lock this process holds (so its temporary folders are stale);
     returns its manifest record (already appended)."""
     name = frame_name(index)
-    for stale in stale_temp_dirs(out, index):
-        shutil.rmtree(stale, ignore_errors=True)
-    tmp = temp_frame_dir(out, index)
     record = {
         "frame": name,
         "index": index,
@@ -565,34 +566,29 @@ def _render_claimed(
     }
     t0 = time.perf_counter()
     try:
-        # Inside the try: a signal that lands right after the mkdir still removes the folder.
-        try:
-            tmp.mkdir()
-        except OSError as exc:
-            raise output_error(exc, tmp, "cannot create the frame folder") from None
-        spec = replay[index] if spec_paths else sample(recipe, cfg.seed, index)
-        t_sample = time.perf_counter() - t0
-        record["frame_entropy"] = list(spec.frame_entropy)
-        record["width"], record["height"] = spec.camera.width, spec.camera.height
-        base_dir = base_dirs[index] if spec_paths else Path(recipe.path).parent
-        timings = render_frame(scene, spec, base_dir, tmp, cfg, versions)
-        timings["sample"] = t_sample
-        if "_mitsuba" in timings:
-            record["mitsuba"] = timings.pop("_mitsuba")
-        _check_stop()
-        os.rename(tmp, out / name)
+        # The frame is assembled in a temporary folder (earlier, killed runs' ones removed: ours is
+        # the claim) and renamed when complete; on any exception the folder is removed.
+        with commit_frame_dir(out, index) as tmp:
+            spec = replay[index] if spec_paths else sample(recipe, cfg.seed, index)
+            t_sample = time.perf_counter() - t0
+            record["frame_entropy"] = list(spec.frame_entropy)
+            record["width"], record["height"] = spec.camera.width, spec.camera.height
+            base_dir = base_dirs[index] if spec_paths else Path(recipe.path).parent
+            timings = render_frame(scene, spec, base_dir, tmp, cfg, versions)
+            timings["sample"] = t_sample
+            if "_mitsuba" in timings:
+                record["mitsuba"] = timings.pop("_mitsuba")
+            _check_stop()
         timings["total"] = time.perf_counter() - t0
         record.update(status="ok", timings_s={k: round(v, 4) for k, v in timings.items()})
         counts["ok"] += 1
     except KeyboardInterrupt:
-        shutil.rmtree(tmp, ignore_errors=True)
         record.update(status="interrupted", timings_s={"total": round(time.perf_counter() - t0, 4)})
         with contextlib.suppress(OutputError):
             append_record(out, record)
         log(f"interrupted at frame {name}; it was not written")
         raise
     except Exception as exc:  # a failed frame is recorded and the batch goes on
-        shutil.rmtree(tmp, ignore_errors=True)
         _stop_if_unwritable(exc, out, name, counts)
         record.update(
             status="failed",

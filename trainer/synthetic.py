@@ -20,7 +20,7 @@ def write_synthetic_dataset(
     falls with distance, so depth is partly predictable from the image. Writes rgb.png,
     z_depth.exr, mask.png and camera.json in the frame-folder format; returns the folders.
     """
-    from frameio import write_camera, write_exr, write_mask, write_rgb
+    from frameio import Camera, commit_frame_dir, write_camera, write_exr, write_mask, write_rgb
 
     out_dir = Path(out_dir)
     folders = []
@@ -67,18 +67,17 @@ def write_synthetic_dataset(
             mask &= ~hole
         z = np.where(mask, z, 0.0).astype(np.float32)
         rgb[~mask] = 0
-        folder = frame_dir(out_dir, index)
-        folder.mkdir(parents=True, exist_ok=True)
-        write_rgb(folder / "rgb.png", rgb)
-        write_exr(folder / "z_depth.exr", z)
-        write_mask(folder / "mask.png", mask)
-        camera = {
-            "K": K.tolist(),
-            "width": width,
-            "height": height,
-            "world_from_camera": np.eye(4).tolist(),
-            "versions": {"generator": "trainer.data.synthetic"},
-        }
-        write_camera(folder, camera)
-        folders.append(folder)
+        with commit_frame_dir(out_dir, index, if_finished="replace") as tmp:
+            write_rgb(tmp / "rgb.png", rgb)
+            write_exr(tmp / "z_depth.exr", z)
+            write_mask(tmp / "mask.png", mask)
+            camera = Camera(
+                K=K,
+                width=width,
+                height=height,
+                world_from_camera=np.eye(4),
+                extra={"versions": {"generator": "trainer.synthetic"}},
+            )
+            write_camera(tmp, camera)
+        folders.append(frame_dir(out_dir, index))
     return folders

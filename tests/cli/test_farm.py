@@ -1,6 +1,7 @@
 """Execution engines (farm/): a local process pool and Ray, with retries of lost and failed tasks.
 
-The fast tests run the stand-in worker ``farm.testing`` (frames without Blender); the Blender test
+The fast tests run the stand-in worker ``tests/helpers/farm_fake_worker.py`` (frames without
+Blender; the worker processes find it through ``PYTHONPATH``); the Blender test
 renders a tiny batch on a 2-CPU local Ray cluster, kills a worker mid-task and compares the result
 with a single-process render of the same seeds.
 """
@@ -17,12 +18,22 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from farm_fake_worker import frame_value
 from tolerances import assert_maps_close
 
 from farm import EngineError, render_job, run_job
 from farm.engine import task_size
-from farm.testing import frame_value
 from frameio import list_frames, read_exr, read_json, read_manifest
+
+HELPERS = Path(__file__).resolve().parents[1] / "helpers"
+
+
+@pytest.fixture(autouse=True)
+def _workers_find_the_fake(monkeypatch):
+    """Worker processes inherit the environment: put the stand-in worker's folder on their path."""
+    monkeypatch.setenv(
+        "PYTHONPATH", os.pathsep.join(p for p in (str(HELPERS), os.environ.get("PYTHONPATH")) if p)
+    )
 
 
 def _fake_args(out: Path, count: int = 6, **kw) -> dict:
@@ -34,7 +45,7 @@ def _fake_args(out: Path, count: int = 6, **kw) -> dict:
 def _fake_job(args: dict):
     i, n = args["shard"]
     indices = [k for k in range(args["count"]) if k % n == i]
-    return render_job(args, indices, module="farm.testing")
+    return render_job(args, indices, module="farm_fake_worker")
 
 
 def _check_fake(out: Path, indices) -> None:
@@ -295,7 +306,7 @@ def test_farm_imports_no_backend():
     import sys
 
     code = (
-        "import sys, farm, farm.engine, farm.jobs, farm.worker, farm.testing\n"
+        "import sys, farm, farm.engine, farm.jobs, farm.worker\n"
         "heavy = {'bpy', 'torch', 'mitsuba', 'drjit', 'cv2', 'ray'} & set(sys.modules)\n"
         "assert not heavy, heavy\n"
     )

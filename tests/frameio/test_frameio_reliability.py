@@ -479,3 +479,77 @@ def test_a_creator_killed_between_write_and_link_leaves_nothing_behind(tmp_path)
     with claim_frame(tmp_path, 2) as c:
         assert c.held and not orphan.exists()
     assert list(tmp_path.iterdir()) == []
+
+
+# ----------------------------------------------------------------------------- frame-folder commit
+
+
+def _camera(folder):
+    import numpy as np
+
+    from frameio import Camera, write_camera
+
+    write_camera(folder, Camera(K=np.eye(3), width=1, height=1, world_from_camera=np.eye(4)))
+
+
+def test_a_committed_frame_appears_whole_and_stale_temp_folders_go(tmp_path):
+    from frameio import commit_frame_dir, is_finished_frame, list_frames
+
+    stale = tmp_path / ".000003.tmp-999999"  # a killed writer's half frame
+    stale.mkdir()
+    (stale / "rgb.png").write_bytes(b"half")
+    with commit_frame_dir(tmp_path, 3) as tmp:
+        assert tmp.parent == tmp_path and tmp.name.startswith(".000003.tmp-")
+        assert not stale.exists() and not (tmp_path / "000003").exists()
+        _camera(tmp)
+        assert list_frames(tmp_path, allow_empty=True) == []  # nothing under a frame name yet
+    assert is_finished_frame(tmp_path / "000003")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["000003"]
+
+
+@pytest.mark.parametrize("exc", [ValueError("bad spec"), KeyboardInterrupt()])
+def test_a_failed_frame_leaves_no_folder_and_the_finished_one_untouched(tmp_path, exc):
+    from frameio import commit_frame_dir
+
+    with commit_frame_dir(tmp_path, 1) as tmp:
+        (tmp / "value.txt").write_text("old")
+        _camera(tmp)
+    with pytest.raises(type(exc)):
+        with commit_frame_dir(tmp_path, 1, if_finished="replace") as tmp:
+            (tmp / "value.txt").write_text("new")
+            raise exc
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["000001"]
+    assert (tmp_path / "000001" / "value.txt").read_text() == "old"
+
+
+def test_a_frame_already_finished_is_kept_replaced_or_refused(tmp_path):
+    from frameio import commit_frame_dir
+
+    def write(value, mode):
+        with commit_frame_dir(tmp_path, 0, if_finished=mode) as tmp:
+            (tmp / "value.txt").write_text(value)
+            _camera(tmp)
+
+    write("first", "error")
+    write("second", "keep")
+    assert (tmp_path / "000000" / "value.txt").read_text() == "first"
+    with pytest.raises(FrameError, match=r"000000: a finished frame folder is already there"):
+        write("third", "error")
+    assert (tmp_path / "000000" / "value.txt").read_text() == "first"
+    write("fourth", "replace")
+    assert (tmp_path / "000000" / "value.txt").read_text() == "fourth"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["000000"]
+
+
+def test_a_frame_folder_that_cannot_be_created_is_an_output_error(tmp_path, monkeypatch):
+    import pathlib
+
+    from frameio import commit_frame_dir
+
+    def read_only(self, *args, **kwargs):
+        raise OSError(errno.EROFS, os.strerror(errno.EROFS), str(self))
+
+    monkeypatch.setattr(pathlib.Path, "mkdir", read_only)
+    with pytest.raises(OutputError, match=r"\.000000\.tmp-\d+: cannot create the frame folder \(read-only"):
+        with commit_frame_dir(tmp_path, 0):
+            pass

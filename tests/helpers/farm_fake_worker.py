@@ -1,4 +1,5 @@
-"""A stand-in worker module for engine tests: frames without Blender, with faults on demand.
+"""A stand-in worker module for the engine tests (``tests/cli/test_farm.py``): frames without
+Blender, with faults on demand.
 
 ``run(args)`` writes frames ``args.start .. args.start + args.count - 1`` of ``args.out`` the way
 the studio does (temporary folder, ``camera.json`` last, rename, one manifest line), each holding
@@ -13,12 +14,22 @@ the studio does (temporary folder, ``camera.json`` last, rename, one manifest li
 from __future__ import annotations
 
 import os
-import shutil
 import signal
 import time
 from pathlib import Path
 
-from frameio import append_record, frame_dir, frame_name, is_finished_frame, temp_frame_dir, write_json
+import numpy as np
+
+from frameio import (
+    Camera,
+    append_record,
+    commit_frame_dir,
+    frame_dir,
+    frame_name,
+    is_finished_frame,
+    write_camera,
+    write_json,
+)
 
 
 def frame_value(seed: int, index: int) -> dict:
@@ -38,28 +49,28 @@ def run(args) -> int:
     for index in chosen:
         if index % n != i or is_finished_frame(frame_dir(out, index)):
             continue
-        tmp = temp_frame_dir(out, index)
-        tmp.mkdir()
-        write_json(tmp / "value.json", frame_value(int(args.seed), index))
-        time.sleep(float(getattr(args, "sleep_s", 0.0) or 0.0))
-        marker = out / f".crashed-{index}"
-        if index in (getattr(args, "crash_once", None) or []) and not marker.exists():
-            marker.touch()
-            os.kill(os.getpid(), signal.SIGKILL)
-        if index in (getattr(args, "fail", None) or []):
-            shutil.rmtree(tmp)
+        try:
+            with commit_frame_dir(out, index) as tmp:
+                write_json(tmp / "value.json", frame_value(int(args.seed), index))
+                time.sleep(float(getattr(args, "sleep_s", 0.0) or 0.0))
+                marker = out / f".crashed-{index}"
+                if index in (getattr(args, "crash_once", None) or []) and not marker.exists():
+                    marker.touch()
+                    os.kill(os.getpid(), signal.SIGKILL)
+                if index in (getattr(args, "fail", None) or []):
+                    raise ValueError("injected failure")
+                write_camera(tmp, Camera(K=np.eye(3), width=1, height=1, world_from_camera=np.eye(4)))
+        except ValueError as exc:
             append_record(
                 out,
                 {
                     "frame": frame_name(index),
                     "index": index,
                     "status": "failed",
-                    "error": "ValueError: injected failure",
+                    "error": f"ValueError: {exc}",
                 },
             )
             failed += 1
             continue
-        write_json(tmp / "camera.json", {"K": [[1, 0, 0], [0, 1, 0], [0, 0, 1]], "width": 1, "height": 1})
-        os.rename(tmp, frame_dir(out, index))
         append_record(out, {"frame": frame_name(index), "index": index, "status": "ok", "pid": os.getpid()})
     return 1 if failed else 0
