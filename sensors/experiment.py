@@ -5,9 +5,13 @@
   (the shape of a datasheet's ranging-performance curves). The plane is rendered once per
   distance with rho = 1 and max_depth = 2 (a single plane has no interreflection, so its
   transient is exactly linear in rho), then counted ``trials`` times per (rho, E).
+* :func:`angle_sweep` -- the plane tilted about the zone's centre ray, at the farthest distance
+  where the darkest reflectance is still detected at normal incidence: rendered return vs a
+  Lambertian quadrature, detection rate and range sigma vs incidence.
 * :func:`pileup_sweep` -- the same plane at one distance with the pulse energy scaled so that
-  the peak bin's detection probability per cycle spans the low-flux to the saturated regime: raw
-  first-photon histograms, their Coates-corrected flux and the true flux; raw vs corrected range.
+  the peak bin's detection probability per SPAD per cycle spans the low-flux to the saturated
+  regime (SPAD selection off): raw first-photon histograms, their Coates-corrected flux and the
+  true flux, per SPAD per cycle; raw vs corrected range.
 * :func:`two_target_sweep` -- a zone half on a near plane and half on a far one, separations from
   below to above the pulse width: number of targets and status (two targets vs one merged).
 * :func:`corner_study` -- a concave corner: the zone histogram with and without interreflection.
@@ -138,8 +142,12 @@ def ranging_sweep(
                 out["detection_rate"][a, i, j] = ok.mean()
                 if ok.sum() >= 2:
                     out["error_m"][a, i, j] = err[ok].mean()
-                    # per-zone spread, pooled (zones differ slightly in true range)
-                    dev = (err - np.nanmean(np.where(ok, err, np.nan), axis=0, keepdims=True))[ok]
+                    # per-zone spread, pooled (zones differ slightly in true range); a zone with no
+                    # detection has no mean (np.nanmean warned "Mean of empty slice" there) and
+                    # contributes no deviation
+                    n_zone = ok.sum(axis=0, keepdims=True)
+                    zone_mean = np.where(ok, err, 0.0).sum(axis=0, keepdims=True) / np.maximum(n_zone, 1)
+                    dev = (err - zone_mean)[ok]
                     out["sigma_m"][a, i, j] = np.sqrt(np.mean(dev**2))
                     out["predicted_sigma_m"][a, i, j] = t.range_sigma_m[..., 0][ok].mean()
     out.update(distances_m=d, reflectances=rho, ambients_w_m2=amb, trials=trials, preset=preset.name)
@@ -185,8 +193,21 @@ def pileup_sweep(
     settings: RenderSettings | None = None,
 ) -> dict:
     """Raw vs Coates-corrected first-photon histograms of one zone for pile-up levels given as the
-    probability that a cycle detects a photon in the peak bin (pulse energy scaled to reach it)."""
+    probability that a SPAD detects a photon in the peak bin in one cycle (pulse energy scaled to
+    reach it).
+
+    Dynamic SPAD selection is switched off for this study: it caps the zone's total rate (the
+    model attenuates the flux), so the requested peak probabilities would not be reached (with it
+    the VL53L5CX's 3 Mcps cap held the peak bin at p = 0.08 in 4x4 and 0.28 in 8x8 for any
+    requested p above those). The
+    histograms are per SPAD and per cycle (``unit``): ``raw_hist`` the detections (a probability,
+    at most 1), ``true_flux`` the expected photons the SPAD model counted (signal + background,
+    after the unit's range walk and crosstalk; the detections there would be without pile-up),
+    ``corrected_flux`` Coates' estimate of that flux from the raw counts (nan past the bin where
+    every SPAD-cycle has fired: at p = 0.9 none is armed at the peak, and Coates recovers only the
+    leading edge, which is what its range estimate uses)."""
     preset = resolve_preset(preset)
+    preset = replace(preset, detector=replace(preset.detector, dss_target_rate_mcps=0.0))
     rng = np.random.default_rng(0) if rng is None else rng
     settings = settings or RenderSettings(mode="transient", subpixels=8, spp=4, max_depth=2)
     ret = _returns([plane(distance_m, 0.5)], preset, settings)
@@ -204,30 +225,39 @@ def pileup_sweep(
         "peak_probability": [],
         "detections_per_cycle": [],
     }
-    bg = float(spad.background_per_bin(preset, 0.0))
     for p in peak_probabilities:
-        # flux in the peak bin giving detection probability p per SPAD per cycle: 1 - exp(-f/n) = p
-        target = -spads_n * math.log1p(-p)
-        flux = base * (target / base.max()) + bg
-        sig = (flux - bg)[None, :]
-        t_raw, hist = _count_and_estimate(preset, sig, np.zeros(1), trials, rng, coates=False, mode="pileup")
-        t_cor = estimate.estimate_targets(hist, preset, coates=True)
+        # zone flux in the peak bin giving detection probability p per SPAD per cycle:
+        # 1 - exp(-f / n) = p
+        sig = base * (-spads_n * math.log1p(-p) / base.max())
+        sigs = np.broadcast_to(sig, (trials, 1) + sig.shape)
+        hist, flux = spad.simulate(
+            preset, rng, signal=sigs, ambient_rate_hz=np.zeros((trials, 1)), mode="pileup"
+        )
+        t_raw = estimate.estimate_targets(hist, preset, coates=False, directions=None)
+        t_cor = estimate.estimate_targets(hist, preset, coates=True, directions=None)
         counts = hist.counts[:, 0].astype(float)
-        cor = spad.coates_correction(hist.counts[:, 0], hist.cycles, hist.spads, hist.dead_time_bins)
-        out["raw_hist"].append(counts.mean(0) / hist.cycles)
-        out["corrected_flux"].append(cor.mean(0))
-        out["true_flux"].append(flux)
+        trials_per_cycle = hist.cycles * hist.spads
+        armed = spad.armed_trials(
+            hist.counts[:, 0], hist.cycles, hist.spads, hist.dead_time_bins, hist.dead_time_fraction
+        )
+        cor = spad.coates_from_armed(hist.counts[:, 0], armed, hist.spads)
+        out["raw_hist"].append(counts.mean(0) / trials_per_cycle)
+        # past the bin where every trial has fired (first-photon, high flux) nothing is measured
+        out["corrected_flux"].append(np.where(armed.min(0) >= 1, cor.mean(0) / hist.spads, np.nan))
+        out["true_flux"].append(flux[0, 0] / hist.spads)
         for key, t in (("raw_error_m", t_raw), ("corrected_error_m", t_cor)):
             ok = t.valid[:, 0, 0]
             out[key].append(float(np.mean(t.distance_m[:, 0, 0][ok] - true_r)) if ok.any() else np.nan)
         out["peak_probability"].append(p)
-        out["detections_per_cycle"].append(float(counts.sum(-1).mean() / (hist.cycles * hist.spads)))
+        out["detections_per_cycle"].append(float(counts.sum(-1).mean() / trials_per_cycle))
     res = {k: np.asarray(v) for k, v in out.items()}
     res.update(
         bin_centres_s=preset.timing.start_s
         + (np.arange(preset.timing.n_bins) + 0.5) * preset.timing.bin_width_s,
         distance_m=distance_m,
         true_range_m=true_r,
+        spads_per_zone=spads_n,
+        unit="per SPAD per bin per cycle",
         preset=preset.name,
     )
     return res
@@ -242,37 +272,53 @@ def plot_pileup(result: dict, path: str | Path) -> Path:
     peak_t = 2 * result["true_range_m"] / C_M_S * 1e9
     sel = np.abs(t_ns - peak_t) < 6
     n = len(result["peak_probability"])
-    fig, ax = plt.subplots(1, n + 1, figsize=(3.2 * (n + 1), 3.6))
+    fig, ax = plt.subplots(1, n + 1, figsize=(3.2 * (n + 1), 3.8))
     for i in range(n):
         a = ax[i]
-        a.plot(t_ns[sel], result["true_flux"][i][sel], "k-", lw=2, label="true flux")
-        a.plot(t_ns[sel], result["raw_hist"][i][sel], "r.-", label="raw counts / cycle")
-        a.plot(t_ns[sel], result["corrected_flux"][i][sel], "b--", label="Coates")
-        a.axvline(peak_t, color="gray", lw=0.8)
-        a.set(title=f"peak p={result['peak_probability'][i]:g}", xlabel="time (ns)")
+        a.plot(t_ns[sel], result["true_flux"][i][sel], "k-", lw=2, label="true flux (photons)")
+        a.plot(t_ns[sel], result["raw_hist"][i][sel], "r.-", label="raw detections")
+        a.plot(t_ns[sel], result["corrected_flux"][i][sel], "b--", label="Coates estimate of the flux")
+        a.axvline(peak_t, color="gray", lw=0.8, label="true range")
+        a.set(title=f"peak-bin detection p = {result['peak_probability'][i]:g}", xlabel="time (ns)")
+        a.grid(alpha=0.3)
         if i == 0:
-            a.set_ylabel("detections per bin per cycle")
+            a.set_ylabel(f"photons or detections\n{result['unit']}")
             a.legend(fontsize=7)
     a = ax[n]
     p = result["peak_probability"]
     a.plot(p, 100 * result["raw_error_m"], "r.-", label="raw")
     a.plot(p, 100 * result["corrected_error_m"], "b.-", label="Coates")
     a.axhline(0, color="k", lw=0.8)
-    a.set(xlabel="peak-bin detection probability", ylabel="range error (cm)", title="range bias")
+    a.set(xlabel="peak-bin detection probability", ylabel="mean range error (cm)")
+    a.set_title("range bias (with this unit's\nrange walk and offset)", fontsize=10)
+    a.grid(alpha=0.3)
     a.legend(fontsize=8)
-    fig.suptitle(f"{result['preset']}: pile-up, plane at {result['distance_m']:g} m")
+    fig.suptitle(
+        f"{result['preset']}: pile-up, plane at {result['distance_m']:g} m, one zone of "
+        f"{int(result['spads_per_zone'])} SPADs (dynamic SPAD selection off)"
+    )
     return _save_figure(fig, path)
 
 
 def two_target_sweep(
     preset: SensorPreset | str,
-    near_m: float = 1.0,
+    near_m: float = 0.5,
     separations_m=(0.1, 0.2, 0.3, 0.45, 0.6, 0.8, 1.0),
     trials: int = 20,
     rng: np.random.Generator | None = None,
     settings: RenderSettings | None = None,
+    near_reflectance: float = 0.5,
+    far_reflectance: float = 0.9,
+    ambient_w_m2: float = 0.0,
 ) -> dict:
-    """One zone half on a near plane (x < 0 of the zone) and half on a far plane behind it."""
+    """One zone half on a near plane (x < 0 of the zone) and half on a far plane behind it.
+
+    The defaults (a grey object at 0.5 m half covering the zone in front of a white wall, no
+    ambient) keep the far surface detectable on its own at every separation, so that what the
+    sweep shows is the pulse width: one merged target (status 9) below about twice the IRF FWHM,
+    two targets above. With the earlier near plane at 1 m, both at 50 % and 0.5 W/m^2 ambient, the
+    far half-zone return at 1.8 m was below the detection threshold of the VL53L5CX 8x8 (two
+    targets in 0 of 20 frames at every separation)."""
     preset = resolve_preset(preset)
     rng = np.random.default_rng(0) if rng is None else rng
     settings = settings or RenderSettings(mode="transient", subpixels=16, spp=2, max_depth=2)
@@ -280,28 +326,39 @@ def two_target_sweep(
     out = {"mean_targets": [], "merged_rate": [], "two_rate": [], "hist": []}
     for s in separations_m:
         # the near plane's edge on the zone's centre ray, so it covers half the zone
-        g = preset.geometry
         fp_dirs = preset.geometry.zone_directions()
         u = fp_dirs[zone]
         x_edge = near_m * u[0] / u[2]
-        shapes = [plane(near_m, 0.5, size_m=8.0, offset_x_m=x_edge - 4.0), plane(near_m + s, 0.5)]
+        shapes = [
+            plane(near_m, near_reflectance, size_m=8.0, offset_x_m=x_edge - 4.0),
+            plane(near_m + s, far_reflectance),
+        ]
         ret = _returns(shapes, preset, settings)
         sig = _signal(ret, preset)[zone]
         grid = preset.geometry.zones_y, preset.geometry.zones_x
-        amb = np.broadcast_to(np.asarray(spad.ambient_rate_hz(preset, 0.5, np.full(grid, 0.5)), float), grid)[
-            zone
-        ].reshape(1)
+        amb = np.broadcast_to(
+            np.asarray(
+                spad.ambient_rate_hz(
+                    preset, ambient_w_m2, np.full(grid, 0.5 * (near_reflectance + far_reflectance))
+                ),
+                float,
+            ),
+            grid,
+        )[zone].reshape(1)
         t, hist = _count_and_estimate(preset, sig[None, :], amb, trials, rng)
         nb = t.nb_target_detected[:, 0]
         out["mean_targets"].append(nb.mean())
         out["two_rate"].append(np.mean(nb >= 2))
         out["merged_rate"].append(np.mean(t.status[:, 0, 0] == estimate.STATUS_MERGED))
         out["hist"].append(hist.counts[0, 0])
-        del g
     res = {k: np.asarray(v) for k, v in out.items()}
     res.update(
         separations_m=np.asarray(separations_m, float),
         near_m=near_m,
+        near_reflectance=near_reflectance,
+        far_reflectance=far_reflectance,
+        ambient_w_m2=ambient_w_m2,
+        max_targets=preset.estimation.max_targets,
         preset=preset.name,
         pulse_fwhm_m=preset.timing.irf_fwhm_s * C_M_S / 2,
         bin_centres_s=preset.timing.start_s
@@ -321,18 +378,30 @@ def plot_two_targets(result: dict, path: str | Path) -> Path:
     ax[0].plot(s, result["merged_rate"], "r.-", label="one target, status 9 (merged)")
     ax[0].axvline(result["pulse_fwhm_m"], color="gray", ls="--", label="IRF FWHM (range)")
     ax[0].set(
-        xlabel="separation (m)",
+        xlabel="separation of the two surfaces (m)",
         ylabel="fraction of frames",
         ylim=(-0.02, 1.02),
         title="two surfaces in one zone",
     )
+    ax[0].grid(alpha=0.3)
     ax[0].legend(fontsize=8)
     t_ns = result["bin_centres_s"] * 1e9
     for i, h in enumerate(result["hist"]):
         ax[1].plot(t_ns, h, lw=1, label=f"{s[i]:g} m")
-    ax[1].set(xlabel="time (ns)", ylabel="counts", title="zone histograms", xlim=(0, t_ns.max() * 0.6))
-    ax[1].legend(fontsize=7, ncol=2)
-    fig.suptitle(f"{result['preset']}: near plane at {result['near_m']:g} m covering half the zone")
+    t_far = 2 * (result["near_m"] + s.max()) / C_M_S * 1e9
+    ax[1].set(
+        xlabel="time (ns)",
+        ylabel="counts per bin (one frame)",
+        title="zone histograms",
+        xlim=(0, min(t_ns.max(), t_far + 4.0)),
+    )
+    ax[1].grid(alpha=0.3)
+    ax[1].legend(fontsize=7, ncol=2, title="separation", title_fontsize=7)
+    fig.suptitle(
+        f"{result['preset']}: rho={result['near_reflectance']:g} plane at {result['near_m']:g} m "
+        f"covering half the zone, rho={result['far_reflectance']:g} plane behind, "
+        f"ambient {result['ambient_w_m2']:g} W/m2, up to {int(result['max_targets'])} targets per zone"
+    )
     return _save_figure(fig, path)
 
 
@@ -406,9 +475,43 @@ def _lambert_zone_integral(footprints, zone, pivot, angle_deg, m=300) -> float:
     return float(np.sum(np.where(t > 0, cos_inc / t**2 * cos_rx * d_omega, 0.0)))
 
 
+def facing_plane_reach(
+    preset: SensorPreset,
+    zone: tuple[int, int],
+    reflectance: float,
+    ambient_w_m2: float,
+    rng: np.random.Generator,
+    settings: RenderSettings,
+    max_distance_m: float,
+    rate: float = 0.9,
+    trials: int = 20,
+    step: float = 0.9,
+) -> float:
+    """The largest distance, down from ``max_distance_m`` in steps of x ``step``, at which a plane
+    of ``reflectance`` facing the sensor is detected by ``zone`` in at least ``rate`` of
+    ``trials`` frames under ``ambient_w_m2`` (its range_min_m-limited nearest candidate if none).
+    The plane is rendered once at max_distance_m; a plane facing the sensor returns exactly
+    1 / d^2 of that at distance d (every ray meets it at d / cos), so the candidates scale the
+    signal (the return's arrival time, which detection does not depend on, stays that of the
+    rendered plane)."""
+    ret = _returns([plane(max_distance_m, 1.0)], preset, settings)
+    sig = _signal(ret, preset)[zone] * reflectance
+    grid = preset.geometry.zones_y, preset.geometry.zones_x
+    amb = np.broadcast_to(
+        np.asarray(spad.ambient_rate_hz(preset, ambient_w_m2, np.full(grid, reflectance)), float), grid
+    )[zone].reshape(1)
+    nearest = max(2.0 * preset.range_min_m, 0.1)
+    d = float(max_distance_m)
+    while True:
+        t, _ = _count_and_estimate(preset, sig[None, :] * (max_distance_m / d) ** 2, amb, trials, rng)
+        if t.valid[:, 0, 0].mean() >= rate or d * step < nearest:
+            return d
+        d *= step
+
+
 def angle_sweep(
     preset: SensorPreset | str,
-    distance_m: float = 2.0,
+    distance_m: float | None = None,
     angles_deg=(0, 15, 30, 45, 60, 70, 80),
     reflectances=(0.1, 0.5, 0.9),
     ambient_w_m2: float = 1.0,
@@ -420,7 +523,14 @@ def angle_sweep(
     rendered return relative to the untilted plane, and detection rate / range sigma per
     reflectance under ``ambient_w_m2``. The plane pivots about the point where the zone's centre
     ray meets it; ``expected_return`` is the numpy quadrature of the Lambertian law over the zone
-    (the zone is wide: its rays meet the tilted plane at different ranges and incidences)."""
+    (the zone is wide: its rays meet the tilted plane at different ranges and incidences).
+
+    distance_m None: the farthest distance up to min(2 m, half the rated range) at which the
+    darkest reflectance is still detected in 90% of the frames at normal incidence
+    (:func:`facing_plane_reach`), so that every curve starts detected and the angle is what
+    takes the return away. A fixed 2 m under 1 W/m^2 is beyond the reach of most presets (the
+    VL53L5CX 8x8 ranges 1.1 m on a white target under 2 W/m^2, datasheet Table 18): the study
+    then showed detection 0 for every reflectance and an empty range-sigma panel."""
     preset = resolve_preset(preset)
     rng = np.random.default_rng(0) if rng is None else rng
     settings = settings or RenderSettings(mode="transient", subpixels=8, spp=4, max_depth=2)
@@ -428,6 +538,10 @@ def angle_sweep(
     ang = np.asarray(angles_deg, float)
     rho = np.asarray(reflectances, float)
     grid = preset.geometry.zones_y, preset.geometry.zones_x
+    auto_distance = distance_m is None
+    if auto_distance:
+        cap = min(2.0, 0.5 * preset.range_max_m)
+        distance_m = facing_plane_reach(preset, zone, float(rho.min()), ambient_w_m2, rng, settings, cap)
     u = preset.geometry.zone_directions()[zone]
     pivot = u * distance_m / u[2]
     out = {
@@ -462,6 +576,7 @@ def angle_sweep(
         reflectances=rho,
         distance_m=distance_m,
         ambient_w_m2=ambient_w_m2,
+        auto_distance=auto_distance,
         preset=preset.name,
         zone=np.asarray(zone),
     )
@@ -484,11 +599,27 @@ def plot_angle(result: dict, path: str | Path) -> Path:
     for i, r in enumerate(result["reflectances"]):
         ax[1].plot(a, result["detection_rate"][i], ".-", label=f"rho={r:g}")
         ax[2].semilogy(a, 100 * result["sigma_m"][i], ".-", label=f"rho={r:g}")
-    ax[1].set(xlabel="incidence angle (deg)", ylabel="detection rate", ylim=(-0.02, 1.02), title="detection")
-    ax[2].set(xlabel="incidence angle (deg)", ylabel="range sigma (cm)", title="range sigma")
+    ax[1].set(
+        xlabel="incidence angle (deg)",
+        ylabel="fraction of frames with a valid range",
+        ylim=(-0.02, 1.02),
+        title="detection (status 5 or 9)",
+    )
+    ax[2].set(
+        xlabel="incidence angle (deg)",
+        ylabel="range sigma (cm)",
+        title="range sigma (std over detected frames)",
+    )
+    for x in ax:
+        x.grid(alpha=0.3)
     ax[1].legend(fontsize=8)
+    ax[2].legend(fontsize=8)
+    rule = ""
+    if bool(result.get("auto_distance", False)):
+        rule = f" (the farthest where rho={min(result['reflectances']):g} is detected in 90% at 0 deg)"
+    zone = tuple(int(z) for z in result["zone"])
     fig.suptitle(
-        f"{result['preset']}: tilted plane at {result['distance_m']:g} m, central zone, "
+        f"{result['preset']}: tilted plane at {result['distance_m']:.2f} m{rule}, zone {zone}, "
         f"ambient {result['ambient_w_m2']:g} W/m2 in band"
     )
     return _save_figure(fig, path)
@@ -535,10 +666,9 @@ def run_experiments(
         elif name == "angle":
             res = angle_sweep(
                 p,
-                distance_m=min(2.0, 0.5 * rmax),
-                trials=5 if quick else 20,
+                trials=10 if quick else 20,
                 rng=rng,
-                angles_deg=(0, 40, 70) if quick else (0, 15, 30, 45, 60, 70, 80),
+                angles_deg=(0, 30, 50, 70) if quick else (0, 15, 30, 45, 60, 70, 80),
             )
             written.append(plot_angle(res, out / f"{p.name}_angle.png"))
         elif name == "pileup":
@@ -547,9 +677,9 @@ def run_experiments(
         elif name == "two_targets":
             res = two_target_sweep(
                 p,
-                trials=5 if quick else 20,
+                trials=10 if quick else 20,
                 rng=rng,
-                separations_m=(0.15, 0.4, 0.8) if quick else (0.1, 0.2, 0.3, 0.45, 0.6, 0.8, 1.0),
+                separations_m=(0.15, 0.3, 0.6, 0.9) if quick else (0.1, 0.2, 0.3, 0.45, 0.6, 0.8, 1.0),
             )
             written.append(plot_two_targets(res, out / f"{p.name}_two_targets.png"))
         elif name == "corner":
