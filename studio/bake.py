@@ -23,9 +23,14 @@ default 64 px a material costs about 5-20 kB on disk (128 px: 20-60 kB).
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
 import dataclasses
 import hashlib
 import json
+import os
+import sys
+import tempfile
 from collections import OrderedDict
 from pathlib import Path
 
@@ -261,6 +266,49 @@ def _bake_scene(scene):
     return bake_scene
 
 
+BAKE_NOTICE = "Baking map saved to internal image"
+"""What Blender prints on stdout after every bake to an image it has not saved ("Info: Baking map
+saved to internal image, save it externally or pack it"): the atlas is read from memory and
+removed, so for ``dtof render`` it is noise, once per frame."""
+
+
+def _flush_c_stdout() -> None:
+    """fflush(NULL): Blender writes its reports with C stdio, buffered when stdout is a pipe."""
+    with contextlib.suppress(OSError, AttributeError, TypeError):
+        ctypes.CDLL(None).fflush(None)
+
+
+@contextlib.contextmanager
+def _without_bake_notice():
+    """Drop :data:`BAKE_NOTICE` lines from what is written to file descriptor 1 inside the block
+    (Blender's C code and Python alike); every other line is passed on to stdout afterwards. A
+    process without a usable descriptor 1 runs the block as is."""
+    try:
+        sys.stdout.flush()
+        saved = os.dup(1)
+    except (OSError, ValueError, AttributeError):
+        saved = None
+    if saved is None:
+        yield
+        return
+    with tempfile.TemporaryFile() as captured:
+        os.dup2(captured.fileno(), 1)
+        try:
+            yield
+        finally:
+            with contextlib.suppress(OSError, ValueError):
+                sys.stdout.flush()
+            _flush_c_stdout()
+            os.dup2(saved, 1)
+            os.close(saved)
+            captured.seek(0)
+            text = captured.read().decode("utf-8", errors="replace")
+            rest = "".join(line for line in text.splitlines(keepends=True) if BAKE_NOTICE not in line)
+            if rest:
+                sys.stdout.write(rest)
+                sys.stdout.flush()
+
+
 def _bake(scene, materials: list[MaterialSpec], px: int) -> dict[str, dict[str, bytes]]:
     """Bake ``materials`` (built by ``studio/build.py`` in ``scene``) in one Cycles bake call;
     returns cache key -> {map name: PNG bytes}."""
@@ -284,7 +332,8 @@ def _bake(scene, materials: list[MaterialSpec], px: int) -> dict[str, dict[str, 
             selected_objects=[obj],
             selected_editable_objects=[obj],
         ):
-            bpy.ops.object.bake(type="EMIT")
+            with _without_bake_notice():
+                bpy.ops.object.bake(type="EMIT")
         buf = np.empty(cols * px * rows * px * 4, dtype=np.float32)
         img.pixels.foreach_get(buf)
         atlas = buf.reshape(rows * px, cols * px, 4)
