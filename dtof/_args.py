@@ -33,6 +33,19 @@ def key_value_type(text: str) -> tuple[str, object]:
         return k, v
 
 
+def add_format_option_flag(parser: argparse.ArgumentParser, examples: str) -> None:
+    """``--option KEY=VALUE`` (repeatable) of the dataset importers and exporters: the format's own
+    settings (``docs/datasets.md``), collected as ``args.option`` = [(key, value), ...]."""
+    parser.add_argument(
+        "--option",
+        action="append",
+        type=key_value_type,
+        default=[],
+        metavar="KEY=VALUE",
+        help=f"format option, repeatable (e.g. {examples})",
+    )
+
+
 def add_network_flags(parser: argparse.ArgumentParser) -> None:
     """``--device``, ``--rgb-tokens``, ``--depth-tokens``, ``--amp`` and ``--working-size``: how a
     trained checkpoint runs in ``dtof eval`` and ``dtof infer``."""

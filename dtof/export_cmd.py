@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import argparse
 
-from dtof._args import FRAMES_HELP, add_engine_flags, frames_type, key_value_type, non_negative_int
+from dtof._args import FRAMES_HELP, add_engine_flags, add_format_option_flag, frames_type, non_negative_int
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -49,14 +49,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "val/official, zjul5 test, void test; default 0.1, zjul5 1.0; tum has no splits)",
     )
     parser.add_argument("--frames", type=frames_type, metavar="SEL", help=f"frames to export: {FRAMES_HELP}")
-    parser.add_argument(
-        "--option",
-        action="append",
-        type=key_value_type,
-        default=[],
-        metavar="KEY=VALUE",
-        help="format option, repeatable (e.g. fps=15 for tum and void, density=500 for void)",
-    )
+    add_format_option_flag(parser, "fps=15 for tum and void, density=500 for void")
     add_engine_flags(parser)
 
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import argparse
 
-from dtof._args import add_engine_flags, key_value_type
+from dtof._args import add_engine_flags, add_format_option_flag
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -25,14 +25,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--intrinsics", metavar="FX,FY,CX,CY", help="override K (raw formats without calibration)"
     )
-    parser.add_argument(
-        "--option",
-        action="append",
-        type=key_value_type,
-        default=[],
-        metavar="KEY=VALUE",
-        help="format option, repeatable (e.g. eigen_crop=false for nyu_v2)",
-    )
+    add_format_option_flag(parser, "eigen_crop=false for nyu_v2")
     add_engine_flags(parser)
 
 
@@ -46,10 +39,6 @@ def _options(args: argparse.Namespace) -> dict:
 def run(args: argparse.Namespace) -> int:
     from dtof._args import uses_farm
 
-    if getattr(args, "source_frames", None) is not None:  # a farm task that names this module
-        from datasets.worker import run as import_share
-
-        return import_share(args)
     if uses_farm(args):
         from datasets import plan_import
         from dtof._args import run_farm

@@ -152,31 +152,23 @@ def _room_clutter(b: Builder, W, D, foot: Footprints, tops):
             size = min(size, 0.9 * w, 0.9 * d)  # desk tops leave a strip in front of the monitors
             lx, ly = b.u(-w / 2 + size / 2, w / 2 - size / 2), b.u(-d / 2 + size / 2, d / 2 - size / 2)
             c, s = math.cos(math.radians(yaw)), math.sin(math.radians(yaw))
-            b.primitive(
-                (x + c * lx - s * ly, y + s * lx + c * ly, 0),
-                size,
-                mat,
-                b.group("clutter"),
-                "clutter",
-                mesh_dir,
-                mesh_p,
-                on_surface_z=z,
-                shapes=b.recipe.get("room", "clutter_shapes"),
-            )
+            where, on_z = (x + c * lx - s * ly, y + s * lx + c * ly, 0), z
         else:
             p = foot.place(size * 0.75, xlim, ylim)
-            if p:
-                b.primitive(
-                    (p[0], p[1], 0),
-                    size,
-                    mat,
-                    b.group("clutter"),
-                    "clutter",
-                    mesh_dir,
-                    mesh_p,
-                    on_surface_z=0.0,
-                    shapes=b.recipe.get("room", "clutter_shapes"),
-                )
+            if not p:
+                continue
+            where, on_z = (p[0], p[1], 0), 0.0
+        b.primitive(
+            where,
+            size,
+            mat,
+            b.group("clutter"),
+            "clutter",
+            mesh_dir,
+            mesh_p,
+            on_surface_z=on_z,
+            shapes=b.recipe.get("room", "clutter_shapes"),
+        )
 
 
 LAYOUT = Layout("room", (SHELL, Table("room", ROOM, part="contents")), generate)
