@@ -9,6 +9,11 @@ A format module describes a published dataset layout with two functions:
 - ``load(source_frame) -> FrameData``: decode one frame into arrays in our units (metres, planar
   z-depth, OpenCV intrinsics); raises :class:`LayoutError` naming the file at fault.
 
+and ends with ``FORMAT = importer_format(__name__, title=..., layout=..., ...)``, which binds its
+``NAME``, ``scan`` and ``load``; the ``options`` it declares (its ``OPTIONS``) are the only keys
+:func:`plan_import` accepts for it. A benchmark format declares its published valid depth range
+as a :class:`DepthRange` (``VALID_RANGE``).
+
 :func:`plan_import` sorts the frames by their source id (so frame ``NNNNNN`` is always the same
 source frame) and leaves out frames already finished in the output; :func:`import_frames` writes
 the others, in this process (:func:`import_dataset` does both; ``dtof import --workers N`` hands the
@@ -33,6 +38,7 @@ from pathlib import Path
 # The import machinery lives in four modules by concept; every name callers use is importable here.
 from datasets.options import (  # noqa: F401
     DEPTH_RANGE_OPTIONS,
+    DepthRange,
     _OptionsRead,
     check_options,
     depth_in_range,
@@ -49,19 +55,26 @@ from datasets.records import (  # noqa: F401
     _check_frame,
     check_depth_array,
     format_version,
+    frame_files,
+    importer_format,
     layout_error,
     listed_path,
+    native_input,
+    png_depth_m,
     ray_to_z,
     read_h5,
     read_image,
     read_matrix_text,
     read_npy,
     read_pfm,
+    read_png_layers,
     read_png_u16,
     read_rgb_and_depth,
+    read_split_listing,
     require_dir,
     require_file,
     sparse_from_points,
+    sparse_png_input,
 )
 from datasets.resume import (  # noqa: F401
     ImportPlan,
@@ -73,7 +86,6 @@ from datasets.resume import (  # noqa: F401
 )
 from datasets.writing import FramesWritten, _append_manifest, _import_one, import_frames, write_frame  # noqa: F401
 from frameio import atomic_write_text
-from frameio.camera import intrinsics  # noqa: F401  (the formats import it from here)
 
 
 @dataclasses.dataclass
@@ -96,14 +108,14 @@ def import_dataset(
     fmt: DatasetFormat | str,
     src: str | os.PathLike,
     out_dir: str | os.PathLike,
-    split: str | None = None,
-    options: dict | None = None,
-    limit: int | None = None,
+    *,
     progress: bool = False,
+    **plan_args,
 ) -> ImportResult:
     """Import ``src`` (a dataset in the published layout of ``fmt``, a format or its registry
-    name) into frame folders under ``out_dir``, in this process: :func:`plan_import`, then
-    :func:`import_frames` (the first error stops the run).
+    name) into frame folders under ``out_dir``, in this process: :func:`plan_import` (``plan_args``
+    are its keyword arguments: ``split``, ``options``, ``limit``), then :func:`import_frames` (the first
+    error stops the run).
 
     Resumable (finished frames are skipped), deterministic (frame ``NNNNNN`` is the N-th source
     frame in sorted id order). ``options`` are format specific (``docs/datasets.md``), e.g.
@@ -112,7 +124,7 @@ def import_dataset(
     frames to :mod:`farm` (``farm.import_job``), whose workers call :func:`import_frames`.
     """
     t0 = time.perf_counter()
-    plan = plan_import(fmt, src, out_dir, split=split, options=options, limit=limit)
+    plan = plan_import(fmt, src, out_dir, **plan_args)
     done = import_frames(plan.format, plan.out_dir, plan.todo, plan.src_root, progress=progress)
     seconds = time.perf_counter() - t0
     return ImportResult(plan.out_dir, plan.n_frames, done.written, plan.skipped, seconds, len(done.left))

@@ -19,10 +19,11 @@ from pathlib import Path
 import numpy as np
 
 from datasets.base import (
-    DatasetFormat,
     FrameData,
     SourceFrame,
     check_depth_array,
+    frame_files,
+    importer_format,
     layout_error,
     listed_path,
     read_image,
@@ -69,10 +70,7 @@ def scan(src: Path, split: str | None, options: dict) -> list[SourceFrame]:
                 "depth": src / pid / "rendered_depth_maps" / f"{img.stem}.pfm",
                 "intrinsics": src / pid / "cams" / f"{img.stem}_cam.txt",
             }
-            for role, p in files.items():
-                if not p.is_file():
-                    raise layout_error(NAME, p, f"{role} file for {pid}/{img.name} not found")
-            frames.append(SourceFrame(f"{pid}/{img.stem}", {k: str(v) for k, v in files.items()}))
+            frames.append(SourceFrame(f"{pid}/{img.stem}", frame_files(NAME, files, f"for {pid}/{img.name}")))
     return frames
 
 
@@ -83,19 +81,16 @@ def load(src: SourceFrame) -> FrameData:
     return FrameData(
         rgb=rgb,
         z_depth=z,
-        valid=z > 0,
         K=K,
         world_from_camera=np.linalg.inv(cam_from_world),
         extra={"depth_encoding": "PFM float32 z-depth", "depth_units": "scene units (arbitrary scale)"},
     )
 
 
-FORMAT = DatasetFormat(
-    name=NAME,
+FORMAT = importer_format(
+    __name__,
     title="BlendedMVS low-res (768x576; rendered depth of textured meshes)",
     layout="<PID>/{blended_images/NNNNNNNN.jpg,rendered_depth_maps/NNNNNNNN.pfm,cams/NNNNNNNN_cam.txt}",
-    scan=scan,
-    load=load,
     splits=("all", "train", "val"),
     role="train",
 )

@@ -34,21 +34,19 @@ from pathlib import Path
 import numpy as np
 
 from datasets.base import (
-    DEPTH_RANGE_OPTIONS,
-    DatasetFormat,
+    DepthRange,
     FrameData,
     SourceFrame,
     check_depth_array,
-    check_options,
-    depth_in_range,
-    intrinsics,
+    frame_files,
+    importer_format,
     layout_error,
     option_choice,
-    option_depth_range,
     option_intrinsics,
     read_image,
     read_npy,
 )
+from frameio.camera import intrinsics
 
 NAME = "diode"
 K_DIODE = intrinsics(886.81, 927.06, 512.0, 384.0)
@@ -67,8 +65,10 @@ DOMAINS = {"all": ("indoors", "outdoor"), "indoors": ("indoors",), "outdoor": ("
 OPTIONS = {
     "camera": "devkit (default: intrinsics.txt) or fitted (diode-devkit issue #20's 42.3 x 32.4 deg)",
     "intrinsics": "fx,fy,cx,cy instead of either camera",
-    **DEPTH_RANGE_OPTIONS,
+    **DepthRange.OPTIONS,
 }
+VALID_RANGE = DepthRange()
+"""No depth cap, as the devkit's ``metrics.py`` scores."""
 
 
 def _root(src: Path) -> Path:
@@ -79,13 +79,12 @@ def _root(src: Path) -> Path:
 
 
 def scan(src: Path, split: str | None, options: dict) -> list[SourceFrame]:
-    check_options(NAME, options, OPTIONS)
     camera = option_choice(NAME, options, "camera", tuple(CAMERAS), "devkit")
     K, origin = option_intrinsics(options, CAMERAS[camera])
     meta = {
         "K": K.tolist(),
         "K_origin": f"camera={camera}" if origin == "default" else "--intrinsics",
-        "depth_range_m": list(option_depth_range(NAME, options, 0.0, None)),
+        "depth_range_m": VALID_RANGE.from_options(NAME, options),
     }
     root = _root(src)
     frames = []
@@ -96,13 +95,9 @@ def scan(src: Path, split: str | None, options: dict) -> list[SourceFrame]:
                 "depth": img.with_name(img.stem + "_depth.npy"),
                 "mask": img.with_name(img.stem + "_depth_mask.npy"),
             }
-            for role, path in files.items():
-                if not path.is_file():
-                    raise layout_error(NAME, path, f"{role} file for {img.name} not found")
             rel = img.relative_to(root).with_suffix("")
-            frames.append(
-                SourceFrame(str(rel), {k: str(v) for k, v in files.items()}, {"domain": domain, **meta})
-            )
+            frame_meta = {"domain": domain, **meta}
+            frames.append(SourceFrame(str(rel), frame_files(NAME, files, f"for {img.name}"), frame_meta))
     return frames
 
 
@@ -118,28 +113,26 @@ def load(src: SourceFrame) -> FrameData:
         "depth mask",
         (np.floating, np.integer, np.bool_),
     )
-    depth_range = tuple(src.meta.get("depth_range_m", (0.0, None)))
+    depth_range = VALID_RANGE.of_frame(src.meta)
     return FrameData(
         rgb=rgb,
         z_depth=depth.astype(np.float32),
-        valid=(mask > 0.5) & depth_in_range(depth, depth_range),
+        valid=(mask > 0.5) & depth_range.mask(depth),
         K=np.array(src.meta.get("K", K_DIODE)),
         extra={
             "domain": src.meta["domain"],
             "depth_encoding": "float32 npy, metres",
             "intrinsics_from": src.meta.get("K_origin", "camera=devkit"),
-            "valid_depth_range_m": list(depth_range),
+            "valid_depth_range_m": depth_range.as_list(),
         },
     )
 
 
-FORMAT = DatasetFormat(
-    name=NAME,
+FORMAT = importer_format(
+    __name__,
     title="DIODE validation (771 frames, indoor and outdoor laser scans)",
     layout="val/{indoors,outdoor}/scene_*/scan_*/NAME.png + NAME_depth.npy (float32 HxWx1 m) + "
     "NAME_depth_mask.npy",
-    scan=scan,
-    load=load,
     splits=("all", "indoors", "outdoor"),
-    role="benchmark",
+    options=OPTIONS,
 )

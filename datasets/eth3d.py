@@ -40,15 +40,15 @@ from pathlib import Path
 import numpy as np
 
 from datasets.base import (
-    DatasetFormat,
     FrameData,
     SourceFrame,
-    intrinsics,
+    importer_format,
     layout_error,
     read_image,
     require_file,
 )
 from datasets.tartanair import quat_to_matrix
+from frameio.camera import intrinsics
 from frameio.errors import ConfigError
 
 NAME = "eth3d"
@@ -338,15 +338,11 @@ def load(src: SourceFrame) -> FrameData:
     )
 
 
-FORMAT = DatasetFormat(
-    name=NAME,
+FORMAT = importer_format(
+    __name__,
     title="ETH3D high-res multi-view training (DSLR, depth from laser scans, undistorted to pinhole)",
     layout="<scene>/{images/dslr_images/DSC_NNNN.JPG,"
     "ground_truth_depth/dslr_images/DSC_NNNN.JPG (raw float32),"
     "dslr_calibration_jpg/{cameras,images}.txt}",
-    scan=scan,
-    load=load,
-    role="benchmark",
-    version=2,
     changes=("distorted DSLR cameras (THIN_PRISM_FISHEYE, ...) undistorted to their pinhole K",),
 )

@@ -2,7 +2,8 @@
 shares (``dtof export FORMAT SRC --out DIR``; formats in ``docs/datasets.md``).
 
 A format module (``datasets/<format>.py``, beside its importer) defines ``EXPORT``, an
-:class:`ExportFormat` with three functions:
+:class:`ExportFormat` (``exporter_format(__name__, title=..., layout=..., ...)`` binds its
+``NAME`` and its ``export_assign``, ``export_write`` and ``export_finish``) with three functions:
 
 - ``assign(frames, settings) -> list[dict]``: from every frame's camera (:class:`FrameInfo`, read
   before anything is written) the JSON-able target of each frame: its split, its group (a KITTI
@@ -34,6 +35,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
+import sys
 import time
 from collections.abc import Callable, Iterable
 from pathlib import Path
@@ -137,6 +139,24 @@ class ExportFormat:
     """Default share of the frames (the last ones) that go to the evaluation split."""
     options: dict = dataclasses.field(default_factory=dict)
     """Format options: key -> what it means (``--option KEY=VALUE``)."""
+
+
+def exporter_format(module: str, title: str, layout: str, **declared) -> ExportFormat:
+    """The :class:`ExportFormat` of the format module ``module`` (its ``__name__``, at the end of
+    the module): ``name`` is the module's ``NAME``, ``assign``, ``write`` and ``finish`` its
+    functions ``export_assign``, ``export_write`` and ``export_finish``, the contract every
+    exporting module keeps; ``title``, ``layout`` and the other fields (``holds``, ``needs``,
+    ``eval_split``, ``eval_fraction``, ``options``) as declared."""
+    mod = sys.modules[module]
+    return ExportFormat(
+        name=mod.NAME,
+        title=title,
+        layout=layout,
+        assign=mod.export_assign,
+        write=mod.export_write,
+        finish=mod.export_finish,
+        **declared,
+    )
 
 
 # --------------------------------------------------------------------------- writing files
@@ -710,20 +730,18 @@ def export_dataset(
     fmt: ExportFormat | str,
     src: str | os.PathLike,
     out_dir: str | os.PathLike,
-    sparse: str | None = None,
-    zones: str | None = None,
-    eval_fraction: float | None = None,
-    seed: int = 0,
-    options: dict | None = None,
-    frames=None,
+    *,
     progress: bool = False,
+    **plan_args,
 ) -> ExportResult:
     """Export the frame folders of ``src`` to ``out_dir`` in layout ``fmt``, in this process:
-    :func:`plan_export`, :func:`export_frames`, :func:`finish_export`. Resumable (done frames are
-    skipped), deterministic (the same frames give the same bytes). ``dtof export --workers N`` /
-    ``--engine ray`` hands the planned frames to :mod:`farm` instead."""
+    :func:`plan_export` (``plan_args`` are its keyword arguments: ``sparse``, ``zones``,
+    ``eval_fraction``, ``seed``, ``options``, ``frames``), :func:`export_frames`,
+    :func:`finish_export`. Resumable (done frames are skipped), deterministic (the same frames give
+    the same bytes). ``dtof export --workers N`` / ``--engine ray`` hands the planned frames to
+    :mod:`farm` instead."""
     t0 = time.perf_counter()
-    plan = plan_export(fmt, src, out_dir, sparse, zones, eval_fraction, seed, options, frames)
+    plan = plan_export(fmt, src, out_dir, **plan_args)
     records = plan.task_records()
     written, _ = export_frames(plan.out, [records[i] for i in plan.todo], progress=progress)
     r = finish_export(plan.out)

@@ -47,16 +47,16 @@ from pathlib import Path
 import numpy as np
 
 from datasets.base import (
-    DatasetFormat,
     FrameData,
     SourceFrame,
     check_depth_array,
-    intrinsics,
+    importer_format,
     layout_error,
     ray_to_z,
     read_h5,
     read_image,
 )
+from frameio.camera import intrinsics
 from frameio.errors import ConfigError
 
 NAME = "hypersim"
@@ -417,16 +417,13 @@ def load(src: SourceFrame) -> FrameData:
     )
 
 
-FORMAT = DatasetFormat(
-    name=NAME,
+FORMAT = importer_format(
+    __name__,
     title="Hypersim (tone-mapped previews; ray distance converted to planar z with the scene's camera)",
     layout="ai_VVV_NNN/images/scene_cam_XX_{final_preview/frame.IIII.tonemap.jpg,"
     "geometry_hdf5/frame.IIII.depth_meters.hdf5 (key dataset)} + metadata_camera_parameters.csv",
-    scan=scan,
-    load=load,
     splits=("all", "train", "val", "test"),
     role="train",
-    version=2,
     changes=(
         "each scene's own camera from metadata_camera_parameters.csv: K, world_from_camera and planar z",
     ),

@@ -37,19 +37,17 @@ from pathlib import Path
 import numpy as np
 
 from datasets.base import (
-    DEPTH_RANGE_OPTIONS,
-    DatasetFormat,
+    DepthRange,
     FrameData,
     SourceFrame,
-    check_options,
-    depth_in_range,
-    intrinsics,
+    frame_files,
+    importer_format,
     layout_error,
-    option_depth_range,
     read_image,
     read_png_u16,
     require_file,
 )
+from frameio.camera import intrinsics
 
 NAME = "ibims1"
 DEPTH_SCALE = 50.0 / 65535.0
@@ -61,7 +59,9 @@ FOLDERS = {
     "mask_transp": ("mask_transp", ".png"),
     "intrinsics": ("calib", ".txt"),
 }
-OPTIONS = dict(DEPTH_RANGE_OPTIONS)
+VALID_RANGE = DepthRange()
+"""No depth cap, as ``evaluate_ibims.py`` scores."""
+OPTIONS = dict(DepthRange.OPTIONS)
 CALIB_LAYOUT = "one line fx,fy,cx,cy (four comma-separated numbers, principal point 1-based)"
 
 
@@ -87,8 +87,7 @@ def read_calib(path: str | Path) -> np.ndarray:
 
 
 def scan(src: Path, split: str | None, options: dict) -> list[SourceFrame]:
-    check_options(NAME, options, OPTIONS)
-    depth_range = list(option_depth_range(NAME, options, 0.0, None))
+    depth_range = VALID_RANGE.from_options(NAME, options)
     root = src / "ibims1_core_raw" if (src / "ibims1_core_raw").is_dir() else src
     # The download has imagelist.txt beside the zip; some copies keep it inside ibims1_core_raw/.
     found = [p for p in (root / "imagelist.txt", root.parent / "imagelist.txt") if p.is_file()]
@@ -99,11 +98,8 @@ def scan(src: Path, split: str | None, options: dict) -> list[SourceFrame]:
             continue
         name = Path(name).stem
         files = {role: root / d / f"{name}{ext}" for role, (d, ext) in FOLDERS.items()}
-        for role, p in files.items():
-            if not p.is_file():
-                raise layout_error(NAME, p, f"{role} file of {name} not found")
         frames.append(
-            SourceFrame(name, {k: str(v) for k, v in files.items()}, {"depth_range_m": depth_range})
+            SourceFrame(name, frame_files(NAME, files, f"of {name}"), {"depth_range_m": depth_range})
         )
     return frames
 
@@ -127,28 +123,25 @@ def load(src: SourceFrame) -> FrameData:
             raise layout_error(NAME, src.files[role], f"{role} is {a.shape}, the image {hw}")
     K = read_calib(src.files["intrinsics"])
     z = (raw.astype(np.float64) * DEPTH_SCALE).astype(np.float32)
-    depth_range = tuple(src.meta.get("depth_range_m", (0.0, None)))
+    depth_range = VALID_RANGE.of_frame(src.meta)
     return FrameData(
         rgb=rgb,
         z_depth=z,
-        valid=(raw > 0) & m_inv & m_tr & depth_in_range(z, depth_range),
+        valid=(raw > 0) & m_inv & m_tr & depth_range.mask(z),
         K=K,
         extra={
             "depth_encoding": "uint16 PNG, metres = value / 65535 * 50",
             "intrinsics_from": "calib/<name>.txt fx,fy,cx,cy; principal point - 1 (1-based in the toolbox)",
-            "valid_depth_range_m": list(depth_range),
+            "valid_depth_range_m": depth_range.as_list(),
         },
     )
 
 
-FORMAT = DatasetFormat(
-    name=NAME,
+FORMAT = importer_format(
+    __name__,
     title="iBims-1 core (100 indoor frames, laser-scan depth)",
     layout="ibims1_core_raw/{imagelist.txt,rgb/*.png,depth/*.png (uint16, m = v/65535*50),"
     "mask_invalid/*.png,mask_transp/*.png,calib/*.txt (fx,fy,cx,cy)}",
-    scan=scan,
-    load=load,
-    role="benchmark",
-    version=2,
+    options=OPTIONS,
     changes=("calib/<name>.txt read as the published fx,fy,cx,cy line; principal point 0-based (- 1)",),
 )

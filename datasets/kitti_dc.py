@@ -26,23 +26,26 @@ from pathlib import Path
 import numpy as np
 
 from datasets.base import (
-    DEPTH_RANGE_OPTIONS,
-    DatasetFormat,
+    DepthRange,
     FrameData,
     SourceFrame,
-    check_options,
-    depth_in_range,
+    frame_files,
+    importer_format,
     layout_error,
-    option_depth_range,
+    png_depth_m,
     read_image,
     read_matrix_text,
-    read_png_u16,
+    read_png_layers,
+    sparse_png_input,
 )
+from datasets.export import exporter_format
 
 NAME = "kitti_dc"
 DEPTH_SCALE = 1.0 / 256.0
 """Metres per PNG unit."""
-OPTIONS = dict(DEPTH_RANGE_OPTIONS)
+VALID_RANGE = DepthRange()
+"""No depth cap: the devkit scores every pixel whose ground truth is valid."""
+OPTIONS = dict(DepthRange.OPTIONS)
 
 
 def _root(src: Path) -> Path:
@@ -53,8 +56,7 @@ def _root(src: Path) -> Path:
 
 
 def scan(src: Path, split: str | None, options: dict) -> list[SourceFrame]:
-    check_options(NAME, options, OPTIONS)
-    depth_range = list(option_depth_range(NAME, options, 0.0, None))
+    depth_range = VALID_RANGE.from_options(NAME, options)
     root = _root(src)
     frames = []
     for img in sorted((root / "image").glob("*.png")):
@@ -70,53 +72,38 @@ def scan(src: Path, split: str | None, options: dict) -> list[SourceFrame]:
             "sparse": root / "velodyne_raw" / img.name.replace("_sync_image_", "_sync_velodyne_raw_", 1),
             "intrinsics": root / "intrinsics" / (img.stem + ".txt"),
         }
-        for role, path in files.items():
-            if not path.is_file():
-                raise layout_error(NAME, path, f"{role} file for {img.name} not found")
-        frames.append(
-            SourceFrame(img.stem, {k: str(v) for k, v in files.items()}, {"depth_range_m": depth_range})
-        )
+        frame_meta = {"depth_range_m": depth_range}
+        frames.append(SourceFrame(img.stem, frame_files(NAME, files, f"for {img.name}"), frame_meta))
     return frames
 
 
 def load(src: SourceFrame) -> FrameData:
     rgb = read_image(NAME, src.files["rgb"], "RGB image")
-    hw = rgb.shape[:2]
-    gt = read_png_u16(NAME, src.files["depth"], "groundtruth_depth PNG")
-    sparse = read_png_u16(NAME, src.files["sparse"], "velodyne_raw PNG")
-    for path, a in ((src.files["depth"], gt), (src.files["sparse"], sparse)):
-        if a.shape != hw:
-            raise layout_error(NAME, path, f"depth is {a.shape[1]}x{a.shape[0]}, the image {hw[1]}x{hw[0]}")
+    layers = {"depth": "groundtruth_depth PNG", "sparse": "velodyne_raw PNG"}
+    gt, sparse = read_png_layers(NAME, src, rgb.shape[:2], layers)
     K = read_matrix_text(NAME, src.files["intrinsics"], (3, 3), "intrinsics")
-    z = gt.astype(np.float32) * np.float32(DEPTH_SCALE)
-    s = sparse.astype(np.float32) * np.float32(DEPTH_SCALE)
-    native = {
-        "depth": s,
-        "confidence": (sparse > 0).astype(np.float32),
-        "sensor": np.array("Velodyne HDL-64E"),
-    }
+    z = png_depth_m(gt, DEPTH_SCALE)
+    depth_range = VALID_RANGE.of_frame(src.meta)
     return FrameData(
         rgb=rgb,
         z_depth=z,
-        valid=(gt > 0) & depth_in_range(z, tuple(src.meta.get("depth_range_m", (0.0, None)))),
+        valid=(gt > 0) & depth_range.mask(z),
         K=K,
-        native=native,
+        native=sparse_png_input(sparse, DEPTH_SCALE, "Velodyne HDL-64E"),
         extra={
             "depth_encoding": "uint16 PNG, metres = value / 256",
             "ground_truth": "groundtruth_depth",
-            "valid_depth_range_m": src.meta.get("depth_range_m", [0.0, None]),
+            "valid_depth_range_m": depth_range.as_list(),
         },
     )
 
 
-FORMAT = DatasetFormat(
-    name=NAME,
+FORMAT = importer_format(
+    __name__,
     title="KITTI depth completion val_selection_cropped (1000 frames, Velodyne HDL-64 input)",
     layout="val_selection_cropped/{image,velodyne_raw,groundtruth_depth}/*.png (uint16, m = v/256) "
     "and intrinsics/*.txt (3x3 K)",
-    scan=scan,
-    load=load,
-    role="benchmark",
+    options=OPTIONS,
 )
 
 
@@ -241,23 +228,14 @@ def export_finish(files, targets: list[dict], records: list[dict], settings: dic
     files.json("kitti_dc.json", split_json)
 
 
-def _make_export():
-    from datasets.export import ExportFormat
-
-    return ExportFormat(
-        name=NAME,
-        title="KITTI depth completion (NLSPN / CompletionFormer kitti_dc.json, devkit val_selection_cropped)",
-        layout="{train,val}/<date>_drive_<NNNN>_sync/{image_02/data, proj_depth/{velodyne_raw,groundtruth}/"
-        "image_02}/<frame:010d>.png + calib_cam_to_cam.txt; depth_selection/val_selection_cropped/"
-        "{image,velodyne_raw,groundtruth_depth,intrinsics}/ (val); kitti_dc.json; uint16 PNG, m = v/256",
-        assign=export_assign,
-        write=export_write,
-        finish=export_finish,
-        holds=("sparse",),
-        needs=("sparse",),
-        eval_split="val",
-        eval_fraction=0.1,
-    )
-
-
-EXPORT = _make_export()
+EXPORT = exporter_format(
+    __name__,
+    title="KITTI depth completion (NLSPN / CompletionFormer kitti_dc.json, devkit val_selection_cropped)",
+    layout="{train,val}/<date>_drive_<NNNN>_sync/{image_02/data, proj_depth/{velodyne_raw,groundtruth}/"
+    "image_02}/<frame:010d>.png + calib_cam_to_cam.txt; depth_selection/val_selection_cropped/"
+    "{image,velodyne_raw,groundtruth_depth,intrinsics}/ (val); kitti_dc.json; uint16 PNG, m = v/256",
+    holds=("sparse",),
+    needs=("sparse",),
+    eval_split="val",
+    eval_fraction=0.1,
+)

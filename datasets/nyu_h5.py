@@ -29,57 +29,49 @@ every frame's K).
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 
 from datasets.base import (
-    DEPTH_RANGE_OPTIONS,
-    DatasetFormat,
+    DepthRange,
     FrameData,
     SourceFrame,
-    check_options,
-    depth_in_range,
+    importer_format,
     layout_error,
-    listed_path,
-    option_depth_range,
     option_intrinsics,
     read_h5,
+    read_split_listing,
 )
+from datasets.export import exporter_format
 from datasets.nyu_raw import K_NYU_RGB
 
 NAME = "nyu_h5"
 SPLIT_JSON = "nyu.json"
 OPTIONS = {
     "intrinsics": "fx,fy,cx,cy of the frames (required unless they are 640x480 NYU frames)",
-    **DEPTH_RANGE_OPTIONS,
+    **DepthRange.OPTIONS,
 }
 MIN_DEPTH_M = 1e-4
 """NLSPN's ``t_valid``: ground truth must exceed it."""
+VALID_RANGE = DepthRange(MIN_DEPTH_M)
+"""NLSPN's metric: above ``t_valid``, no cap."""
 FOLDERS = {"test": "val", "val": "val", "train": "train"}
 """Split -> folder read when there is no ``nyu.json``."""
 
 
 def scan(src: Path, split: str | None, options: dict) -> list[SourceFrame]:
-    check_options(NAME, options, OPTIONS)
     split = split or "test"
     listing = src / SPLIT_JSON
     if listing.is_file():
-        try:
-            names = [e["filename"] for e in json.loads(listing.read_text())[split]]
-        except (json.JSONDecodeError, KeyError, TypeError) as exc:
-            raise layout_error(
-                NAME, listing, f'expected {{"{split}": [{{"filename": ...}}]}} ({exc})'
-            ) from None
-        paths = [listed_path(NAME, src, listing, n) for n in names]
+        paths = read_split_listing(NAME, src, listing, split)
     else:
         folder = src / FOLDERS[split]
         if not folder.is_dir():
             raise layout_error(NAME, folder, f"no {SPLIT_JSON} and no {FOLDERS[split]}/ folder")
         paths = sorted(folder.rglob("*.h5"))
     K, origin = option_intrinsics(options, K_NYU_RGB)
-    depth_range = list(option_depth_range(NAME, options, MIN_DEPTH_M, None))
+    depth_range = VALID_RANGE.from_options(NAME, options)
     frames = []
     for p in paths:
         if not p.is_file():
@@ -107,29 +99,26 @@ def load(src: SourceFrame) -> FrameData:
             "640x480; pass --intrinsics fx,fy,cx,cy",
         )
     z = depth.astype(np.float32)
-    depth_range = tuple(src.meta.get("depth_range_m", (MIN_DEPTH_M, None)))
+    depth_range = VALID_RANGE.of_frame(src.meta)
     return FrameData(
         rgb=np.ascontiguousarray(rgb.transpose(1, 2, 0)),
         z_depth=z,
-        valid=depth_in_range(z, depth_range),
+        valid=depth_range.mask(z),
         K=np.array(src.meta["K"]),
         extra={
             "depth_encoding": "HDF5 'depth' float metres",
             "intrinsics_from": src.meta["K_origin"],
-            "valid_depth_range_m": list(depth_range),
+            "valid_depth_range_m": depth_range.as_list(),
         },
     )
 
 
-FORMAT = DatasetFormat(
-    name=NAME,
+FORMAT = importer_format(
+    __name__,
     title="NYU Depth v2 in the sparse-to-dense / NLSPN HDF5 layout (one .h5 per frame)",
     layout="nyudepthv2/{train/<scene>,val/official}/<N>.h5 (rgb 3xHxW uint8, depth HxW float m) [+ nyu.json]",
-    scan=scan,
-    load=load,
     splits=("test", "val", "train"),
-    role="benchmark",
-    version=2,
+    options=OPTIONS,
     changes=("ground truth at or below NLSPN's t_valid 0.0001 m is invalid",),
 )
 
@@ -161,19 +150,10 @@ def export_finish(files, targets: list[dict], records: list[dict], settings: dic
     files.json(SPLIT_JSON, {"train": train, "val": val, "test": val})
 
 
-def _make_export():
-    from datasets.export import ExportFormat
-
-    return ExportFormat(
-        name=NAME,
-        title="NYU Depth v2 HDF5 (sparse-to-dense nyudepthv2, NLSPN / CompletionFormer nyu.json)",
-        layout="{train/dtof,val/official}/NNNNNN.h5 (rgb 3xHxW uint8, depth HxW float32 m) + nyu.json",
-        assign=export_assign,
-        write=export_write,
-        finish=export_finish,
-        eval_split="val",
-        eval_fraction=0.1,
-    )
-
-
-EXPORT = _make_export()
+EXPORT = exporter_format(
+    __name__,
+    title="NYU Depth v2 HDF5 (sparse-to-dense nyudepthv2, NLSPN / CompletionFormer nyu.json)",
+    layout="{train/dtof,val/official}/NNNNNN.h5 (rgb 3xHxW uint8, depth HxW float32 m) + nyu.json",
+    eval_split="val",
+    eval_fraction=0.1,
+)

@@ -55,16 +55,15 @@ from pathlib import Path
 import numpy as np
 
 from datasets.base import (
-    DatasetFormat,
     FrameData,
     SourceFrame,
-    check_options,
-    intrinsics,
+    importer_format,
     layout_error,
     option_intrinsics,
     read_rgb_and_depth,
     require_file,
 )
+from frameio.camera import intrinsics
 
 NAME = "nyu_raw"
 HEIGHT, WIDTH = 480, 640
@@ -229,7 +228,6 @@ def register_to_rgb(z_depth_cam: np.ndarray, K_rgb: np.ndarray = K_NYU_RGB) -> n
 
 
 def scan(src: Path, split: str | None, options: dict) -> list[SourceFrame]:
-    check_options(NAME, options, OPTIONS)
     K, origin = option_intrinsics(options, K_NYU_RGB)
     scenes = sorted({p.parent for p in src.rglob("d-*.pgm")})
     frames = []
@@ -269,7 +267,6 @@ def load(src: SourceFrame) -> FrameData:
     return FrameData(
         rgb=rgb,
         z_depth=z,
-        valid=z > 0,
         K=K,
         extra={
             "depth_encoding": "PGM little-endian Kinect disparity, z = 351.3 / (1092.5 - raw), > 10 m none",
@@ -282,13 +279,11 @@ def load(src: SourceFrame) -> FrameData:
     )
 
 
-FORMAT = DatasetFormat(
-    name=NAME,
+FORMAT = importer_format(
+    __name__,
     title="NYU Depth v2 raw scenes (Kinect disparity, registered to the RGB camera)",
     layout="<scene>/{r-<t>-<n>.ppm,d-<t>-<n>.pgm (16-bit little-endian disparity)}, 640x480",
-    scan=scan,
-    load=load,
+    options=OPTIONS,
     role="raw",
-    version=2,
     changes=("depth registered into the RGB camera (toolbox calibration); K's principal point 0-based",),
 )

@@ -37,15 +37,12 @@ from pathlib import Path
 import numpy as np
 
 from datasets.base import (
-    DEPTH_RANGE_OPTIONS,
-    DatasetFormat,
+    DepthRange,
     FrameData,
     SourceFrame,
-    check_options,
-    depth_in_range,
+    importer_format,
     layout_error,
     option_choice,
-    option_depth_range,
     require_file,
 )
 from datasets.nyu_raw import K_NYU_RGB
@@ -63,8 +60,10 @@ MAX_DEPTH_M = 10.0
 OPTIONS = {
     "gt": "depths (in-painted, default) or raw (rawDepths, holes invalid)",
     "eigen_crop": "true (default) or false: bound the valid mask by the Eigen crop",
-    **DEPTH_RANGE_OPTIONS,
+    **DepthRange.OPTIONS,
 }
+VALID_RANGE = DepthRange(MIN_DEPTH_M, MAX_DEPTH_M)
+"""The Eigen-split protocol: ``0.001 m < z < 10 m``."""
 EIGEN_CROP = (45, 471, 41, 601)
 """Rows [45, 471) and columns [41, 601) of the 480x640 image."""
 
@@ -78,10 +77,9 @@ def scan(src: Path, split: str | None, options: dict) -> list[SourceFrame]:
     import h5py
     import scipy.io
 
-    check_options(NAME, options, OPTIONS)
     gt = option_choice(NAME, options, "gt", tuple(GT_KEYS), "depths")
     crop = option_choice(NAME, options, "eigen_crop", (True, False), True)
-    depth_range = list(option_depth_range(NAME, options, MIN_DEPTH_M, MAX_DEPTH_M))
+    depth_range = VALID_RANGE.from_options(NAME, options)
     mat, splits = _files(src)
     try:
         s = scipy.io.loadmat(str(splits))
@@ -126,8 +124,8 @@ def load(src: SourceFrame) -> FrameData:
         )
     rgb = np.ascontiguousarray(img.transpose(2, 1, 0))
     z = np.ascontiguousarray(depth.T).astype(np.float32)
-    depth_range = tuple(src.meta.get("depth_range_m", (MIN_DEPTH_M, MAX_DEPTH_M)))
-    valid = depth_in_range(z, depth_range)
+    depth_range = VALID_RANGE.of_frame(src.meta)
+    valid = depth_range.mask(z)
     if src.meta.get("eigen_crop", True):
         r0, r1, c0, c1 = EIGEN_CROP
         box = np.zeros_like(valid)
@@ -141,23 +139,20 @@ def load(src: SourceFrame) -> FrameData:
         extra={
             "depth_encoding": f"MATLAB v7.3 '{key}', metres; >= 10 m (the toolbox's clamp) invalid",
             "ground_truth": key,
-            "valid_depth_range_m": list(depth_range),
+            "valid_depth_range_m": depth_range.as_list(),
             "eigen_crop": bool(src.meta.get("eigen_crop", True)),
             "mat_index_1based": src.meta["index"],
         },
     )
 
 
-FORMAT = DatasetFormat(
-    name=NAME,
+FORMAT = importer_format(
+    __name__,
     title="NYU Depth v2 labelled, official test split (654 frames)",
     layout=f"{MAT} (HDF5: images N x 3 x 640 x 480 uint8, depths or rawDepths N x 640 x 480 float m)"
     " + splits.mat (testNdxs)",
-    scan=scan,
-    load=load,
     splits=("test", "train", "all"),
-    role="benchmark",
-    version=2,
+    options=OPTIONS,
     changes=(
         "K's principal point 0-based (toolbox - 1); option gt; ground truth valid for 0.001 m < z < 10 m",
     ),

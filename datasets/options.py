@@ -4,7 +4,9 @@ format) and the parsers of the shared options (intrinsics, choices, depth range)
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
+from typing import ClassVar
 
 import numpy as np
 
@@ -133,3 +135,39 @@ def depth_in_range(z: np.ndarray, depth_range: tuple[float, float | None]) -> np
     z = np.asarray(z)
     ok = np.isfinite(z) & (z > lo)
     return ok & (z < hi) if hi is not None else ok
+
+
+@dataclasses.dataclass(frozen=True)
+class DepthRange:
+    """A valid ground-truth range in metres: ground truth counts where ``min_m < z < max_m``
+    (``max_m`` None = no cap), both strict, as the benchmarks' evaluation code compares.
+
+    A benchmark format declares the range of its published evaluation once (its ``VALID_RANGE``;
+    the module docstring names the source); ``scan`` reads this import's range with
+    :meth:`from_options` (``--option min_depth=M`` / ``max_depth=M``, the :attr:`OPTIONS`) into
+    each frame's ``meta["depth_range_m"]``, and ``load`` takes it back with :meth:`of_frame`, masks
+    with :meth:`mask` and records :meth:`as_list` as ``spec.json``'s ``valid_depth_range_m``."""
+
+    min_m: float = 0.0
+    max_m: float | None = None
+
+    OPTIONS: ClassVar[dict[str, str]] = DEPTH_RANGE_OPTIONS
+    """The options :meth:`from_options` reads, for a format's ``OPTIONS``."""
+
+    def from_options(self, fmt: str, options: dict) -> list[float | None]:
+        """``[min_m, max_m]`` of this import (JSON-able, for ``meta["depth_range_m"]``): this range
+        unless ``options`` change it (:func:`option_depth_range`; a bad value is a
+        :class:`ConfigError` naming the option)."""
+        return list(option_depth_range(fmt, options, self.min_m, self.max_m))
+
+    def of_frame(self, meta: dict) -> DepthRange:
+        """The range ``scan`` recorded in a frame's ``meta``; this one for a record without it."""
+        return DepthRange(*meta.get("depth_range_m", (self.min_m, self.max_m)))
+
+    def mask(self, z: np.ndarray) -> np.ndarray:
+        """HxW bool: ``min_m < z < max_m`` (finite z), :func:`depth_in_range`."""
+        return depth_in_range(z, (self.min_m, self.max_m))
+
+    def as_list(self) -> list[float | None]:
+        """``[min_m, max_m]``, as ``spec.json`` records it (``valid_depth_range_m``)."""
+        return [self.min_m, self.max_m]

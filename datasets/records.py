@@ -7,7 +7,9 @@ expected layout: :class:`LayoutError`) and the check every decoded frame passes 
 from __future__ import annotations
 
 import dataclasses
+import json
 import os
+import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
@@ -52,10 +54,11 @@ class FrameData:
     """HxWx3 uint8 sRGB."""
     z_depth: np.ndarray
     """HxW float32 planar depth in metres; 0 (or NaN, inf, negative) = no value."""
-    valid: np.ndarray
-    """HxW bool: the ground truth is usable (False on sky, holes, invalid codes)."""
     K: np.ndarray
     """3x3 intrinsics in pixels of this image, OpenCV convention, pixel centres at integers."""
+    valid: np.ndarray | None = None
+    """HxW bool: the ground truth is usable (False on sky, holes, invalid codes, outside a
+    benchmark's range); never where ``z_depth`` holds no value. None: wherever it holds one."""
     world_from_camera: np.ndarray | None = None
     """4x4 camera-to-world (OpenCV axes, metres) when the dataset gives poses; None = identity."""
     native: dict | None = None
@@ -79,13 +82,30 @@ class DatasetFormat:
     load: Callable[[SourceFrame], FrameData]
     splits: tuple[str, ...] = ()
     """Accepted ``--split`` values (the first is the default); empty = no splits."""
+    options: dict[str, str] | None = None
+    """The options the format reads: key -> what it means (``--option KEY=VALUE``,
+    ``--intrinsics``); :func:`plan_import` refuses any other key before the scan
+    (:func:`check_options`). None: the format's ``scan`` checks its own."""
     role: str = "benchmark"
     """``train``, ``benchmark`` or ``raw`` (real RGB-D sequences)."""
-    version: int = IMPORTER_VERSION
-    """Version of this format's output; bumped when the frames written for the same source change
-    (:data:`IMPORTER_VERSION`). ``changes`` says what each bump changed."""
     changes: tuple[str, ...] = ()
-    """One line per version after the first: what changed (quoted when a resume is refused)."""
+    """One line per version after the first: what changed (quoted when a resume is refused). A
+    format's output version is bumped by adding its line here (:attr:`version`)."""
+
+    @property
+    def version(self) -> int:
+        """Version of this format's output (:data:`IMPORTER_VERSION`, 1, plus one per line of
+        ``changes``): bumped when the frames written for the same source change."""
+        return IMPORTER_VERSION + len(self.changes)
+
+
+def importer_format(module: str, title: str, layout: str, **declared) -> DatasetFormat:
+    """The :class:`DatasetFormat` of the format module ``module`` (its ``__name__``, at the end of
+    the module): ``name`` is the module's ``NAME``, ``scan`` and ``load`` its functions of those
+    names, the contract every format module keeps; ``title``, ``layout`` and the other fields
+    (``splits``, ``options``, ``role``, ``changes``) as declared."""
+    mod = sys.modules[module]
+    return DatasetFormat(name=mod.NAME, title=title, layout=layout, scan=mod.scan, load=mod.load, **declared)
 
 
 def format_version(fmt: DatasetFormat | str) -> int:
@@ -129,6 +149,18 @@ def listed_path(fmt: str, src: str | os.PathLike, listing: str | os.PathLike, na
     return Path(src) / os.path.normpath(name)
 
 
+def read_split_listing(fmt: str, src: str | os.PathLike, listing: Path, split: str) -> list[Path]:
+    """The files that the JSON split listing ``listing`` names for ``split``:
+    ``{"<split>": [{"filename": "<path relative to src>"}, ...]}``, the form of NLSPN's ``nyu.json``
+    and DELTAR's ``data.json``; each path checked by :func:`listed_path`. Another form is a
+    :class:`LayoutError` naming the listing and the expected form."""
+    try:
+        names = [e["filename"] for e in json.loads(listing.read_text())[split]]
+    except (json.JSONDecodeError, KeyError, TypeError) as exc:
+        raise layout_error(fmt, listing, f'expected {{"{split}": [{{"filename": ...}}]}} ({exc})') from None
+    return [listed_path(fmt, src, listing, n) for n in names]
+
+
 def require_file(fmt: str, path: str | os.PathLike, what: str) -> Path:
     """``path`` as a Path; a :class:`LayoutError` naming it when it is not a file."""
     path = Path(path)
@@ -143,6 +175,16 @@ def require_dir(fmt: str, path: str | os.PathLike, what: str) -> Path:
     if not path.is_dir():
         raise layout_error(fmt, path, f"{what} folder not found")
     return path
+
+
+def frame_files(fmt: str, files: dict[str, str | os.PathLike], of: str = "") -> dict[str, str]:
+    """A :class:`SourceFrame`'s ``files`` (role -> path as str) from the paths a ``scan`` built,
+    each checked in order to be a file: the first missing one is a :class:`LayoutError` naming it,
+    ``"<role> file <of> not found"`` (``of`` says whose, e.g. ``"for <image name>"``)."""
+    for role, path in files.items():
+        if not Path(path).is_file():
+            raise layout_error(fmt, path, f"{role} file {of} not found" if of else f"{role} file not found")
+    return {role: str(path) for role, path in files.items()}
 
 
 def _decode_file(fmt: str, path: str | os.PathLike, what: str) -> tuple[Path, np.ndarray]:
@@ -184,6 +226,26 @@ def read_rgb_and_depth(
     if raw.shape != rgb.shape[:2]:
         raise layout_error(fmt, src.files["depth"], f"depth is {raw.shape}, the image {rgb.shape[:2]}")
     return rgb, raw
+
+
+def png_depth_m(raw: np.ndarray, metres_per_unit: float) -> np.ndarray:
+    """Depth PNG values (uint16, 0 = none) -> HxW float32 metres, ``value * metres_per_unit``
+    computed in float32 (KITTI and VOID 1/256, TUM 1/5000, Redwood 0.001, Virtual KITTI 0.01)."""
+    return raw.astype(np.float32) * np.float32(metres_per_unit)
+
+
+def read_png_layers(
+    fmt: str, src: SourceFrame, hw: tuple[int, int], layers: dict[str, str], label: str = "depth"
+) -> list[np.ndarray]:
+    """The single-channel uint16 PNGs ``src.files[role]`` of each role of ``layers`` (role -> what
+    the file is, quoted in errors), read in order, then each checked to be the image's size ``hw``
+    (rows, columns): a mismatch names the file, ``"<label> is WxH, the image WxH"``."""
+    arrays = [read_png_u16(fmt, src.files[role], what) for role, what in layers.items()]
+    for role, a in zip(layers, arrays):
+        if a.shape != tuple(hw):
+            problem = f"is {a.shape[1]}x{a.shape[0]}, the image {hw[1]}x{hw[0]}"
+            raise layout_error(fmt, src.files[role], f"{label} {problem}" if label else problem)
+    return arrays
 
 
 def read_npy(fmt: str, path: str | os.PathLike, what: str) -> np.ndarray:
@@ -294,6 +356,24 @@ def sparse_from_points(hw: tuple[int, int], uv: np.ndarray, z: np.ndarray) -> np
     return out
 
 
+def native_input(depth: np.ndarray, confidence: np.ndarray, sensor: str, **records) -> dict:
+    """:attr:`FrameData.native` of a real sensor: its sparse ``depth`` (HxW float32 metres at image
+    resolution, 0 = none) and ``confidence`` (HxW float32, 0..1), its own ``records`` (arrays as
+    published) and its name, in the order ``dtof/native.npz`` stores them."""
+    return {"depth": depth, "confidence": confidence, **records, "sensor": np.array(sensor)}
+
+
+def sparse_png_input(
+    raw: np.ndarray, metres_per_unit: float, sensor: str, validity: np.ndarray | None = None
+) -> dict:
+    """:func:`native_input` of a sparse depth PNG (uint16, metres = value * ``metres_per_unit``, 0 =
+    none): depth where measured (the value is > 0 and, with a ``validity`` map, so is the map),
+    confidence 1 there, 0 elsewhere."""
+    measured = raw > 0 if validity is None else (validity > 0) & (raw > 0)
+    depth = np.where(measured, png_depth_m(raw, metres_per_unit), 0.0).astype(np.float32)
+    return native_input(depth, measured.astype(np.float32), sensor)
+
+
 def _check_frame(fmt: str, src: SourceFrame, data: FrameData) -> FrameData:
     """Validate and clean a decoded frame (shapes, dtypes, finite K); errors name the source."""
     where = next(iter(src.files.values()), src.source_id)
@@ -308,7 +388,9 @@ def _check_frame(fmt: str, src: SourceFrame, data: FrameData) -> FrameData:
             src.files.get("depth", where),
             f"depth is {z.shape[1]}x{z.shape[0]} but the image is {hw[1]}x{hw[0]}",
         )
-    valid = np.asarray(data.valid, dtype=bool) & np.isfinite(z) & (z > 0)
+    valid = np.isfinite(z) & (z > 0)
+    if data.valid is not None:
+        valid = np.asarray(data.valid, dtype=bool) & valid
     z = np.where(valid, z, 0.0).astype(np.float32)
     K = np.asarray(data.K, dtype=np.float64)
     if K.shape != (3, 3) or not np.isfinite(K).all() or K[0, 0] <= 0 or K[1, 1] <= 0:

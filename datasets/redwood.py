@@ -18,15 +18,16 @@ from pathlib import Path
 import numpy as np
 
 from datasets.base import (
-    DatasetFormat,
     FrameData,
     SourceFrame,
-    intrinsics,
+    importer_format,
     layout_error,
     listed_path,
     option_intrinsics,
+    png_depth_m,
     read_rgb_and_depth,
 )
+from frameio.camera import intrinsics
 
 NAME = "redwood"
 DEPTH_SCALE = 0.001
@@ -35,7 +36,7 @@ K_PRIMESENSE = intrinsics(525.0, 525.0, 319.5, 239.5)
 
 def decode_depth(raw: np.ndarray) -> np.ndarray:
     """Redwood depth PNG values (millimetres) -> metres."""
-    return raw.astype(np.float32) * np.float32(DEPTH_SCALE)
+    return png_depth_m(raw, DEPTH_SCALE)
 
 
 def pairs(src: Path) -> list[tuple[Path, Path]]:
@@ -77,17 +78,14 @@ def load(src: SourceFrame) -> FrameData:
     return FrameData(
         rgb=rgb,
         z_depth=decode_depth(raw),
-        valid=raw > 0,
         K=np.array(src.meta["K"]),
         extra={"depth_encoding": "uint16 PNG, millimetres", "intrinsics_from": src.meta["K_origin"]},
     )
 
 
-FORMAT = DatasetFormat(
-    name=NAME,
+FORMAT = importer_format(
+    __name__,
     title="Redwood indoor RGB-D (PrimeSense, millimetre PNG)",
     layout="{color/*.jpg,depth/*.png (uint16 mm)} [+ rgbd.match]",
-    scan=scan,
-    load=load,
     role="raw",
 )

@@ -10,7 +10,7 @@ import shutil
 from collections.abc import Sequence
 from pathlib import Path
 
-from datasets.options import _OptionsRead
+from datasets.options import _OptionsRead, check_options
 from datasets.records import DatasetFormat, SourceFrame, layout_error
 from frameio import (
     FrameError,
@@ -198,6 +198,8 @@ def plan_import(
     if limit is not None and (isinstance(limit, bool) or not isinstance(limit, int) or limit < 1):
         raise ConfigError(f"--limit {limit}: expected a whole number >= 1 (leave it out for every frame)")
     read = _OptionsRead(options or {})
+    if fmt.options is not None:
+        check_options(fmt.name, read, fmt.options)
     frames = fmt.scan(src, split, read)
     unread = sorted(set(read) - read.keys_read)
     if unread:

@@ -27,13 +27,13 @@ import numpy as np
 
 from datasets import nyu_raw, redwood, sun_rgbd, tum
 from datasets.base import (
-    DatasetFormat,
     FrameData,
     SourceFrame,
-    intrinsics,
+    importer_format,
     layout_error,
     read_rgb_and_depth,
 )
+from frameio.camera import intrinsics
 
 NAME = "rgbd_open3d"
 OTHER = {
@@ -88,16 +88,13 @@ def load(src: SourceFrame) -> FrameData:
         z = nyu_raw.register_to_rgb(z, np.array(src.meta["K"]))
         extra["registration"] = "nyu_raw.register_to_rgb: NYU toolbox camera_params.m, z-buffer"
         extra["rgb_distortion_opencv"] = nyu_raw.DIST_NYU_RGB.tolist()
-    return FrameData(rgb=rgb, z_depth=z, valid=z > 0, K=np.array(src.meta["K"]), extra=extra)
+    return FrameData(rgb=rgb, z_depth=z, K=np.array(src.meta["K"]), extra=extra)
 
 
-FORMAT = DatasetFormat(
-    name=NAME,
+FORMAT = importer_format(
+    __name__,
     title="Open3D RGB-D samples (Redwood, TUM, SUN RGB-D, NYU raw in one folder)",
     layout="{color/,depth/,rgbd.match} and/or other_formats/{TUM,SUN,NYU}_{color,depth}.*",
-    scan=scan,
-    load=load,
     role="raw",
-    version=2,
     changes=("the NYU frame registered into the RGB camera; NYU and SUN decoders of this session",),
 )

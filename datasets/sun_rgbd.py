@@ -35,10 +35,9 @@ from pathlib import Path
 import numpy as np
 
 from datasets.base import (
-    DatasetFormat,
     FrameData,
     SourceFrame,
-    check_options,
+    importer_format,
     layout_error,
     option_choice,
     read_matrix_text,
@@ -82,7 +81,6 @@ def _single(folder: Path, pattern: str, what: str) -> Path:
 
 
 def scan(src: Path, split: str | None, options: dict) -> list[SourceFrame]:
-    check_options(NAME, options, OPTIONS)
     far = option_choice(NAME, options, "far", FAR_RULES, "invalid")
     dirs = sorted({p.parent for p in src.rglob("depth") if p.is_dir() and (p.parent / "image").is_dir()})
     frames = []
@@ -107,7 +105,6 @@ def load(src: SourceFrame) -> FrameData:
     return FrameData(
         rgb=rgb,
         z_depth=z,
-        valid=z > 0,
         K=K,
         extra={
             "depth_encoding": "uint16 PNG, bits rotated right by 3, millimetres; "
@@ -117,13 +114,11 @@ def load(src: SourceFrame) -> FrameData:
     )
 
 
-FORMAT = DatasetFormat(
-    name=NAME,
+FORMAT = importer_format(
+    __name__,
     title="SUN RGB-D (per-frame folders, four sensors)",
     layout="<frame>/{image/*.jpg,depth/*.png (uint16 bit-rotated mm),intrinsics.txt}",
-    scan=scan,
-    load=load,
+    options=OPTIONS,
     role="raw",
-    version=2,
     changes=("depth beyond 8 m invalid (option far); K's principal point 0-based (intrinsics.txt - 1)",),
 )

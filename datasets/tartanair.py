@@ -19,15 +19,15 @@ from pathlib import Path
 import numpy as np
 
 from datasets.base import (
-    DatasetFormat,
     FrameData,
     SourceFrame,
     check_depth_array,
-    intrinsics,
+    importer_format,
     layout_error,
     read_image,
     read_npy,
 )
+from frameio.camera import intrinsics
 
 NAME = "tartanair"
 K_TARTANAIR = intrinsics(320.0, 320.0, 320.0, 240.0)
@@ -100,11 +100,9 @@ def load(src: SourceFrame) -> FrameData:
     )
 
 
-FORMAT = DatasetFormat(
-    name=NAME,
+FORMAT = importer_format(
+    __name__,
     title="TartanAir v1 (left camera; 640x480; sky sphere masked)",
     layout="<env>/<Easy|Hard>/P*/image_left/NNNNNN_left.png + depth_left/NNNNNN_left_depth.npy (float32 m)",
-    scan=scan,
-    load=load,
     role="train",
 )

@@ -33,18 +33,19 @@ from pathlib import Path
 import numpy as np
 
 from datasets.base import (
-    DatasetFormat,
     FrameData,
     SourceFrame,
-    check_options,
-    intrinsics,
+    importer_format,
     layout_error,
     listed_path,
     option_choice,
     option_intrinsics,
+    png_depth_m,
     read_rgb_and_depth,
     require_file,
 )
+from datasets.export import exporter_format
+from frameio.camera import intrinsics
 
 NAME = "tum"
 DEPTH_SCALE = 1.0 / 5000.0
@@ -66,7 +67,7 @@ POSE_MAX_GAP_S = 0.1
 
 def decode_depth(raw: np.ndarray) -> np.ndarray:
     """TUM depth PNG values -> metres (0 = none)."""
-    return raw.astype(np.float32) * np.float32(DEPTH_SCALE)
+    return png_depth_m(raw, DEPTH_SCALE)
 
 
 def read_list(path: Path) -> list[tuple[float, str]]:
@@ -174,7 +175,6 @@ def pose_at(times: np.ndarray, poses: np.ndarray, t: float) -> np.ndarray | None
 
 
 def scan(src: Path, split: str | None, options: dict) -> list[SourceFrame]:
-    check_options(NAME, options, OPTIONS)
     use_poses = option_choice(NAME, options, "poses", (True, False), True)
     depth_list, rgb_list = read_list(src / "depth.txt"), read_list(src / "rgb.txt")
     K, origin = option_intrinsics(options, sensor_K(src.resolve().name))
@@ -218,19 +218,17 @@ def load(src: SourceFrame) -> FrameData:
     return FrameData(
         rgb=rgb,
         z_depth=decode_depth(raw),
-        valid=raw > 0,
         K=np.array(src.meta["K"]),
         world_from_camera=None if pose is None else np.array(pose),
         extra=extra,
     )
 
 
-FORMAT = DatasetFormat(
-    name=NAME,
+FORMAT = importer_format(
+    __name__,
     title="TUM RGB-D sequence (Kinect v1, depth registered to RGB)",
     layout="<sequence>/{rgb.txt,depth.txt,rgb/*.png,depth/*.png (uint16, m = v/5000)}",
-    scan=scan,
-    load=load,
+    options=OPTIONS,
     role="raw",
 )
 
@@ -322,19 +320,10 @@ def export_finish(files, targets: list[dict], records: list[dict], settings: dic
     )
 
 
-def _make_export():
-    from datasets.export import ExportFormat
-
-    return ExportFormat(
-        name=NAME,
-        title="TUM RGB-D (associate.py, evaluate_ate.py, SLAM and reconstruction tools)",
-        layout="rgb/<t>.png, depth/<t>.png (uint16, m = v/5000), rgb.txt, depth.txt, associations.txt, "
-        "groundtruth.txt (t tx ty tz qx qy qz qw)",
-        assign=export_assign,
-        write=export_write,
-        finish=export_finish,
-        options={"fps": f"frame rate of the timestamps (default {DEFAULT_FPS:g})"},
-    )
-
-
-EXPORT = _make_export()
+EXPORT = exporter_format(
+    __name__,
+    title="TUM RGB-D (associate.py, evaluate_ate.py, SLAM and reconstruction tools)",
+    layout="rgb/<t>.png, depth/<t>.png (uint16, m = v/5000), rgb.txt, depth.txt, associations.txt, "
+    "groundtruth.txt (t tx ty tz qx qy qz qw)",
+    options={"fps": f"frame rate of the timestamps (default {DEFAULT_FPS:g})"},
+)

@@ -18,13 +18,14 @@ from pathlib import Path
 import numpy as np
 
 from datasets.base import (
-    DatasetFormat,
     FrameData,
     SourceFrame,
-    intrinsics,
+    importer_format,
     layout_error,
+    png_depth_m,
     read_rgb_and_depth,
 )
+from frameio.camera import intrinsics
 
 NAME = "vkitti2"
 SKY_CODE = 65535
@@ -96,10 +97,9 @@ def load(src: SourceFrame) -> FrameData:
         ext = _table(Path(src.files["extrinsics"]), 16)
         if key in ext:
             pose = np.linalg.inv(np.array(ext[key]).reshape(4, 4))
-    z = raw.astype(np.float32) * np.float32(DEPTH_SCALE)
     return FrameData(
         rgb=rgb,
-        z_depth=z,
+        z_depth=png_depth_m(raw, DEPTH_SCALE),
         valid=(raw > 0) & (raw != SKY_CODE),
         K=K,
         world_from_camera=pose,
@@ -107,13 +107,11 @@ def load(src: SourceFrame) -> FrameData:
     )
 
 
-FORMAT = DatasetFormat(
-    name=NAME,
+FORMAT = importer_format(
+    __name__,
     title="Virtual KITTI 2 (all scenes, variations and cameras; sky masked)",
     layout="Scene*/<variation>/frames/{rgb/Camera_*/rgb_NNNNN.jpg,"
     "depth/Camera_*/depth_NNNNN.png (uint16 cm)} "
     "+ <variation>/intrinsic.txt",
-    scan=scan,
-    load=load,
     role="train",
 )

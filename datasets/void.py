@@ -43,19 +43,19 @@ from pathlib import Path
 import numpy as np
 
 from datasets.base import (
-    DEPTH_RANGE_OPTIONS,
-    DatasetFormat,
+    DepthRange,
     FrameData,
     SourceFrame,
-    check_options,
-    depth_in_range,
+    importer_format,
     layout_error,
     listed_path,
-    option_depth_range,
+    png_depth_m,
     read_image,
     read_matrix_text,
-    read_png_u16,
+    read_png_layers,
+    sparse_png_input,
 )
+from datasets.export import exporter_format
 
 NAME = "void"
 DEPTH_SCALE = 1.0 / 256.0
@@ -63,8 +63,8 @@ DEPTH_SCALE = 1.0 / 256.0
 VALID_VALUE = 256
 """Validity-map value of a measured pixel (``data_utils.save_validity_map``)."""
 LISTS = ("image", "sparse_depth", "validity_map", "ground_truth", "intrinsics", "absolute_pose")
-OPTIONS = {"density": "which void_<density> folder of void_release (150, 500, 1500)", **DEPTH_RANGE_OPTIONS}
-MIN_DEPTH_M, MAX_DEPTH_M = 0.2, 5.0
+OPTIONS = {"density": "which void_<density> folder of void_release (150, 500, 1500)", **DepthRange.OPTIONS}
+VALID_RANGE = DepthRange(0.2, 5.0)
 """The VOID evaluation range (KBNet's ``run_kbnet_void*.sh``: ``--min_evaluate_depth 0.2
 --max_evaluate_depth 5.0``)."""
 EXPORT_OPTIONS = {
@@ -102,9 +102,8 @@ def _resolve(dens: Path, listing: Path, line: str) -> Path:
 
 
 def scan(src: Path, split: str | None, options: dict) -> list[SourceFrame]:
-    check_options(NAME, options, OPTIONS)
     split = split or "test"
-    depth_range = list(option_depth_range(NAME, options, MIN_DEPTH_M, MAX_DEPTH_M))
+    depth_range = VALID_RANGE.from_options(NAME, options)
     dens = _density_dir(src, split, options)
     lists = {}
     for key in LISTS:
@@ -128,58 +127,43 @@ def scan(src: Path, split: str | None, options: dict) -> list[SourceFrame]:
 
 def load(src: SourceFrame) -> FrameData:
     rgb = read_image(NAME, src.files["image"], "image")
-    hw = rgb.shape[:2]
-    gt = read_png_u16(NAME, src.files["ground_truth"], "ground_truth PNG")
-    sparse = read_png_u16(NAME, src.files["sparse_depth"], "sparse_depth PNG")
-    validity = read_png_u16(NAME, src.files["validity_map"], "validity_map PNG")
-    for role, a in (("ground_truth", gt), ("sparse_depth", sparse), ("validity_map", validity)):
-        if a.shape != hw:
-            raise layout_error(
-                NAME, src.files[role], f"is {a.shape[1]}x{a.shape[0]}, the image {hw[1]}x{hw[0]}"
-            )
+    layers = {role: f"{role} PNG" for role in ("ground_truth", "sparse_depth", "validity_map")}
+    gt, sparse, validity = read_png_layers(NAME, src, rgb.shape[:2], layers, label="")
     K = read_matrix_text(NAME, src.files["intrinsics"], (3, 3), "K.txt")
+    z = png_depth_m(gt, DEPTH_SCALE)
+    depth_range = VALID_RANGE.of_frame(src.meta)
     pose = None
     if "absolute_pose" in src.files:
         path = Path(src.files["absolute_pose"])
         n = len(path.read_text().split())
         M = read_matrix_text(NAME, path, (4, 4) if n == 16 else (3, 4), "absolute_pose")
         pose = np.vstack([M[:3], [0.0, 0.0, 0.0, 1.0]])
-    measured = (validity > 0) & (sparse > 0)
-    native = {
-        "depth": np.where(measured, sparse.astype(np.float32) * np.float32(DEPTH_SCALE), 0.0).astype(
-            np.float32
-        ),
-        "confidence": measured.astype(np.float32),
-        "sensor": np.array("VOID sparse points (XIVO visual-inertial odometry)"),
-    }
-    z = gt.astype(np.float32) * np.float32(DEPTH_SCALE)
-    depth_range = tuple(src.meta.get("depth_range_m", (MIN_DEPTH_M, MAX_DEPTH_M)))
+    native = sparse_png_input(
+        sparse, DEPTH_SCALE, "VOID sparse points (XIVO visual-inertial odometry)", validity
+    )
     return FrameData(
         rgb=rgb,
         z_depth=z,
-        valid=(gt > 0) & depth_in_range(z, depth_range),
+        valid=(gt > 0) & depth_range.mask(z),
         K=K,
         world_from_camera=pose,
         native=native,
         extra={
             "depth_encoding": "uint16 PNG, metres = value / 256",
             "ground_truth": "ground_truth",
-            "valid_depth_range_m": list(depth_range),
+            "valid_depth_range_m": depth_range.as_list(),
         },
     )
 
 
-FORMAT = DatasetFormat(
-    name=NAME,
+FORMAT = importer_format(
+    __name__,
     title="VOID (visual-inertial sparse points, RealSense ground truth)",
     layout="void_release/void_<density>/{train,test}_*.txt + data/<sequence>/"
     "{image,sparse_depth,validity_map,ground_truth}/<t>.png (uint16, m = v/256), "
     "absolute_pose/<t>.txt, K.txt",
-    scan=scan,
-    load=load,
     splits=("test", "train"),
-    role="benchmark",
-    version=2,
+    options=OPTIONS,
     changes=("ground truth outside the VOID evaluation range 0.2 m < depth < 5 m is invalid",),
 )
 
@@ -266,23 +250,14 @@ def export_finish(files, targets: list[dict], records: list[dict], settings: dic
             files.text(f"void_{density}/{split}_{key}.txt", "".join(t[key] + "\n" for t in chosen))
 
 
-def _make_export():
-    from datasets.export import ExportFormat
-
-    return ExportFormat(
-        name=NAME,
-        title="VOID (VOICED / ScaffNet / KBNet data_utils and setup_dataset_void.py)",
-        layout="void_<density>/data/dtof_<split>_<NNN>/{image,sparse_depth,validity_map,ground_truth}/"
-        "<t>.png, absolute_pose/<t>.txt, K.txt + void_<density>/{train,test}_*.txt",
-        assign=export_assign,
-        write=export_write,
-        finish=export_finish,
-        holds=("sparse",),
-        needs=("sparse",),
-        eval_split="test",
-        eval_fraction=0.1,
-        options=EXPORT_OPTIONS,
-    )
-
-
-EXPORT = _make_export()
+EXPORT = exporter_format(
+    __name__,
+    title="VOID (VOICED / ScaffNet / KBNet data_utils and setup_dataset_void.py)",
+    layout="void_<density>/data/dtof_<split>_<NNN>/{image,sparse_depth,validity_map,ground_truth}/"
+    "<t>.png, absolute_pose/<t>.txt, K.txt + void_<density>/{train,test}_*.txt",
+    holds=("sparse",),
+    needs=("sparse",),
+    eval_split="test",
+    eval_fraction=0.1,
+    options=EXPORT_OPTIONS,
+)

@@ -33,57 +33,48 @@ z_sensor = the frame's median valid zone distance, with the sensor-to-camera ext
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 
 from datasets.base import (
-    DEPTH_RANGE_OPTIONS,
-    DatasetFormat,
+    DepthRange,
     FrameData,
     SourceFrame,
     check_depth_array,
-    check_options,
-    depth_in_range,
-    intrinsics,
+    importer_format,
     layout_error,
-    listed_path,
-    option_depth_range,
+    native_input,
     option_intrinsics,
     read_h5,
+    read_split_listing,
 )
+from datasets.export import exporter_format
+from frameio.camera import intrinsics
 
 NAME = "zjul5"
 K_ZJUL5 = intrinsics(611.2, 609.6, 323.4, 244.9)
 OPTIONS = {
     "intrinsics": "fx,fy,cx,cy instead of the DELTAR loader's camera (e.g. for frames dtof export wrote)",
-    **DEPTH_RANGE_OPTIONS,
+    **DepthRange.OPTIONS,
 }
-MIN_DEPTH_M, MAX_DEPTH_M = 1e-3, 10.0
+VALID_RANGE = DepthRange(1e-3, 10.0)
 """DELTAR's evaluation range (``configs/test_zjuL5.txt``: ``--min_depth 1e-3 --max_depth 10``)."""
 
 
 def scan(src: Path, split: str | None, options: dict) -> list[SourceFrame]:
-    check_options(NAME, options, OPTIONS)
     K, origin = option_intrinsics(options, K_ZJUL5)
-    depth_range = option_depth_range(NAME, options, MIN_DEPTH_M, MAX_DEPTH_M)
+    depth_range = VALID_RANGE.from_options(NAME, options)
     listing = src / "data.json"
     if listing.is_file():
-        try:
-            entries = json.loads(listing.read_text())[split or "test"]
-            names = [e["filename"] for e in entries]
-        except (json.JSONDecodeError, KeyError, TypeError) as exc:
-            want = f'{{"{split}": [{{"filename": ...}}]}}'
-            raise layout_error(NAME, listing, f"expected {want} ({exc})") from None
-        paths = [listed_path(NAME, src, listing, n) for n in names]
+        paths = read_split_listing(NAME, src, listing, split or "test")
     else:
         paths = sorted(src.rglob("*.h5"))
     frames = []
     for p in paths:
         if not p.is_file():
             raise layout_error(NAME, p, "frame file listed in data.json not found")
-        meta = {"K": K.tolist(), "K_origin": origin, "depth_range_m": list(depth_range)}
+        meta = {"K": K.tolist(), "K_origin": origin, "depth_range_m": depth_range}
         frames.append(SourceFrame(str(p.relative_to(src).with_suffix("")), {"h5": str(p)}, meta))
     return frames
 
@@ -102,7 +93,7 @@ def load(src: SourceFrame) -> FrameData:
         raise layout_error(NAME, path, f"key 'rgb' must be HxWx3 uint8, got {rgb.dtype} {rgb.shape}")
     hw = rgb.shape[:2]
     depth = check_depth_array(NAME, path, d["depth"], hw, "key 'depth'")
-    depth_range = tuple(src.meta.get("depth_range_m", (MIN_DEPTH_M, MAX_DEPTH_M)))
+    depth_range = VALID_RANGE.of_frame(src.meta)
     hist, fr, zmask = np.asarray(d["hist_data"]), np.asarray(d["fr"]), np.asarray(d["mask"]).reshape(-1)
     n = zmask.size
     if hist.shape != (n, 2) or fr.shape != (n, 4):
@@ -116,39 +107,36 @@ def load(src: SourceFrame) -> FrameData:
     conf = np.zeros(hw, np.float32)
     sparse[uv[inside, 1], uv[inside, 0]] = hist[inside, 0]
     conf[uv[inside, 1], uv[inside, 0]] = 1.0
-    native = {
-        "depth": sparse,
-        "confidence": conf,
-        "hist_data": hist.astype(np.float32),
-        "fr": fr.astype(np.int32),
-        "zone_mask": zmask,
-        "zone_pixel_uv": uv.astype(np.int32),
-        "sensor": np.array("ST VL53L5CX 8x8"),
-    }
+    native = native_input(
+        sparse,
+        conf,
+        "ST VL53L5CX 8x8",
+        hist_data=hist.astype(np.float32),
+        fr=fr.astype(np.int32),
+        zone_mask=zmask,
+        zone_pixel_uv=uv.astype(np.int32),
+    )
     return FrameData(
         rgb=rgb.copy(),
         z_depth=depth.astype(np.float32),
-        valid=depth_in_range(depth, depth_range),
+        valid=depth_range.mask(depth),
         K=np.array(src.meta.get("K", K_ZJUL5)),
         native=native,
         extra={
             "depth_encoding": "HDF5 float metres",
             "zones": int(n),
-            "valid_depth_range_m": list(depth_range),
+            "valid_depth_range_m": depth_range.as_list(),
         },
     )
 
 
-FORMAT = DatasetFormat(
-    name=NAME,
+FORMAT = importer_format(
+    __name__,
     title="ZJUL5 (DELTAR): VL53L5CX 8x8 zones + RGB-D ground truth",
     layout="ZJUL5/data.json + <scene>/<timestamp>.h5 with keys rgb, depth, hist_data (64x2), fr (64x4),"
     " mask (64)",
-    scan=scan,
-    load=load,
     splits=("test",),
-    role="benchmark",
-    version=2,
+    options=OPTIONS,
     changes=("ground truth outside DELTAR's evaluation range 0.001 m < depth < 10 m is invalid",),
 )
 
@@ -249,22 +237,13 @@ def export_finish(files, targets: list[dict], records: list[dict], settings: dic
     )
 
 
-def _make_export():
-    from datasets.export import ExportFormat
-
-    return ExportFormat(
-        name=NAME,
-        title="ZJUL5 / DELTAR (VL53L5CX 8x8 zones): DELTAR's src/dataloader/zjuL5.py",
-        layout="data.json + dtof_<split>/NNNNNN.h5 with rgb (HxWx3 uint8), depth (HxW float32 m), "
-        "hist_data (64x2 float32), fr (64x4 int64 y0,x0,y1,x1), mask (64 bool)",
-        assign=export_assign,
-        write=export_write,
-        finish=export_finish,
-        holds=("zones",),
-        needs=("zones",),
-        eval_split="test",
-        eval_fraction=1.0,
-    )
-
-
-EXPORT = _make_export()
+EXPORT = exporter_format(
+    __name__,
+    title="ZJUL5 / DELTAR (VL53L5CX 8x8 zones): DELTAR's src/dataloader/zjuL5.py",
+    layout="data.json + dtof_<split>/NNNNNN.h5 with rgb (HxWx3 uint8), depth (HxW float32 m), "
+    "hist_data (64x2 float32), fr (64x4 int64 y0,x0,y1,x1), mask (64 bool)",
+    holds=("zones",),
+    needs=("zones",),
+    eval_split="test",
+    eval_fraction=1.0,
+)
