@@ -1,13 +1,15 @@
-"""Model benchmark: `run(quick) -> dict` of measured figures (issue 6).
+"""Model benchmark: `run(quick) -> dict` of measured figures (issues 6 and 33).
 
 Forward latency (median of interleaved repeats, batch 1) and peak memory of the paper's model
 `dtof_vits` against the PromptDA-like ablation `depth_prompting`, CPU fp32, at 476x630 input:
-about 1530 image tokens (34x45 grid) and 1000 depth tokens. Target: `dtof_vits` at most 1.3x the
-latency of `depth_prompting` (the paper: 34 ms vs 30 ms for PromptDA-S on an A100 in fp16).
-One intra-op thread: on a shared machine extra threads mostly add barrier waits and noise (measured
-here with a load average of 5-8 on 2 cores: 12.6 s per dtof_vits forward with 2 threads, 5.6 s with 1);
-the ratio is what the target is
-about. The same code runs `dtof bench model` (``--threads`` to choose).
+about 1530 image tokens (34x45 grid) and 1000 depth tokens. Target (issue 33): `dtof_vits` at most
+0.8x the latency of `depth_prompting` (issue 6's was 1.3x; the paper: 34 ms vs 30 ms for PromptDA-S
+on an A100 in fp16).
+Two intra-op threads (all of this machine's cores, as the issue's check runs it); the ratio
+of the interleaved runs is what the targets are about, absolute times move with the machine's load.
+The time per stage of the forward pass (``trainer.bench_model.stage_profile``) is recorded with the
+figures, so the history shows where a change moved the time. The same code runs
+``dtof bench model --profile`` (``--threads`` to choose).
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ from __future__ import annotations
 def run(quick: bool) -> dict:
     import os
 
-    from trainer.bench_model import benchmark_models
+    from trainer.bench_model import BenchSettings, benchmark_models, stage_profile
 
     load_before = os.getloadavg()[0]
 
@@ -31,7 +33,7 @@ def run(quick: bool) -> dict:
         warmup=1,
         rgb_tokens=None,
         depth_tokens=1000,
-        threads=1,
+        threads=2,
     )
     by_name = {r["model"]: r for r in results}
     ours, prompt = by_name["dtof_vits"], by_name["depth_prompting"]
@@ -53,8 +55,14 @@ def run(quick: bool) -> dict:
         "gflops_ratio": round(ours["gflops"] / prompt["gflops"], 3),
         "latency_ratio_median": round(ratio, 3),
         "latency_ratio_min": round(ratio_min, 3),
-        "target_ratio_max": 1.3,
-        "meets_target": bool(ratio <= 1.3),
+        "target_ratio_max": 0.8,
+        "meets_target": bool(ratio <= 0.8),
+        "stages_ms": stage_profile(
+            ["dtof_vits", "depth_prompting"],
+            BenchSettings(height=476, width=630, depth_tokens=1000, threads=2, warmup=1),
+            rounds=1 if quick else 3,
+        ),
+        "threads": 2,
         # CPU timings on a shared machine are only comparable within one run: the load says how shared.
         "load_avg_1min_before": round(load_before, 2),
         "load_avg_1min_after": round(os.getloadavg()[0], 2),

@@ -1,5 +1,7 @@
-"""``dtof bench model``: forward latency and peak memory of registry models, one JSON line each
-(library: :func:`trainer.bench_model.benchmark_models`; flags from ``BenchSettings``)."""
+"""``dtof bench model``: forward latency and peak memory of registry models, one JSON line each,
+then the latency ratio of each model to the first; ``--profile`` adds the time per stage of the
+forward pass (library: :func:`trainer.bench_model.benchmark_models`,
+:func:`trainer.bench_model.stage_profile`; flags from ``BenchSettings``)."""
 
 from __future__ import annotations
 
@@ -38,6 +40,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     p.add_argument("--models", nargs="+", default=["dtof_vits", "depth_prompting"], choices=MODEL_NAMES)
     add_config_flags(p, BenchSettings, FLAGS, choices={"dtype": sorted(DTYPES)})
     p.add_argument(
+        "--profile",
+        action="store_true",
+        help="also print the milliseconds per stage of the forward pass (patch embedding, attention, "
+        "MLP, decoder scales, heads, ...) of each model, as a table",
+    )
+    p.add_argument(
         "--in-process",
         action="store_true",
         help="measure memory in this process too (faster; peaks then include earlier models)",
@@ -56,4 +64,31 @@ def run(args: argparse.Namespace) -> int:
     )
     for result in results:
         print(json.dumps(result), flush=True)
+    first = results[0]
+    for result in results[1:]:
+        median = first["latency_ms"] / result["latency_ms"]
+        fastest = first["latency_min_ms"] / result["latency_min_ms"]
+        flops = first["gflops"] / result["gflops"]
+        print(
+            f"latency {first['model']} / {result['model']}: median {median:.3f}, min {fastest:.3f} "
+            f"(GFLOP {flops:.3f})",
+            flush=True,
+        )
+    if args.profile:
+        from trainer.bench_model import BenchSettings, stage_profile
+
+        s = BenchSettings(model=args.models[0], height=h, width=w, **settings)
+        print(profile_table(stage_profile(list(args.models), s)), flush=True)
     return 0
+
+
+def profile_table(profile: dict[str, dict[str, float]]) -> str:
+    """A fixed-width table: one row per stage, one column of milliseconds per model."""
+    models = list(profile)
+    stages = list(dict.fromkeys(k for m in models for k in profile[m]))
+    width = max(len(s) for s in stages)
+    lines = [f"{'stage (ms per pass)':<{width}}  " + "  ".join(f"{m:>16}" for m in models)]
+    for stage in stages:
+        cells = [f"{profile[m][stage]:16.1f}" if stage in profile[m] else f"{'-':>16}" for m in models]
+        lines.append(f"{stage:<{width}}  " + "  ".join(cells))
+    return "\n".join(lines)

@@ -207,6 +207,47 @@ def time_models(models: list[str], s: BenchSettings) -> dict[str, list[float]]:
     return times
 
 
+def stage_profile(models: list[str], s: BenchSettings, rounds: int = 3) -> dict[str, dict[str, float]]:
+    """Milliseconds per forward pass spent in each stage (``trainer.models.stages.STAGES``), per model.
+
+    The models run interleaved for ``rounds`` profiled passes after ``s.warmup`` plain ones; each
+    stage's time is the wall time inside its label (on CUDA the device time of the kernels launched
+    there), divided by ``rounds``. ``"other"`` is the rest of the pass (Python between the labels,
+    input checks); ``"total"`` the whole profiled pass. Stages a model never enters are absent."""
+    from torch.profiler import ProfilerActivity, profile
+
+    from trainer.models.stages import STAGES
+
+    device, image, depth = _setup(s)
+    cuda = device.type == "cuda"
+    built = {name: build_model(name).eval().to(device) for name in models}
+    for name, model in built.items():
+        for _ in range(s.warmup):
+            _timed_forward(model, image, depth, dataclasses.replace(s, model=name))
+    activities = [ProfilerActivity.CPU] + ([ProfilerActivity.CUDA] if cuda else [])
+    wall = {name: 0.0 for name in models}
+    events = {name: [] for name in models}
+    for _ in range(rounds):
+        for name, model in built.items():
+            with profile(activities=activities) as prof:
+                wall[name] += _timed_forward(model, image, depth, dataclasses.replace(s, model=name))
+            events[name].append(prof.key_averages())
+    out = {}
+    for name in models:
+        stages: dict[str, float] = {}
+        for averages in events[name]:
+            for ev in averages:
+                if ev.key in STAGES.values():
+                    us = ev.device_time_total if cuda else ev.cpu_time_total
+                    stages[ev.key] = stages.get(ev.key, 0.0) + us / 1000.0 / rounds
+        ordered = {label: round(stages[label], 2) for label in STAGES.values() if label in stages}
+        total = 1000.0 * wall[name] / rounds
+        ordered["other"] = round(max(0.0, total - sum(ordered.values())), 2)
+        ordered["total"] = round(total, 2)
+        out[name] = ordered
+    return out
+
+
 def benchmark_models(models: list[str], isolated_memory: bool = True, **settings) -> list[dict]:
     """Latency (interleaved, in this process) and peak memory (each model in a fresh process unless
     ``isolated_memory`` is False) of each model with the same settings (fields of BenchSettings)."""
@@ -239,5 +280,6 @@ __all__ = [
     "benchmark_models",
     "measure_isolated",
     "measure_memory",
+    "stage_profile",
     "time_models",
 ]

@@ -408,13 +408,36 @@ def test_bench_model_cli_prints_one_json_line_per_model(capsys):
 
     argv = ["bench", "model", "--models", "dtof_tiny", "dtof_tiny", "--size", "28x42", "--repeats", "2"]
     assert main(argv + ["--warmup", "0", "--depth-tokens", "4", "--in-process", "--threads", "1"]) == 0
-    lines = [json.loads(line) for line in capsys.readouterr().out.splitlines() if line.strip()]
+    out = capsys.readouterr().out.splitlines()
+    lines = [json.loads(line) for line in out if line.startswith("{")]
     assert len(lines) == 2
     for r in lines:
         assert r["model"] == "dtof_tiny" and r["size"] == "28x42" and r["dtype"] == "fp32"
         assert r["latency_ms"] > 0 and r["latency_min_ms"] <= r["latency_ms"]
         assert r["peak_mem_mb"] >= 0 and r["params_m"] == pytest.approx(1.65, abs=0.01)
         assert r["gflops"] > 0
+    (ratio,) = [line for line in out if line.startswith("latency ")]
+    assert ratio.startswith("latency dtof_tiny / dtof_tiny: median ") and "(GFLOP 1.000)" in ratio
+
+
+def test_bench_model_profile_splits_the_forward_pass_into_its_stages(capsys):
+    from dtof.cli import main
+    from trainer.bench_model import BenchSettings, stage_profile
+    from trainer.models.stages import STAGES
+
+    s = BenchSettings(model="dtof_tiny", height=28, width=42, depth_tokens=4, warmup=0, threads=1)
+    prof = stage_profile(["dtof_tiny", "depth_prompting"], s, rounds=1)
+    for name, stages in prof.items():
+        expected = [v for k, v in STAGES.items() if k != "guidance"]  # no model here has guidance cues
+        assert list(stages) == [*expected, "other", "total"], name
+        assert all(v >= 0 for v in stages.values())
+        assert sum(v for k, v in stages.items() if k != "total") == pytest.approx(stages["total"], rel=0.02)
+        assert stages["encoder.attention"] > 0 and stages["decoder.scales"] > 0
+    argv = ["bench", "model", "--models", "dtof_tiny", "--size", "28x42", "--repeats", "1", "--warmup", "0"]
+    assert main(argv + ["--depth-tokens", "4", "--in-process", "--threads", "1", "--profile"]) == 0
+    table = capsys.readouterr().out.splitlines()
+    header = next(i for i, line in enumerate(table) if line.startswith("stage (ms per pass)"))
+    assert [line.split()[0] for line in table[header + 1 :]] == list(prof["dtof_tiny"])
 
 
 @pytest.mark.slow

@@ -27,8 +27,10 @@ from __future__ import annotations
 import torch
 import torch.nn.functional as F
 from torch import nn
+from torch.profiler import record_function
 
 from frameio.errors import ConfigError
+from trainer.models.stages import STAGES
 
 
 def view_plane_uv(height: int, width: int, aspect: float, device=None, dtype=torch.float32) -> torch.Tensor:
@@ -143,6 +145,14 @@ class GuidanceStem(nn.Module):
         return self.features(h), self.direct(torch.cat([h, x], dim=1))
 
 
+def _resized(x: torch.Tensor, hw: tuple[int, int]) -> torch.Tensor:
+    """``x`` (B, C, h, w) bilinearly at ``hw`` (antialiased when shrinking); unchanged at that size."""
+    if tuple(x.shape[-2:]) == tuple(hw):
+        return x
+    shrink = x.shape[-2] > hw[0] or x.shape[-1] > hw[1]
+    return F.interpolate(x, size=tuple(hw), mode="bilinear", align_corners=False, antialias=shrink)
+
+
 class DPTDecoder(nn.Module):
     """Multi-scale conv decoder from tapped ViT features to (normalised depth, mask logits)."""
 
@@ -193,6 +203,21 @@ class DPTDecoder(nn.Module):
         self.guidance = GuidanceStem(guidance_channels, self.widths[-1]) if guidance_channels else None
         self.mask_head = Head(self.widths[-1], bias=0.0, blocks=head_blocks, norm=norm)
 
+    def _neck(self, features: list[torch.Tensor], prompt_features: list[torch.Tensor] | None) -> torch.Tensor:
+        """The tapped maps projected to the first width and summed (and, prompting, the depth maps
+        through their zero-initialised projections, resized to the image token grid)."""
+        x = sum(proj(f) for proj, f in zip(self.projections, features))
+        if self.prompt_projections is not None:
+            if prompt_features is None or len(prompt_features) != len(self.prompt_projections):
+                raise ValueError("DPTDecoder: the prompting decoder needs one depth feature map per tap")
+            gh, gw = int(x.shape[-2]), int(x.shape[-1])
+            for proj, f in zip(self.prompt_projections, prompt_features):
+                p = proj(f)
+                if p.shape[-2:] != (gh, gw):
+                    p = F.interpolate(p, size=(gh, gw), mode="bilinear", align_corners=False)
+                x = x + p
+        return x
+
     def forward(
         self,
         features: list[torch.Tensor],
@@ -209,46 +234,34 @@ class DPTDecoder(nn.Module):
             raise ValueError(
                 f"DPTDecoder: expected {len(self.projections)} feature maps, got {len(features)}"
             )
-        x = sum(proj(f) for proj, f in zip(self.projections, features))
-        gh, gw = int(x.shape[-2]), int(x.shape[-1])
-        if self.prompt_projections is not None:
-            if prompt_features is None or len(prompt_features) != len(self.prompt_projections):
-                raise ValueError("DPTDecoder: the prompting decoder needs one depth feature map per tap")
-            for proj, f in zip(self.prompt_projections, prompt_features):
-                p = proj(f)
-                if p.shape[-2:] != (gh, gw):
-                    p = F.interpolate(p, size=(gh, gw), mode="bilinear", align_corners=False)
-                x = x + p
-        direct = None
-        if self.guidance is not None:
-            g_feat, direct = self.guidance(guidance.to(x.dtype))
-        aspect = out_hw[1] / out_hw[0]
-        uv = view_plane_uv(gh, gw, aspect, device=x.device, dtype=x.dtype)
-        x = self.input0(torch.cat([x, uv.expand(x.shape[0], -1, -1, -1)], dim=1))
-        x = self.res_blocks[0](x)
-        for i, (up, uv_in) in enumerate(zip(self.upsamplers, self.uv_inputs), start=1):
-            x = up(x)
-            uv = view_plane_uv(int(x.shape[-2]), int(x.shape[-1]), aspect, device=x.device, dtype=x.dtype)
-            x = x + uv_in(uv)
-            if self.guidance is not None and i == len(self.upsamplers):
-                g = g_feat
-                if g.shape[-2:] != x.shape[-2:]:
-                    shrink = g.shape[-2] > x.shape[-2] or g.shape[-1] > x.shape[-1]
-                    g = F.interpolate(
-                        g, size=tuple(x.shape[-2:]), mode="bilinear", align_corners=False, antialias=shrink
-                    )
-                x = x + g
-            x = self.res_blocks[i](x)
-        depth = self.depth_head(x)
-        mask = self.mask_head(x)
-        out = torch.cat([depth, mask], dim=1)
-        if out.shape[-2:] != tuple(out_hw):
-            out = F.interpolate(out, size=tuple(out_hw), mode="bilinear", align_corners=False)
-        depth = out[:, :1]
-        if direct is not None:
-            if direct.shape[-2:] != tuple(out_hw):
-                direct = F.interpolate(direct, size=tuple(out_hw), mode="bilinear", align_corners=False)
-            depth = depth + direct
+        with record_function(STAGES["neck"]):
+            x = self._neck(features, prompt_features)
+            gh, gw = int(x.shape[-2]), int(x.shape[-1])
+            direct = None
+            if self.guidance is not None:
+                g_feat, direct = self.guidance(guidance.to(x.dtype))
+            aspect = out_hw[1] / out_hw[0]
+            uv = view_plane_uv(gh, gw, aspect, device=x.device, dtype=x.dtype)
+            x = self.input0(torch.cat([x, uv.expand(x.shape[0], -1, -1, -1)], dim=1))
+            x = self.res_blocks[0](x)
+        with record_function(STAGES["scales"]):
+            for i, (up, uv_in) in enumerate(zip(self.upsamplers, self.uv_inputs), start=1):
+                x = up(x)
+                uv = view_plane_uv(int(x.shape[-2]), int(x.shape[-1]), aspect, device=x.device, dtype=x.dtype)
+                x = x + uv_in(uv)
+                if self.guidance is not None and i == len(self.upsamplers):
+                    x = x + _resized(g_feat, tuple(x.shape[-2:]))
+                x = self.res_blocks[i](x)
+        with record_function(STAGES["heads"]):
+            out = torch.cat([self.depth_head(x), self.mask_head(x)], dim=1)
+        with record_function(STAGES["output"]):
+            if out.shape[-2:] != tuple(out_hw):
+                out = F.interpolate(out, size=tuple(out_hw), mode="bilinear", align_corners=False)
+            depth = out[:, :1]
+            if direct is not None:
+                if direct.shape[-2:] != tuple(out_hw):
+                    direct = F.interpolate(direct, size=tuple(out_hw), mode="bilinear", align_corners=False)
+                depth = depth + direct
         return {"depth": depth, "mask_logits": out[:, 1:]}
 
 

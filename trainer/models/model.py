@@ -10,36 +10,27 @@ from dataclasses import dataclass
 import torch
 import torch.nn.functional as F
 from torch import nn
+from torch.profiler import record_function
 
 from frameio.errors import ConfigError
 from trainer.models.attention import FUSION_MODES, joint_attention
 from trainer.models.decoder import DECODER_NORMS, DPTDecoder
+from trainer.models.stages import STAGES
 from trainer.models.vit import ViTBranch, ViTConfig
 from trainer.preprocess import DEPTH_FILLS, DEPTH_NORMS
 
 
 @dataclass(frozen=True)
-class DtofModelConfig:
-    """Architecture of a depth-completion model; JSON-able via ``as_dict``."""
+class DtofModelConfig(ViTConfig):
+    """Architecture of a depth-completion model; JSON-able (flat) via ``as_dict``.
+
+    The fields of :class:`~trainer.models.vit.ViTConfig` (``embed_dim``, ``depth``, ``num_heads``,
+    ``mlp_ratio``, ``patch_size``, ``pos_grid``, ``pos_interp_offset``, ``num_register_tokens``,
+    ``layerscale_init``, ``in_chans``) are inherited: both branches share that layout (``in_chans``
+    must stay 3: RGB, and the 3-channel depth input). The fields below are the model's own."""
 
     name: str = "dtof_vits"
     """Registry name this configuration was built from."""
-    embed_dim: int = 384
-    """ViT token width (both branches)."""
-    depth: int = 12
-    """Transformer blocks per branch."""
-    num_heads: int = 6
-    """Attention heads per block."""
-    mlp_ratio: float = 4.0
-    """MLP hidden width / embed_dim."""
-    patch_size: int = 14
-    """Patch side in pixels."""
-    pos_grid: int = 37
-    """Side of the stored position-embedding grid (DINOv2: 37)."""
-    pos_interp_offset: float = 0.1
-    """DINOv2's position-embedding interpolation offset (0.1 as released; 0 = plain resize)."""
-    num_register_tokens: int = 0
-    """Register tokens per branch (4 for DINOv2 ``_reg4`` checkpoints)."""
     taps: tuple[int, ...] = (5, 11)
     """Block indices whose (final-normed) image tokens feed the decoder; "layers 6 and 12" = (5, 11)."""
     decoder_widths: tuple[int, ...] = (384, 256, 64, 32, 16)
@@ -90,6 +81,12 @@ class DtofModelConfig:
     :func:`migrate_config`."""
 
     def __post_init__(self) -> None:
+        super().__post_init__()  # the branch layout (dims divisible, grid sizes >= 1, ...)
+        if self.in_chans != 3:
+            raise ConfigError(
+                f"DtofModelConfig: in_chans must be 3 (RGB and the 3-channel depth input), "
+                f"got {self.in_chans}"
+            )
         object.__setattr__(self, "taps", tuple(int(t) for t in self.taps))
         object.__setattr__(self, "decoder_widths", tuple(int(w) for w in self.decoder_widths))
         if self.fusion not in ("masked", "joint", "prompt"):
@@ -121,19 +118,10 @@ class DtofModelConfig:
             raise ConfigError(f"DtofModelConfig: head_blocks must be >= 0, got {self.head_blocks}")
         if not self.taps or any(not 0 <= t < self.depth for t in self.taps):
             raise ConfigError(f"DtofModelConfig: taps {self.taps} must be block indices in [0, {self.depth})")
-        self.vit_config()  # validates dims
 
     def vit_config(self) -> ViTConfig:
-        return ViTConfig(
-            embed_dim=self.embed_dim,
-            depth=self.depth,
-            num_heads=self.num_heads,
-            mlp_ratio=self.mlp_ratio,
-            patch_size=self.patch_size,
-            pos_grid=self.pos_grid,
-            pos_interp_offset=self.pos_interp_offset,
-            num_register_tokens=self.num_register_tokens,
-        )
+        """The layout of one branch (the inherited fields)."""
+        return ViTConfig(**{f.name: getattr(self, f.name) for f in dataclasses.fields(ViTConfig)})
 
     def as_dict(self) -> dict:
         d = dataclasses.asdict(self)
@@ -270,16 +258,20 @@ class DualViTEncoder(nn.Module):
         """Run the first ``n_blocks`` joint blocks; yields (block index, image tokens, depth tokens,
         image grid, depth grid) after each. With ``update_last_depth`` False the depth tokens'
         own update in the last block is skipped (nothing reads it unless depth is tapped)."""
-        t_img, g_img = self.rgb.tokens(image)
-        t_dep, g_dep = self.depth.tokens(depth_input)
+        with record_function(STAGES["tokens"]):
+            t_img, g_img = self.rgb.tokens(image)
+            t_dep, g_dep = self.depth.tokens(depth_input)
         for i in range(n_blocks):
             b_img, b_dep = self.rgb.blocks[i], self.depth.blocks[i]
-            q_i, k_i, v_i = b_img.attn.heads(b_img.norm1(t_img))
-            q_d, k_d, v_d = b_dep.attn.heads(b_dep.norm1(t_dep))
-            o_i, o_d = joint_attention(q_i, k_i, v_i, q_d, k_d, v_d, self.attention_fusion)
-            t_img = b_img.attn_residual(t_img, o_i)
-            if i < n_blocks - 1 or update_last_depth:
-                t_dep = b_dep.attn_residual(t_dep, o_d)
+            with record_function(STAGES["qkv"]):
+                q_i, k_i, v_i = b_img.attn.heads(b_img.norm1(t_img))
+                q_d, k_d, v_d = b_dep.attn.heads(b_dep.norm1(t_dep))
+            with record_function(STAGES["attention"]):
+                o_i, o_d = joint_attention(q_i, k_i, v_i, q_d, k_d, v_d, self.attention_fusion)
+            with record_function(STAGES["mlp"]):
+                t_img = b_img.attn_residual(t_img, o_i)
+                if i < n_blocks - 1 or update_last_depth:
+                    t_dep = b_dep.attn_residual(t_dep, o_d)
             yield i, t_img, t_dep, g_img, g_dep
 
     def forward(
@@ -293,9 +285,10 @@ class DualViTEncoder(nn.Module):
         n_blocks = max(self.taps) + 1
         for i, t_img, t_dep, g_img, g_dep in self.blocks(image, depth_input, n_blocks, return_depth_taps):
             if i in self.taps:
-                img_taps.append(self.rgb.patch_map(t_img, g_img))
-                if return_depth_taps:
-                    dep_taps.append(self.depth.patch_map(t_dep, g_dep))
+                with record_function(STAGES["taps"]):
+                    img_taps.append(self.rgb.patch_map(t_img, g_img))
+                    if return_depth_taps:
+                        dep_taps.append(self.depth.patch_map(t_dep, g_dep))
         return img_taps, dep_taps
 
     def token_outputs(
@@ -384,24 +377,27 @@ class DtofDepthModel(nn.Module):
         H, W = int(image.shape[-2]), int(image.shape[-1])  # python ints (also when traced for ONNX)
         rgb_tokens = self.cfg.default_rgb_tokens if rgb_tokens is None else rgb_tokens
         depth_tokens = self.cfg.default_depth_tokens if depth_tokens is None else depth_tokens
-        img = resize_to_grid(image, token_grid((H, W), rgb_tokens, p), p)
-        h, w = int(depth_input.shape[-2]), int(depth_input.shape[-1])
-        d_grid = token_grid((h, w), depth_tokens, p)
-        if self.cfg.depth_resize == "pool":
-            dep = resize_depth_to_grid(depth_input, d_grid, p)
-        else:
-            dep = resize_to_grid(depth_input, d_grid, p)
+        with record_function(STAGES["resize"]):
+            img = resize_to_grid(image, token_grid((H, W), rgb_tokens, p), p)
+            h, w = int(depth_input.shape[-2]), int(depth_input.shape[-1])
+            d_grid = token_grid((h, w), depth_tokens, p)
+            if self.cfg.depth_resize == "pool":
+                dep = resize_depth_to_grid(depth_input, d_grid, p)
+            else:
+                dep = resize_to_grid(depth_input, d_grid, p)
         prompt = self.cfg.fusion == "prompt"
         img_taps, dep_taps = self.encoder(img, dep, return_depth_taps=prompt)
         guidance = None
         if self.cfg.guidance:
-            d_in = _to_size(depth_input, (H, W))
-            guidance = torch.cat([image, d_in, smooth_cues(d_in)], dim=1)
+            with record_function(STAGES["guidance"]):
+                d_in = _to_size(depth_input, (H, W))
+                guidance = torch.cat([image, d_in, smooth_cues(d_in)], dim=1)
         out = self.decoder(img_taps, (H, W), prompt_features=dep_taps if prompt else None, guidance=guidance)
-        if self.cfg.residual_depth:
-            # Channel 0 of the depth input is 2 * Z_hat - 1 of the nearest-filled sensor depth.
-            out["depth"] = out["depth"] + 0.5 * (_to_size(depth_input[:, :1], (H, W)) + 1.0)
-        return {k: v.float() for k, v in out.items()}
+        with record_function(STAGES["finish"]):
+            if self.cfg.residual_depth:
+                # Channel 0 of the depth input is 2 * Z_hat - 1 of the nearest-filled sensor depth.
+                out["depth"] = out["depth"] + 0.5 * (_to_size(depth_input[:, :1], (H, W)) + 1.0)
+            return {k: v.float() for k, v in out.items()}
 
 
 def _to_size(x: torch.Tensor, hw: tuple[int, int]) -> torch.Tensor:
