@@ -202,6 +202,11 @@ class DPTDecoder(nn.Module):
             nn.init.zeros_(self.depth_head.conv2.bias)
         self.guidance = GuidanceStem(guidance_channels, self.widths[-1]) if guidance_channels else None
         self.mask_head = Head(self.widths[-1], bias=0.0, blocks=head_blocks, norm=norm)
+        # Channels-last convolution weights make every feature map of the decoder NHWC: oneDNN's
+        # kernels for the 16- to 64-channel scales at up to 544x720 are faster that way (decoder
+        # 1.55 -> 1.25 s best of five at 476x630 on 2 cores; docs/benchmarks.md), and cuDNN's
+        # tensor-core kernels prefer it. The outputs move by ~1e-6 (summation order).
+        self.to(memory_format=torch.channels_last)
 
     def _neck(self, features: list[torch.Tensor], prompt_features: list[torch.Tensor] | None) -> torch.Tensor:
         """The tapped maps projected to the first width and summed (and, prompting, the depth maps

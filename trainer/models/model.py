@@ -397,7 +397,8 @@ class DtofDepthModel(nn.Module):
             if self.cfg.residual_depth:
                 # Channel 0 of the depth input is 2 * Z_hat - 1 of the nearest-filled sensor depth.
                 out["depth"] = out["depth"] + 0.5 * (_to_size(depth_input[:, :1], (H, W)) + 1.0)
-            return {k: v.float() for k, v in out.items()}
+            # contiguous: the decoder works channels-last, its callers expect plain (B, 1, H, W)
+            return {k: v.float().contiguous() for k, v in out.items()}
 
 
 def _to_size(x: torch.Tensor, hw: tuple[int, int]) -> torch.Tensor:
