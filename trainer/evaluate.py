@@ -28,6 +28,7 @@ the working memory of the first call, later calls reuse its pages).
 
 from __future__ import annotations
 
+import ctypes
 import itertools
 import math
 import os
@@ -109,17 +110,50 @@ def protocol_input(protocol: str, frame, seed: int, source=None) -> np.ndarray |
     return np.asarray(make_protocol_input(protocol, z, frame.K, seed), dtype=np.float32)
 
 
+class _MallInfo2(ctypes.Structure):
+    """glibc's ``struct mallinfo2`` (glibc >= 2.33): byte counts of the malloc heap."""
+
+    _fields_ = [
+        (name, ctypes.c_size_t)
+        for name in (
+            "arena", "ordblks", "smblks", "hblks", "hblkhd", "usmblks", "fsmblks", "uordblks", "fordblks",
+            "keepcost",
+        )
+    ]  # fmt: skip
+
+
+def _heap_meter():
+    """A function returning the bytes malloc has handed out and not taken back (heap chunks in use +
+    mmapped chunks), or None where glibc's ``mallinfo2`` is missing (musl, macOS, old glibc)."""
+    try:
+        fn = ctypes.CDLL(None).mallinfo2
+    except (OSError, AttributeError):
+        return None
+    fn.restype = _MallInfo2
+
+    def in_use() -> int:
+        info = fn()
+        return int(info.uordblks + info.hblkhd)
+
+    return in_use
+
+
 class PeakMemory:
     """Context manager: peak memory increase (bytes) while the block runs.
 
-    CUDA (``device`` of type cuda): allocator peak. CPU: resident set size sampled by a thread
-    (Linux ``/proc/self/statm``), so allocations by numpy, OpenCV and torch all count.
+    CUDA (``device`` of type cuda): allocator peak. CPU: the bytes malloc has handed out (glibc's
+    ``mallinfo2``; numpy, OpenCV and torch's CPU tensors all allocate through it), sampled by a
+    thread every ``interval_s``, minus their number when the block began. The resident set size
+    (the fallback where ``mallinfo2`` is missing) hides memory that malloc reuses from earlier
+    calls: a 20 MB array allocated after a few others were freed grows it by 0.1 MB, so most
+    methods read 0.0 MB there.
     """
 
     def __init__(self, device: str = "cpu", interval_s: float = 0.001):
         self.device, self.interval_s = str(device), interval_s
         self.peak_bytes = 0
         self._stop = threading.Event()
+        self._meter = _heap_meter() or self._rss
 
     @staticmethod
     def _rss() -> int:
@@ -133,7 +167,7 @@ class PeakMemory:
 
     def _sample(self) -> None:
         while not self._stop.is_set():
-            self._max = max(self._max, self._rss())
+            self._max = max(self._max, self._meter())
             self._stop.wait(self.interval_s)
 
     def __enter__(self) -> PeakMemory:
@@ -144,7 +178,7 @@ class PeakMemory:
             self._base = torch.cuda.memory_allocated()
             torch.cuda.reset_peak_memory_stats()
         else:
-            self._base = self._max = self._rss()
+            self._base = self._max = self._meter()
             self._thread = threading.Thread(target=self._sample, daemon=True)
             self._thread.start()
         return self
@@ -158,7 +192,7 @@ class PeakMemory:
         else:
             self._stop.set()
             self._thread.join()
-            self._max = max(self._max, self._rss())
+            self._max = max(self._max, self._meter())
             self.peak_bytes = max(0, self._max - self._base)
 
 
