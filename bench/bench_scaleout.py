@@ -85,7 +85,7 @@ def _render_rate(tmp: Path, engine: str, workers: int, count: int, samples: int)
     calls."""
     from farm import render_job, run_job
     from studio.options import render_args
-    from studio.testing import ROOT
+    from tests.helpers.studio_runs import ROOT
     from trainer.fresh_process import render_dataset
 
     out = tmp / f"render_{engine}_{workers}"

@@ -32,7 +32,7 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from frameio import read_manifest  # noqa: E402
-from studio.testing import batch_args, run_render  # noqa: E402
+from tests.helpers.studio_runs import batch_args, run_render  # noqa: E402
 
 RECIPES = ("indoor_room", "office", "kitchen", "street", "tabletop")
 

@@ -35,7 +35,7 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from frameio import read_manifest  # noqa: E402
-from studio.testing import run_render  # noqa: E402
+from tests.helpers.studio_runs import run_render  # noqa: E402
 
 RECIPES = ("indoor_room", "office", "kitchen", "street", "tabletop")
 MATCH_SIZE = (160, 120)

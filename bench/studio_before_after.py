@@ -42,7 +42,7 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from frameio import read_manifest  # noqa: E402
-from studio.testing import batch_args  # noqa: E402
+from tests.helpers.studio_runs import batch_args  # noqa: E402
 
 STAGES = ("total", "render", "build", "export", "ground_truth_render", "write")
 RECIPES = ("indoor_room", "street", "tabletop", "office", "kitchen")

@@ -34,7 +34,7 @@ if str(ROOT) not in sys.path:
 
 from bench.bench_studio import psnr  # noqa: E402
 from frameio import frame_name, manifest_path, read_manifest  # noqa: E402
-from studio.testing import batch_args, run_render  # noqa: E402
+from tests.helpers.studio_runs import batch_args, run_render  # noqa: E402
 
 CONFIGS = {
     "16 spp, HIGH / ACCURATE (default)": [],

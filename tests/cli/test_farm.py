@@ -162,8 +162,9 @@ def _kill_first_worker_mid_task(out: Path, killed: list, deadline_s: float = 240
 @pytest.mark.slow
 def test_ray_render_survives_a_killed_worker_and_matches_a_local_run(tmp_path_factory):
     pytest.importorskip("ray")
+    from studio_runs import dataset_args, ensure_dataset
+
     from dtof import render as cli
-    from studio.testing import dataset_args, ensure_dataset
 
     base = tmp_path_factory.getbasetemp()
     count, seed = 4, 5
@@ -243,7 +244,7 @@ def test_cli_unreachable_ray_address_exits_2_with_one_line(tmp_path):
 @pytest.mark.blender
 @pytest.mark.slow
 def test_cli_render_with_two_local_workers_matches_one_process(tmp_path_factory):
-    from studio.testing import dataset_args, ensure_dataset
+    from studio_runs import dataset_args, ensure_dataset
 
     base = tmp_path_factory.getbasetemp()
     local = ensure_dataset(base / "farm_local", "tabletop", 4, 5, 64, 48, 1)

@@ -351,10 +351,11 @@ def test_preset_names_cannot_be_paths():
 
 @pytest.fixture(scope="module")
 def spec_dict():
+    from studio_runs import ROOT
+
     from scenes.recipe import load_recipe
     from scenes.sample import sample
     from scenes.spec import spec_to_json
-    from studio.testing import ROOT
 
     return json.loads(spec_to_json(sample(load_recipe(ROOT / "scenes" / "tabletop.toml"), 0, 0)))
 
@@ -447,8 +448,9 @@ def test_pack_stopped_at_a_random_moment_resumes_to_identical_shards(tmp_path, s
     import signal
     import time
 
+    from studio_runs import ROOT
+
     from frameio import pack, read_index
-    from studio.testing import ROOT
 
     data = _frames_for_pack(tmp_path / "rooms", 24)
     reference = pack([data], tmp_path / "ref", shard_size=1)

@@ -7,9 +7,9 @@ import subprocess
 from pathlib import Path
 
 import numpy as np
+from studio_runs import run_render
 
 from frameio import write_exr, write_png
-from studio.testing import run_render
 
 W, H = 64, 48
 
@@ -135,7 +135,7 @@ def write_recipe(root: Path, name: str, assets: str, hfov=70.0, pitch=-35.0, wal
 
 
 def render_recipe(recipe: Path, out: Path, *extra: str) -> subprocess.CompletedProcess:
-    """One 64x48 frame, 4 samples, in a subprocess (``studio.testing.run_render``)."""
+    """One 64x48 frame, 4 samples, in a subprocess (``studio_runs.run_render``)."""
     args = ["--recipe", str(recipe), "--count", "1", "--out", str(out), "--width", str(W)]
     args += ["--height", str(H), "--samples", "4", "--no-denoise", "--threads", "2", *extra]
     return run_render(args)

@@ -23,11 +23,11 @@ from asset_library import (
     write_library,
     write_recipe,
 )
+from studio_runs import ROOT, run_render
 from tolerances import GEOMETRY_ATOL_M, UNIT_ATOL, assert_maps_close
 
 from frameio import decode_png, load_frame, read_exr, read_json, read_png16, read_rgb
 from scenes.materials import texture_nir_relation
-from studio.testing import ROOT, run_render
 
 pytestmark = pytest.mark.blender
 

@@ -12,9 +12,9 @@ import sys
 import numpy as np
 import pytest
 from asset_library import render_recipe, write_recipe
+from studio_runs import ROOT
 
 from frameio import load_frame, read_rgb, write_exr
-from studio.testing import ROOT
 
 pytestmark = pytest.mark.mitsuba
 

@@ -4,8 +4,7 @@ frame's texture bake (issue 32), and the filter around the bake passes every oth
 from __future__ import annotations
 
 import pytest
-
-from studio.testing import ROOT, run_python, run_render
+from studio_runs import ROOT, run_python, run_render
 
 pytestmark = pytest.mark.blender
 

@@ -11,6 +11,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+from studio_runs import ROOT, run_render
 from tolerances import assert_codes_close, assert_maps_close
 
 from frameio import load_frame, read_camera, read_exr, read_json, read_png16, read_rgb
@@ -28,7 +29,6 @@ from scenes.spec import (
     spec_from_json,
     spec_to_json,
 )
-from studio.testing import ROOT, run_render
 
 pytestmark = [pytest.mark.blender, pytest.mark.slow]
 

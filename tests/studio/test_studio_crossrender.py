@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from studio_runs import ROOT, ensure_dataset
 
 from frameio import list_frames, load_frame
-from studio.testing import ROOT, ensure_dataset
 
 pytestmark = pytest.mark.mitsuba
 

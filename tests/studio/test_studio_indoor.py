@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from studio_runs import dataset_args, run_render
 
 from frameio import list_frames, load_frame, read_json
 from scenes.sample import look_rotation
@@ -22,7 +23,6 @@ from scenes.spec import (
     rotation_matrix_deg,
     spec_to_json,
 )
-from studio.testing import dataset_args, run_render
 
 pytestmark = pytest.mark.blender
 

@@ -9,6 +9,7 @@ import json
 
 import numpy as np
 import pytest
+from studio_runs import ROOT, run_python, run_render
 from swatches import BASES, FAMILIES, swatch_spec  # noqa: E402
 from tolerances import GEOMETRY_ATOL_M, UNIT_ATOL, assert_maps_close
 
@@ -17,7 +18,6 @@ from scenes.materials import PATTERNS, sample_pattern
 from scenes.recipe import Dist, load_recipe
 from scenes.sample import sample
 from scenes.spec import spec_from_json, spec_to_json
-from studio.testing import ROOT, run_python, run_render
 
 RECIPES = {path.stem: path for path in sorted((ROOT / "scenes").glob("*.toml"))}
 """Every shipped recipe (scenes/*.toml): each test below runs on all of them, new ones included."""

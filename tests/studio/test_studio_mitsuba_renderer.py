@@ -16,10 +16,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from studio_runs import ROOT, dataset_args, run_render
 from tolerances import assert_codes_close, assert_maps_close
 
 from frameio import list_frames, load_frame, read_json
-from studio.testing import ROOT, dataset_args, run_render
 
 pytestmark = [pytest.mark.blender, pytest.mark.slow]
 

@@ -10,9 +10,9 @@ import subprocess
 import sys
 
 import pytest
+from studio_runs import ROOT
 
 from frameio import list_frames, load_frame
-from studio.testing import ROOT
 
 pytestmark = [pytest.mark.blender, pytest.mark.slow]
 

@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from studio_runs import ROOT, dataset_args, ensure_dataset, render_command, run_render
 from tolerances import GEOMETRY_ATOL_M, UNIT_ATOL, assert_maps_close
 
 from frameio import list_frames, load_frame, read_exr, read_json
@@ -33,7 +34,6 @@ from scenes.spec import (
     rotation_matrix_deg,
     spec_to_json,
 )
-from studio.testing import ROOT, dataset_args, ensure_dataset, render_command, run_render
 
 pytestmark = pytest.mark.blender
 

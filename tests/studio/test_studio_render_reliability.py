@@ -20,10 +20,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from studio_runs import ROOT, dataset_args, render_command, run_render
 from tolerances import GEOMETRY_ATOL_M, UNIT_ATOL, assert_codes_close, assert_maps_close
 
 from frameio import is_finished_frame, read_camera, read_exr, read_json, read_png16, read_rgb
-from studio.testing import ROOT, dataset_args, render_command, run_render
 
 pytestmark = pytest.mark.blender
 

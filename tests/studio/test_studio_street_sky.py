@@ -14,11 +14,11 @@ import sys
 import cv2
 import numpy as np
 import pytest
+from studio_runs import ROOT, ensure_dataset, run_python
 
 from frameio import list_frames, load_frame, read_exr
 from scenes.spec import rotation_matrix_deg, spec_from_json
 from studio.mitsuba.scene_rgb import SKY_TO_WORLD
-from studio.testing import ROOT, ensure_dataset, run_python
 
 
 @pytest.fixture(scope="module")

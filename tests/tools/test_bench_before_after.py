@@ -29,8 +29,13 @@ def _manifest(folder, totals, status="ok"):
 def test_summary_uses_the_last_record_per_frame_and_only_ok_frames(tmp_path):
     _manifest(tmp_path / "a", [10.0, 20.0, 30.0])
     with open(tmp_path / "a" / "manifest.jsonl", "a") as f:  # frame 1 re-rendered, frame 2 failed later
-        f.write(json.dumps({"index": 1, "status": "ok", "timings_s": {"total": 12.0, "render": 11.0}}) + "\n")
-        f.write(json.dumps({"index": 2, "status": "failed", "timings_s": {}}) + "\n")
+        f.write(
+            json.dumps(
+                {"index": 1, "frame": "000001", "status": "ok", "timings_s": {"total": 12.0, "render": 11.0}}
+            )
+            + "\n"
+        )
+        f.write(json.dumps({"index": 2, "frame": "000002", "status": "failed", "timings_s": {}}) + "\n")
     timings = sba.frame_timings(tmp_path / "a")
     assert [t["total"] for t in timings] == [10.0, 12.0]
     s = sba.summarise(timings, frames=20)

@@ -7,8 +7,7 @@ import subprocess
 import sys
 
 import pytest
-
-from studio.testing import ROOT
+from studio_runs import ROOT
 
 pytestmark = pytest.mark.core
 

@@ -7,9 +7,9 @@ import sys
 
 import numpy as np
 import pytest
+from studio_runs import ROOT
 
 from frameio import read_rgb, write_rgb
-from studio.testing import ROOT
 
 sys.path.insert(0, str(ROOT / "tools"))
 

@@ -1,8 +1,8 @@
 """`dtof simulate` on a real studio frame (tabletop recipe rendered by Blender in a subprocess):
 sensor depth agrees with the frame's Cycles z-depth where the target is bright, single and diffuse.
 
-Layer `blender`: the frame is rendered with bpy (in a subprocess, studio.testing); the sensor side
-runs Mitsuba in this process.
+Layer `blender`: the frame is rendered with bpy (in a subprocess, tests/helpers/studio_runs.py);
+the sensor side runs Mitsuba in this process.
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ pytestmark = [pytest.mark.blender, pytest.mark.slow]
 
 @pytest.fixture(scope="module")
 def studio_frame(tmp_path_factory):
-    from studio.testing import ensure_dataset
+    from studio_runs import ensure_dataset
 
     root = ensure_dataset(
         tmp_path_factory.getbasetemp() / "sensors_tabletop_96x72",
@@ -68,7 +68,7 @@ def test_sensor_depth_matches_studio_ground_truth(studio_frame, preset, mode):
 
 @pytest.fixture(scope="module")
 def distorted_frame(tmp_path_factory):
-    from studio.testing import ROOT, run_render
+    from studio_runs import ROOT, run_render
 
     root = tmp_path_factory.mktemp("sensors_distorted")
     text = (

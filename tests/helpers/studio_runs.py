@@ -15,7 +15,8 @@ from pathlib import Path
 
 from frameio import frame_dir, is_finished_frame
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
+"""The repository root."""
 RENDER_SCRIPT = ROOT / "studio" / "render.py"
 
 
