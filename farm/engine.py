@@ -15,10 +15,16 @@ times; after that the job records them as failed (``Job.on_failed``: a manifest 
 bar counts frames over the whole run, with failures and retries.
 
 Engines: ``local`` runs at most ``workers`` worker processes at once (threads of this process
-wait on them; nothing heavy is imported here). ``ray`` submits each task as a Ray task
-(``num_cpus=1``, no Ray-side retries: the retry policy is the one above) that starts the same
-worker process; without an address a private local cluster of ``workers`` CPUs is started and
-shut down at the end. Paths in the arguments must be valid on every node (a shared filesystem).
+wait on them; nothing heavy is imported here). ``ray`` submits each task as a Ray task (no
+Ray-side retries: the retry policy is the one above) that starts the same worker process; without
+an address a private local cluster of ``workers`` CPUs is started and shut down at the end.
+
+Threads: workers do not oversubscribe the cores. Each local worker (and each task of a private Ray
+cluster) gets ``cores // workers`` threads (:func:`worker_threads`): the OpenMP/BLAS pools through
+:data:`THREAD_ENV`, and the job's own thread flag (``Job.threads_arg``, e.g. the render's
+``--threads``) when it was left at 0 = all; an explicit ``--threads N`` is kept. A Ray task asks
+for as many CPUs (``num_cpus``) as threads it runs; on a cluster of nodes that is 1 unless
+``--threads`` says more. Paths in the arguments must be valid on every node (a shared filesystem).
 """
 
 from __future__ import annotations
@@ -95,6 +101,9 @@ class Job:
     skipped: int = 0
     """Frames of the selection that were already finished (reported only)."""
     info: dict = field(default_factory=dict)
+    threads_arg: str | None = None
+    """Key of the worker arguments that sets the worker's CPU threads (``"threads"`` for renders,
+    0 = all cores); the engine fills in each worker's share when it is 0 (:func:`worker_threads`)."""
 
 
 def _die_with_parent() -> None:
@@ -110,12 +119,29 @@ def _die_with_parent() -> None:
         return
 
 
-def run_task(module: str, args: dict, cwd: str, pythonpath: str, timeout_s: float | None) -> TaskResult:
-    """Run one worker process to completion (in a pool thread or inside a Ray task)."""
+THREAD_ENV = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS", "NUMEXPR_NUM_THREADS")
+"""Environment variables that size the thread pools of OpenMP (torch, Blender's libraries), MKL,
+OpenBLAS (numpy, scipy) and numexpr in a worker; set to its share unless the user set them."""
+
+
+def worker_threads(workers: int, cpus: int | None = None) -> int:
+    """CPU threads of each of ``workers`` concurrent workers sharing ``cpus`` cores (default: this
+    machine's): ``cpus // workers``, at least 1, so that together they use the cores once."""
+    return max(1, int(cpus or os.cpu_count() or 1) // max(1, int(workers)))
+
+
+def run_task(
+    module: str, args: dict, cwd: str, pythonpath: str, timeout_s: float | None, threads: int | None = None
+) -> TaskResult:
+    """Run one worker process to completion (in a pool thread or inside a Ray task); ``threads``:
+    its CPU thread budget (the :data:`THREAD_ENV` variables the user did not set), None = no limit."""
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join(p for p in (pythonpath, env.get("PYTHONPATH", "")) if p)
     env["PYTHONUNBUFFERED"] = "1"
     env["DTOF_FARM_PARENT"] = str(os.getpid())
+    if threads:
+        for name in THREAD_ENV:
+            env.setdefault(name, str(int(threads)))
     cmd = [sys.executable, "-m", "farm.worker", module, json.dumps(args)]
     t0 = time.perf_counter()
     # Output goes to a file, not a pipe: a worker whose parent was killed must still be able to
@@ -148,10 +174,11 @@ class _LocalBackend:
 
     def __init__(self, workers: int):
         self.workers = workers
+        self.threads = worker_threads(workers)
         self._pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="farm")
 
-    def submit(self, spec: tuple):
-        return self._pool.submit(run_task, *spec)
+    def submit(self, spec: tuple, threads: int):
+        return self._pool.submit(run_task, *spec, threads)
 
     def wait(self, handles: Iterable) -> tuple[object, TaskResult]:
         done, _ = futures_wait(list(handles), return_when=FIRST_COMPLETED)
@@ -199,10 +226,15 @@ class _RayBackend:
             ) from None
         cpus = int(ray.cluster_resources().get("CPU", 1))
         self.workers = max(1, min(workers, cpus) if workers else cpus)
-        self._remote = ray.remote(num_cpus=1, max_retries=0)(run_task)
+        # A private cluster is this machine: its cores are shared out as locally. On a cluster of
+        # nodes a task is one CPU (Ray packs as many per node as the node has).
+        self.threads = worker_threads(self.workers, cpus) if self._owns else 1
+        self._remote = ray.remote(max_retries=0)(run_task)
 
-    def submit(self, spec: tuple):
-        return self._remote.remote(*spec)
+    def submit(self, spec: tuple, threads: int):
+        # The task asks Ray for as many CPUs as threads it runs, so Ray never stacks more threads
+        # on a node than it has cores.
+        return self._remote.options(num_cpus=threads).remote(*spec, threads)
 
     def wait(self, handles: Iterable) -> tuple[object, TaskResult]:
         ready, _ = self._ray.wait(list(handles), num_returns=1)
@@ -299,18 +331,21 @@ def run_job(
     progress: bool = True,
 ) -> dict:
     """Do every frame of ``job``; returns ``{"ok", "failed", "retried", "skipped", "workers",
-    "seconds"}``. ``retries`` >= 0 extra attempts per frame; ``timeout_s`` per task (None: none)."""
+    "threads_per_worker", "seconds"}``. ``retries`` >= 0 extra attempts per frame; ``timeout_s``
+    per task (None: none)."""
     from tqdm import tqdm
 
     if retries < 0:
         raise EngineError(f"--retries {retries}: must be >= 0")
     frames = sorted(set(job.frames))
     counts = {"ok": 0, "failed": 0, "retried": 0, "skipped": job.skipped, "workers": 0, "seconds": 0.0}
+    counts["threads_per_worker"] = 0
     if not frames:
         return counts
     t0 = time.perf_counter()
     backend = _backend(engine, workers, address)
     counts["workers"] = backend.workers
+    counts["threads_per_worker"] = backend.threads  # the share; a job's explicit --threads may differ
     size = frames_per_task or task_size(len(frames), backend.workers)
     pending = collections.deque(chunks(frames, size))
     attempts: collections.Counter[int] = collections.Counter()
@@ -326,7 +361,13 @@ def run_job(
         while pending or inflight:
             while pending and len(inflight) < backend.workers:
                 for covered, args in job.split(pending.popleft()):
-                    inflight[backend.submit((job.module, args, os.getcwd(), _ROOT, timeout_s))] = covered
+                    threads = backend.threads
+                    if job.threads_arg:
+                        asked = int(args.get(job.threads_arg) or 0)  # --threads N wins over the share
+                        threads = asked or threads
+                        args = {**args, job.threads_arg: threads}
+                    spec = (job.module, args, os.getcwd(), _ROOT, timeout_s)
+                    inflight[backend.submit(spec, threads)] = covered
             handle, result = backend.wait(inflight)
             missing = []
             for f in inflight.pop(handle):

@@ -95,6 +95,7 @@ def render_job(
     return Job(
         label=f"render {out}",
         module=module,
+        threads_arg="threads",
         frames=todo,
         split=split,
         is_done=lambda k: is_finished_frame(frame_dir(out, k)),

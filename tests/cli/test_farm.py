@@ -320,3 +320,27 @@ def test_farm_imports_no_backend():
         env={**os.environ, "PYTHONPATH": str(root)},
     )
     assert proc.returncode == 0, proc.stderr
+
+
+@pytest.mark.core
+def test_workers_share_the_cores_instead_of_each_taking_all(tmp_path, monkeypatch):
+    """--workers N on C cores: each worker gets C // N threads (its --threads and the OpenMP/BLAS
+    pools), so that together they run C threads; an explicit --threads is kept."""
+    from farm.engine import THREAD_ENV, worker_threads
+
+    for name in THREAD_ENV:
+        monkeypatch.delenv(name, raising=False)
+    monkeypatch.setattr(os, "cpu_count", lambda: 6)
+    assert [worker_threads(n) for n in (1, 2, 3, 4, 6, 12)] == [6, 3, 2, 1, 1, 1]
+    out = tmp_path / "shared"
+    counts = run_job(_fake_job(_fake_args(out, count=4)), workers=2, progress=False)
+    assert counts["ok"] == 4 and counts["workers"] == 2 and counts["threads_per_worker"] == 3
+    seen = [read_json(f / "threads.json") for f in list_frames(out)]
+    assert seen == [{"threads": 3, "omp": "3"}] * 4  # 2 workers x 3 threads = the 6 cores
+    out = tmp_path / "explicit"
+    run_job(_fake_job(_fake_args(out, count=2, threads=5)), workers=2, progress=False)
+    assert [read_json(f / "threads.json")["threads"] for f in list_frames(out)] == [5, 5]
+    monkeypatch.setenv("OMP_NUM_THREADS", "1")  # the user's own setting is kept
+    out = tmp_path / "user_env"
+    run_job(_fake_job(_fake_args(out, count=2)), workers=2, progress=False)
+    assert [read_json(f / "threads.json")["omp"] for f in list_frames(out)] == ["1", "1"]

@@ -3,7 +3,8 @@ Blender, with faults on demand.
 
 ``run(args)`` writes frames ``args.start .. args.start + args.count - 1`` of ``args.out`` the way
 the studio does (temporary folder, ``camera.json`` last, rename, one manifest line), each holding
-``value.json`` = a pure function of ``(seed, index)``. Faults, for the retry paths:
+``value.json`` = a pure function of ``(seed, index)``, and ``threads.json`` = the thread budget the
+engine gave the worker (its ``threads`` argument and ``OMP_NUM_THREADS``). Faults, for the retry paths:
 
 - ``fail``: indices that raise every time (recorded ``failed`` by the worker, like a bad spec);
 - ``crash_once``: indices whose first attempt kills the worker process with SIGKILL mid-frame
@@ -52,6 +53,11 @@ def run(args) -> int:
         try:
             with commit_frame_dir(out, index) as tmp:
                 write_json(tmp / "value.json", frame_value(int(args.seed), index))
+                threads = {
+                    "threads": getattr(args, "threads", None),
+                    "omp": os.environ.get("OMP_NUM_THREADS"),
+                }
+                write_json(tmp / "threads.json", threads)  # what the engine gave this worker
                 time.sleep(float(getattr(args, "sleep_s", 0.0) or 0.0))
                 marker = out / f".crashed-{index}"
                 if index in (getattr(args, "crash_once", None) or []) and not marker.exists():
