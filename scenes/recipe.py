@@ -31,7 +31,7 @@ from scenes.camera_pose import CAPTURE_MODELS
 from scenes.layouts import LAYOUTS
 from scenes.materials import PATTERNS
 from scenes.palettes import PALETTES, albedo_problem
-from scenes.schema import PRIMITIVES, C, Dist, F, Field, I, Layout, M, Recipe, RecipeError
+from scenes.schema import CHOICE, PRIMITIVES, C, Dist, F, Field, I, Layout, M, Recipe, RecipeError
 
 # --------------------------------------------------------------------------- schema
 
@@ -52,11 +52,9 @@ MATERIAL_FIELDS: dict[str, Field] = {
     "pattern_scale": F(0.1, 10.0, 1.0, "multiplier of the family's feature size (planks, tiles, weave)"),
     "pattern_contrast": F(0.0, 2.0, 1.0, "multiplier of the family's colour/NIR contrast and variation"),
     "wear": F(-1.0, 1.0, -1.0, "scratches, dust, markings 0..1; -1 = the family's own range"),
-    "palette": Field(
-        "str",
-        default="",
-        choices=("", *PALETTES),
-        doc="measured colour distribution the base colour is drawn from (scenes/palettes.py: "
+    "palette": CHOICE(
+        ("", *PALETTES),
+        "measured colour distribution the base colour is drawn from (scenes/palettes.py: "
         f"{', '.join(PALETTES)}); replaces base_color, and gives nir_reflectance by the family's "
         "visible->NIR relation unless the class sets it; empty = base_color",
     ),
@@ -74,6 +72,12 @@ COMMON: dict[str, dict[str, Field]] = {
         "name": Field("str", doc="recipe name, recorded in spec.json"),
         "layout": Field("str", choices=tuple(LAYOUTS), doc="scene generator"),
         "description": Field("str", default="", doc="free text"),
+        "renderer": CHOICE(
+            ("cycles", "mitsuba"),
+            "who renders rgb.png and the ground truth when `dtof render --renderer` is not given: "
+            "Blender's Cycles, or Mitsuba 3 from the exported scene (at equal noise 2.6x faster on "
+            "the furnished room, 3.4x slower on the glass tabletop; docs/benchmarks.md)",
+        ),
     },
     "camera": {
         "width": I(8, 8192, doc="image width, pixels"),
@@ -88,11 +92,9 @@ COMMON: dict[str, dict[str, Field]] = {
         "min_view_distance_m": F(0.0, 10.0, 0.3, "rays hitting closer than this count as blocked"),
         "max_blocked_fraction": F(0.0, 1.0, 0.3, "reject poses with more blocked test rays"),
         "max_attempts": I(1, 10000, 200, "pose attempts before the frame fails"),
-        "capture": Field(
-            "str",
-            default="custom",
-            choices=("custom", *CAPTURE_MODELS),
-            doc="capture model (scenes/camera_pose.py): phone 1.2-1.7 m, pitch mostly -30..+10 deg, "
+        "capture": CHOICE(
+            ("custom", *CAPTURE_MODELS),
+            "capture model (scenes/camera_pose.py): phone 1.2-1.7 m, pitch mostly -30..+10 deg, "
             "roll within 8 deg; robot 0.3-1.0 m; car 1.4-1.8 m, nearly level. Gives height_m, "
             "pitch_deg and roll_deg when the recipe leaves them out and clips pitch and roll to "
             "the model's limits; custom = the recipe's keys as they are",
@@ -116,11 +118,9 @@ COMMON: dict[str, dict[str, Field]] = {
         "sky_color": C([0.6, 0.7, 0.9], "linear RGB of the sky/background"),
         "sky_strength": F(0.0, 10.0, 1.0, "Blender background strength"),
         "nir_sky_radiance": F(0.0, 1.0, 0.0, "sky radiance at the sensor wavelength, W m^-2 sr^-1 nm^-1"),
-        "sky": Field(
-            "str",
-            default="uniform",
-            choices=("uniform", "physical"),
-            doc="uniform: sky_color * sky_strength; physical: Blender's Multiple Scattering sky "
+        "sky": CHOICE(
+            ("uniform", "physical"),
+            "uniform: sky_color * sky_strength; physical: Blender's Multiple Scattering sky "
             "for the sun's position (sky_color unused; sky_strength multiplies it, 1 = as bright "
             "as the model relative to the sun), nir_sky_radiance follows the sun's elevation",
         ),
@@ -133,11 +133,9 @@ COMMON: dict[str, dict[str, Field]] = {
         "angle_deg": F(0.0, 10.0, 0.53, "angular diameter, degrees"),
         "color": C([1.0, 0.96, 0.9], "linear RGB tint"),
         "nir_irradiance": F(0.0, 2.0, 0.5, "spectral irradiance at the sensor wavelength, W m^-2 nm^-1"),
-        "position": Field(
-            "str",
-            default="elevation",
-            choices=("elevation", "clock"),
-            doc="elevation: elevation_deg / azimuth_deg; clock: from time_of_day_h, day_of_year, "
+        "position": CHOICE(
+            ("elevation", "clock"),
+            "elevation: elevation_deg / azimuth_deg; clock: from time_of_day_h, day_of_year, "
             "latitude_deg and north_deg (scenes/sun.py)",
         ),
         "time_of_day_h": F(0.0, 24.0, 12.0, "local apparent solar time, hours (12 = solar noon; clock)"),
@@ -167,11 +165,9 @@ COMMON: dict[str, dict[str, Field]] = {
             default=False,
             doc="scale the linear render so that the metered luminance hits exposure_target",
         ),
-        "exposure_metering": Field(
-            "str",
-            default="mean_log",
-            choices=("mean_log", "percentile"),
-            doc="mean_log = geometric mean luminance, percentile = its exposure_percentile",
+        "exposure_metering": CHOICE(
+            ("mean_log", "percentile"),
+            "mean_log = geometric mean luminance, percentile = its exposure_percentile",
         ),
         "exposure_percentile": F(1.0, 100.0, 97.0, "luminance percentile metered by percentile metering"),
         "exposure_target": F(0.001, 10.0, 0.18, "metered linear luminance after exposure (0.18 = mid grey)"),

@@ -146,9 +146,10 @@ def _add_mitsuba_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--renderer",
         choices=("cycles", "mitsuba"),
-        default="cycles",
-        help="who renders rgb.png and the ground truth: Blender/Cycles (default) or Mitsuba 3 from the "
-        "exported scene/ (Blender still builds and exports it)",
+        default=None,
+        help="who renders rgb.png and the ground truth: Blender/Cycles or Mitsuba 3 from the exported "
+        "scene/ (Blender still builds and exports it); default: the recipe's [recipe] renderer "
+        "(cycles unless it says mitsuba)",
     )
     parser.add_argument(
         "--mitsuba-python",
@@ -226,8 +227,9 @@ def config_from_args(args: argparse.Namespace):
     )
     if not args.spec and (args.recipe is None or (args.count is None and frames is None)):
         raise ConfigError("--recipe and --count (or --frames) are required (unless --spec is given)")
+    renderer = args.renderer or recipe_renderer(args.recipe)
     mitsuba = None
-    if args.renderer == "mitsuba":
+    if renderer == "mitsuba":
         from studio.mitsuba.renderer import MitsubaSettings, resolve_mitsuba_python
 
         spp = args.mitsuba_spp or args.samples or MITSUBA_SPP  # --samples maps when --mitsuba-spp is absent
@@ -258,9 +260,19 @@ def config_from_args(args: argparse.Namespace):
         bake_px=args.bake_px,
         bump=args.bump,
         quiet=not args.verbose,
-        renderer=args.renderer,
+        renderer=renderer,
         mitsuba=mitsuba,
     )
+
+
+def recipe_renderer(recipe_path) -> str:
+    """The ``[recipe] renderer`` of the recipe file (validated, errors name the file and key);
+    ``"cycles"`` without a recipe (``--spec`` replays: give ``--renderer`` to choose)."""
+    if not recipe_path:
+        return "cycles"
+    from scenes.recipe import load_recipe
+
+    return load_recipe(recipe_path).get("recipe", "renderer")
 
 
 def _check_replay_flags(args) -> None:

@@ -19,7 +19,7 @@ import pytest
 from studio_runs import ROOT, dataset_args, run_render
 from tolerances import assert_codes_close, assert_maps_close
 
-from frameio import list_frames, load_frame, read_json
+from frameio import list_frames, load_frame, read_json, read_manifest
 
 pytestmark = [pytest.mark.blender, pytest.mark.slow]
 
@@ -156,6 +156,18 @@ def test_every_material_family_renders_in_both_renderers(tmp_path, recipe):
             assert 'type="dielectric"' in text and 'type="principled"' in text
     # the recipes' glass, mirror/metal and opaque dielectric classes are all in the exported scene
     assert {"dielectric", "principled"} <= families and families & {"conductor", "blend"}
+
+
+def test_a_recipe_that_chooses_mitsuba_is_rendered_by_it(tmp_path):
+    text = DIFFUSE_RECIPE.read_text(encoding="utf-8")
+    recipe = tmp_path / "diffuse_mitsuba.toml"
+    recipe.write_text(text.replace("[recipe]\n", '[recipe]\nrenderer = "mitsuba"\n', 1), encoding="utf-8")
+    args = [a for a in dataset_args(tmp_path / "out", "unused", 1, 0, 32, 24, 4) if a != "--no-denoise"]
+    args[1] = str(recipe)
+    proc = run_render(args)  # no --renderer: the recipe's choice
+    assert proc.returncode == 0, proc.stderr
+    (record,) = read_manifest(tmp_path / "out").values()
+    assert record["renderer"] == "mitsuba" and record["mitsuba"]["variant"].endswith("_rgb")
 
 
 def test_mitsuba_renderer_errors_clearly(tmp_path):

@@ -51,3 +51,32 @@ def test_the_engine_flags_are_the_command_lines():
     assert ns.workers == 2 and ns.engine == "local"
     with pytest.raises(SystemExit):
         _parsed("--out", "o", "--workers", "2")
+
+
+def _recipe_with(tmp_path, renderer_line: str):
+    text = open("scenes/tabletop.toml", encoding="utf-8").read()
+    assert "\n[recipe]\n" in "\n" + text
+    path = tmp_path / "tabletop.toml"
+    path.write_text(text.replace("[recipe]\n", f"[recipe]\n{renderer_line}\n", 1), encoding="utf-8")
+    return str(path)
+
+
+def test_a_recipe_chooses_its_renderer_and_the_flag_overrides_it(tmp_path, monkeypatch):
+    from studio.mitsuba import renderer as mitsuba_renderer
+
+    monkeypatch.setattr(mitsuba_renderer, "resolve_mitsuba_python", lambda requested: "python3")
+    base = ["--count", "1", "--out", str(tmp_path / "out"), "--no-denoise"]
+    assert config_from_args(_parsed("--recipe", "scenes/tabletop.toml", *base)).renderer == "cycles"
+    chosen = _recipe_with(tmp_path, 'renderer = "mitsuba"')
+    cfg = config_from_args(_parsed("--recipe", chosen, *base))
+    assert cfg.renderer == "mitsuba" and cfg.mitsuba is not None and cfg.mitsuba.python == "python3"
+    cfg = config_from_args(_parsed("--recipe", chosen, *base, "--renderer", "cycles"))
+    assert cfg.renderer == "cycles" and cfg.mitsuba is None
+
+
+def test_a_renderer_the_recipe_misspells_is_refused_naming_the_key(tmp_path):
+    from scenes.schema import RecipeError
+
+    bad = _recipe_with(tmp_path, 'renderer = "mitsubaa"')
+    with pytest.raises(RecipeError, match=r"tabletop\.toml.*recipe\.renderer.*mitsubaa"):
+        config_from_args(_parsed("--recipe", bad, "--count", "1", "--out", str(tmp_path / "o")))
