@@ -14,6 +14,9 @@ Sections (each timed, each caught: a failure is recorded, the others still run):
   checkpoint, fp16 autocast (the library default on CUDA), against nearest fill and IP-Basic.
 - ``mitsuba``: one VL53L5CX 8x8 transient frame with Mitsuba's ``cuda_ad_mono`` variant (in a
   child process, so drjit's CUDA context stays out of torch's).
+- ``studio``: ``dtof render --device gpu`` of 20 frames of two recipes at 640x480, s/frame split
+  into the Cycles render and the fixed costs, and ``dtof simulate`` of 20 frames on the GPU
+  (:func:`studio_run`). The latency section also records the time per stage of the forward pass.
 
 Without CUDA every section is skipped with a message saying so; ``--tiny`` (the CPU test) instead
 runs the latency, train and eval code paths at toy sizes (``dtof_tiny``, fp32, a few steps) so
@@ -49,7 +52,7 @@ def _skip(reason: str) -> dict:
 
 
 def latency(cuda: bool, tiny: bool) -> dict:
-    from trainer.bench_model import benchmark_models
+    from trainer.bench_model import BenchSettings, benchmark_models, stage_profile
 
     if cuda:
         rows = benchmark_models(
@@ -63,7 +66,13 @@ def latency(cuda: bool, tiny: bool) -> dict:
             repeats=20,
             warmup=3,
         )
-        return {"rows": rows, "ratio_latency": round(rows[0]["latency_ms"] / rows[1]["latency_ms"], 3)}
+        stages = stage_profile(
+            ["dtof_vits", "depth_prompting"],
+            BenchSettings(device="cuda", dtype="fp16", height=476, width=630, depth_tokens=1000, warmup=3),
+            rounds=5,
+        )
+        ratio = round(rows[0]["latency_ms"] / rows[1]["latency_ms"], 3)
+        return {"rows": rows, "ratio_latency": ratio, "stages_ms": stages}
     if not tiny:
         return _skip("CUDA not available: fp16 latency/memory of dtof_vits vs depth_prompting not measured")
     rows = benchmark_models(
@@ -77,7 +86,9 @@ def latency(cuda: bool, tiny: bool) -> dict:
         repeats=2,
         warmup=0,
     )
-    return {"cpu_smoke": True, "rows": rows}
+    tiny_settings = BenchSettings(model="dtof_tiny", height=28, width=42, depth_tokens=4, warmup=0)
+    stages = stage_profile(["dtof_tiny"], tiny_settings, rounds=1)
+    return {"cpu_smoke": True, "rows": rows, "stages_ms": stages}
 
 
 def _dataset(root: Path, tiny: bool) -> int:
@@ -237,6 +248,58 @@ def mitsuba_run(cuda: bool) -> dict:
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
+STUDIO_RECIPES = ("indoor_room", "street")
+"""The two recipes the GPU render check renders (a furnished room and the street)."""
+
+
+def _dtof(*argv: str, timeout_s: float) -> float:
+    """Run ``dtof ARGV`` in a fresh process; its wall time in s (raises with its stderr on failure)."""
+    t0 = time.perf_counter()
+    proc = subprocess.run(
+        [sys.executable, "-c", "import sys; from dtof.cli import main; sys.exit(main(sys.argv[1:]))", *argv],
+        capture_output=True,
+        text=True,
+        timeout=timeout_s,
+    )
+    if proc.returncode != 0:
+        raise RuntimeError(f"dtof {' '.join(argv[:3])} ... exited {proc.returncode}: {proc.stderr[-1500:]}")
+    return time.perf_counter() - t0
+
+
+def studio_run(cuda: bool, tiny: bool, work: Path) -> dict:
+    """``dtof render --device gpu`` of 20 frames of each of :data:`STUDIO_RECIPES` at 640x480 (default
+    quality), s/frame split into the Cycles render and the fixed costs (sampling, build, bake and
+    export, ground truth, writes: the manifest's ``total - render``); then ``dtof simulate`` of the
+    first recipe's frames with ``vl53l5cx_8x8`` on ``cuda_ad_mono``, s/frame over the whole command.
+    ``tiny`` on CPU: 2 frames at 64x48, 1 spp, llvm, to exercise the path."""
+    from frameio import read_manifest
+
+    if not cuda and not tiny:
+        return _skip("CUDA not available: the GPU render and simulate of 20 frames were not run")
+    frames, (w, h) = (2, (64, 48)) if tiny else (20, (640, 480))
+    device, variant = ("gpu", "cuda_ad_mono") if cuda else ("cpu", "llvm_ad_mono")
+    out: dict = {"frames": frames, "size": f"{w}x{h}", "device": device}
+    for recipe in STUDIO_RECIPES:
+        folder = work / f"studio_{recipe}"
+        argv = ["render", "--recipe", f"scenes/{recipe}.toml", "--count", str(frames), "--seed", "0"]
+        argv += ["--out", str(folder), "--width", str(w), "--height", str(h), "--device", device]
+        argv += ["--samples", "1", "--no-denoise"] if tiny else []
+        wall = _dtof(*argv, timeout_s=900)
+        records = [r for r in read_manifest(folder).values() if r.get("status") == "ok"]
+        totals = [r["timings_s"]["total"] for r in records]
+        renders = [r["timings_s"].get("render", 0.0) for r in records]
+        out[recipe] = {
+            "ok": len(records),
+            "wall_s_per_frame": round(wall / frames, 3),
+            "render_s_per_frame": round(sum(renders) / max(1, len(records)), 3),
+            "fixed_s_per_frame": round((sum(totals) - sum(renders)) / max(1, len(records)), 3),
+        }
+    folder = work / f"studio_{STUDIO_RECIPES[0]}"
+    wall = _dtof("simulate", str(folder), "--sensor", "vl53l5cx_8x8", "--variant", variant, timeout_s=900)
+    out["simulate_vl53l5cx_8x8"] = {"variant": variant, "wall_s_per_frame": round(wall / frames, 3)}
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--out", default="bench/gpu_check.json", help="JSON to write")
@@ -268,12 +331,13 @@ def main(argv: list[str] | None = None) -> int:
         _section("train", lambda: train_run(cuda, args.tiny, work, steps), results)
         _section("eval", lambda: eval_run(cuda, args.tiny, work, results["train"]), results)
         _section("mitsuba", lambda: mitsuba_run(cuda), results)
+        _section("studio", lambda: studio_run(cuda, args.tiny, work), results)
     results["total_s"] = round(time.perf_counter() - t0, 1)
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(results, indent=2) + "\n")
     print(f"[gpu_check] wrote {out} in {results['total_s']} s", flush=True)
-    failed = [k for k in ("latency", "train", "eval", "mitsuba") if "error" in results.get(k, {})]
+    failed = [k for k in ("latency", "train", "eval", "mitsuba", "studio") if "error" in results.get(k, {})]
     return 1 if failed else 0
 
 

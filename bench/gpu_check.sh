@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
-# GPU check of the trainer (issue 17): fp16 latency/memory of dtof_vits vs depth_prompting at
-# 476x630, a 300-step AMP training run from a synthetic DINOv2-layout state dict, the evaluation
-# harness with autocast, and a Mitsuba cuda_ad_mono transient frame; one JSON (default
-# bench/gpu_check.json). Target: under 8 minutes on one H100 (enforced by the timeout below).
+# GPU check (issues 17, 30, 33): fp16 latency/memory and the per-stage profile of dtof_vits vs
+# depth_prompting at 476x630, a 300-step AMP training run from a synthetic DINOv2-layout state
+# dict, the evaluation harness with autocast, a Mitsuba cuda_ad_mono transient frame, and a
+# 20-frame GPU render of two recipes (s/frame: render vs fixed costs) with a 20-frame GPU simulate;
+# one JSON (default bench/gpu_check.json). Target: under 10 minutes on one H100 (the timeout below).
 # Without CUDA the CUDA parts are skipped with a message; --tiny runs the code paths at toy sizes.
 #
 #   bench/gpu_check.sh [--out FILE.json] [--tiny] [--steps N] [--cpu]
@@ -10,4 +11,4 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export PYTHONPATH="$PWD${PYTHONPATH:+:$PYTHONPATH}"
-exec timeout "${GPU_CHECK_TIMEOUT_S:-480}" "${PYTHON:-python3}" -m bench.gpu_check "$@"
+exec timeout "${GPU_CHECK_TIMEOUT_S:-600}" "${PYTHON:-python3}" -m bench.gpu_check "$@"

@@ -35,3 +35,10 @@ def test_gpu_check_runs_on_cpu_and_skips_cuda_parts(tmp_path):
     methods = r["eval"]["random500"]
     assert {"nearest fill", "IP-Basic"} <= set(methods) and any("(ours)" in m for m in methods)
     assert all(0 < m["rel"] < 10 for m in methods.values())
+    assert r["latency"]["stages_ms"]["dtof_tiny"]["encoder.attention"] > 0
+    studio = r["studio"]
+    assert studio["device"] == "cpu" and studio["frames"] == 2
+    for recipe in ("indoor_room", "street"):
+        row = studio[recipe]
+        assert row["ok"] == 2 and row["render_s_per_frame"] > 0 and row["fixed_s_per_frame"] > 0
+    assert studio["simulate_vl53l5cx_8x8"]["wall_s_per_frame"] > 0
