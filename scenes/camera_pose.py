@@ -30,37 +30,30 @@ from scenes.builder import SamplingError, r9, v9
 from scenes.schema import Dist, Recipe
 from scenes.spec import CameraSpec, rotation_matrix_deg
 
+
+def _capture_model(
+    height_m, pitch_deg, pitch_prior_deg, roll_limit_deg: float, roll_sigma_deg: float
+) -> dict:
+    """A :data:`CAPTURE_MODELS` entry: heights ``height_m`` (lo, hi; m) drawn uniformly, pitch
+    limits ``pitch_deg`` (lo, hi) and pitch drawn from a normal (mean, sigma) ``pitch_prior_deg``,
+    roll drawn from a normal of mean 0 and ``roll_sigma_deg`` within +-``roll_limit_deg``."""
+    return {
+        "defaults": {
+            "height_m": {"uniform": list(height_m)},
+            "pitch_deg": {"normal": list(pitch_prior_deg)},
+            "roll_deg": {"normal": [0.0, roll_sigma_deg]},
+        },
+        "height_m": height_m,
+        "pitch_deg": pitch_deg,
+        "roll_deg": (-roll_limit_deg, roll_limit_deg),
+    }
+
+
 CAPTURE_MODELS: dict[str, dict] = {
-    "phone": {
-        "defaults": {
-            "height_m": {"uniform": [1.2, 1.7]},
-            "pitch_deg": {"normal": [-10.0, 10.0]},
-            "roll_deg": {"normal": [0.0, 3.0]},
-        },
-        "height_m": (1.2, 1.7),
-        "pitch_deg": (-45.0, 20.0),
-        "roll_deg": (-8.0, 8.0),
-    },
-    "robot": {
-        "defaults": {
-            "height_m": {"uniform": [0.3, 1.0]},
-            "pitch_deg": {"normal": [-5.0, 6.0]},
-            "roll_deg": {"normal": [0.0, 1.0]},
-        },
-        "height_m": (0.3, 1.0),
-        "pitch_deg": (-30.0, 15.0),
-        "roll_deg": (-3.0, 3.0),
-    },
-    "car": {
-        "defaults": {
-            "height_m": {"uniform": [1.4, 1.8]},
-            "pitch_deg": {"normal": [-3.0, 2.5]},
-            "roll_deg": {"normal": [0.0, 0.7]},
-        },
-        "height_m": (1.4, 1.8),
-        "pitch_deg": (-10.0, 5.0),
-        "roll_deg": (-2.0, 2.0),
-    },
+    # name: _capture_model(height m, pitch limits deg, pitch (mean, sigma) deg, roll limit, roll sigma)
+    "phone": _capture_model((1.2, 1.7), (-45.0, 20.0), (-10.0, 10.0), 8.0, 3.0),
+    "robot": _capture_model((0.3, 1.0), (-30.0, 15.0), (-5.0, 6.0), 3.0, 1.0),
+    "car": _capture_model((1.4, 1.8), (-10.0, 5.0), (-3.0, 2.5), 2.0, 0.7),
 }
 """capture model -> the ``[camera]`` defaults it gives and its limits (height m, pitch and roll
 deg; draws are clipped to the angle limits). ``custom`` (no entry) takes the recipe's keys as they are."""

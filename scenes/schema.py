@@ -121,6 +121,11 @@ def S(doc=""):  # noqa: N802
     return Field("shape", default=ALL_PRIMITIVES, doc=doc)
 
 
+def CHOICE(choices: tuple[str, ...], doc: str = "") -> Field:  # noqa: N802
+    """A ``str`` key that takes one of ``choices``; the first is its default."""
+    return Field("str", default=choices[0], choices=tuple(choices), doc=doc)
+
+
 def SAME(key: str, doc: str = "") -> Field:  # noqa: N802
     """A material key that defaults to the class drawn for ``key`` of the same section."""
     return Field("material", default=f"@{key}", doc=doc)

@@ -22,7 +22,7 @@ from scenes.builder import (
     world_spec,
 )
 from scenes.furniture import Shell, bevel, wall_point
-from scenes.schema import SAME, F, Field, I, M, Table
+from scenes.schema import SAME, F, Field, I, M, S, Table
 from scenes.spec import LightSpec
 
 ROOM_SHELL: dict[str, Field] = {
@@ -316,6 +316,11 @@ def _plant(b: Builder, shell: Shell, foot: Footprints) -> None:
         )
 
 
+_FLUSH_FIXTURES = (("cylinder", 0.1, 0.06, 0.01, 0.08), ("box", 0.05, 0.04, 0.005, 0.06))
+"""The ceiling fixtures flush with the ceiling, the flush disc and the square panel: (shape, margin
+beyond the light's size, thickness, bevel, depth of the light below the ceiling), metres."""
+
+
 def _room_lights(b: Builder, shell: Shell) -> list[LightSpec]:
     """The sun (maybe) and the ceiling lights, each with a fixture (flush disc, square panel or
     pendant shade on a cord) with ``lamp_fixture_probability``; the light sits just below it."""
@@ -327,28 +332,11 @@ def _room_lights(b: Builder, shell: Shell) -> list[LightSpec]:
         if b.rng.uniform() < b.draw("room", "lamp_fixture_probability"):
             g, mat = b.group("ceiling_lamp"), b.shared("room", "lamp_fixture_material")
             kind = int(b.rng.integers(3))
-            if kind == 0:  # flush disc
-                b.add(
-                    "cylinder",
-                    (x, y, H - 0.03),
-                    (size + 0.1, size + 0.1, 0.06),
-                    mat,
-                    g,
-                    "ceiling_lamp",
-                    bevel_m=0.01,
-                )
-                z = H - 0.08
-            elif kind == 1:  # square panel
-                b.add(
-                    "box",
-                    (x, y, H - 0.02),
-                    (size + 0.05, size + 0.05, 0.04),
-                    mat,
-                    g,
-                    "ceiling_lamp",
-                    bevel_m=0.005,
-                )
-                z = H - 0.06
+            if kind < len(_FLUSH_FIXTURES):
+                shape, margin, thick, bevel, below = _FLUSH_FIXTURES[kind]
+                w = size + margin
+                b.add(shape, (x, y, H - thick / 2), (w, w, thick), mat, g, "ceiling_lamp", bevel_m=bevel)
+                z = H - below
             else:  # pendant: cord and a shade
                 drop, sd, sh = b.u(0.2, max(0.25, H - 2.3)), b.u(0.2, 0.5), b.u(0.12, 0.3)
                 b.add("cylinder", (x, y, H - drop / 2), (0.008, 0.008, drop), mat, g, "lamp_cord")
@@ -370,22 +358,52 @@ def _room_lights(b: Builder, shell: Shell) -> list[LightSpec]:
     return lights
 
 
-def surface_clutter(b: Builder, section: str, shell: Shell, foot: Footprints, tops) -> None:
-    """``section.clutter`` loose objects, on the ``tops`` (x, y, z, w, d, yaw) or the floor."""
+def clutter_fields(where: str, count: int | None = None, size_m=None) -> dict[str, Field]:
+    """The keys :func:`surface_clutter` reads, in a layout's table: ``clutter`` (0-200 loose
+    objects on ``where``), ``clutter_size_m`` (0.02-2 m) and ``clutter_shapes``; ``count`` and
+    ``size_m`` are their defaults (None: the recipe sets the key)."""
+    return {
+        "clutter": I(0, 200, count, f"loose objects on {where}"),
+        "clutter_size_m": F(0.02, 2.0, size_m, "clutter object size, metres"),
+        "clutter_shapes": S("primitive of each clutter object (box/cylinder/sphere/cone/torus/blob)"),
+    }
+
+
+def surface_clutter(
+    b: Builder,
+    section: str,
+    shell: Shell,
+    foot: Footprints,
+    tops,
+    on_tops: float = 0.75,
+    meshes: bool = False,
+) -> None:
+    """``section.clutter`` loose objects (:func:`clutter_fields`), each on one of the ``tops``
+    (x, y, z, w, d in metres, yaw in degrees) with probability ``on_tops`` (0..1), else on the
+    floor. With ``meshes``, a share ``section.mesh_probability`` of them are user meshes from
+    ``section.mesh_dir``."""
     xlim, ylim = (-shell.W / 2, shell.W / 2), (-shell.D / 2, shell.D / 2)
     shapes = b.recipe.get(section, "clutter_shapes")
+    mesh = (b.draw(section, "mesh_dir"), b.draw(section, "mesh_probability")) if meshes else ("", 0.0)
     for _ in range(b.draw(section, "clutter")):
         size = b.draw(section, "clutter_size_m")
         mat = b.material(section, "clutter_material")
-        if tops and b.rng.uniform() < 0.75:
+        if tops and b.rng.uniform() < on_tops:
             x, y, z, w, d, yaw = tops[int(b.rng.integers(len(tops)))]
-            s = min(size, 0.9 * w, 0.9 * d)
+            s = min(size, 0.9 * w, 0.9 * d)  # desk tops leave a strip in front of the monitors
             f = Frame(b, x, y, yaw, "")
             loc = f.at(b.u(-w / 2 + s / 2, w / 2 - s / 2), b.u(-d / 2 + s / 2, d / 2 - s / 2), 0.0)
-            b.primitive(loc, s, mat, b.group("clutter"), "clutter", on_surface_z=z, shapes=shapes)
+            b.primitive(loc, s, mat, b.group("clutter"), "clutter", *mesh, on_surface_z=z, shapes=shapes)
         else:
             p = foot.place(size * 0.75, xlim, ylim)
             if p:
                 b.primitive(
-                    (p[0], p[1], 0), size, mat, b.group("clutter"), "clutter", on_surface_z=0.0, shapes=shapes
+                    (p[0], p[1], 0),
+                    size,
+                    mat,
+                    b.group("clutter"),
+                    "clutter",
+                    *mesh,
+                    on_surface_z=0.0,
+                    shapes=shapes,
                 )

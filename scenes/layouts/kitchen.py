@@ -7,8 +7,8 @@ from __future__ import annotations
 
 from scenes.builder import Builder, Footprints, Frame, r9, split_rect, v9
 from scenes.furniture import Shell, bevel, cabinet, chair, fronts, table, wall_point
-from scenes.layouts.indoor import SHELL, indoor, surface_clutter
-from scenes.schema import Dist, F, Field, I, Layout, M, S, Table
+from scenes.layouts.indoor import SHELL, clutter_fields, indoor, surface_clutter
+from scenes.schema import Dist, F, Field, I, Layout, M, Table
 
 KITCHEN: dict[str, Field] = {
     "counter_walls": I(1, 2, {"int": [1, 2]}, "walls with a counter run (2 = L-shaped kitchen)"),
@@ -18,9 +18,7 @@ KITCHEN: dict[str, Field] = {
     "glass_door_probability": F(0.0, 1.0, 0.3, "chance that a wall cabinet has a glass door"),
     "fridge_probability": F(0.0, 1.0, 0.8, "chance of a tall fridge at the end of the first run"),
     "tables": I(0, 4, 0, "dining tables in the room (with chairs)"),
-    "clutter": I(0, 200, 0, "loose objects on the worktop and tables"),
-    "clutter_size_m": F(0.02, 2.0, {"loguniform": [0.05, 0.3]}, "clutter object size, metres"),
-    "clutter_shapes": S("primitive of each clutter object (box/cylinder/sphere/cone/torus/blob)"),
+    **clutter_fields("the worktop and tables", 0, {"loguniform": [0.05, 0.3]}),
     "cabinet_material": M(doc="class of cabinet bodies and fronts"),
     "handle_material": M(doc="class of handles and the tap (polished/brushed metal)"),
     "worktop_material": M(doc="class of the worktop (glossy stone / marble)"),

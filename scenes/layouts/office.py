@@ -6,8 +6,8 @@ from __future__ import annotations
 
 from scenes.builder import Builder, Footprints, Frame
 from scenes.furniture import Shell, cabinet, desk, glass_partition, office_chair, shelf, wall_slot
-from scenes.layouts.indoor import SHELL, indoor, surface_clutter
-from scenes.schema import SAME, F, Field, I, Layout, M, S, Table
+from scenes.layouts.indoor import SHELL, clutter_fields, indoor, surface_clutter
+from scenes.schema import SAME, F, Field, I, Layout, M, Table
 
 OFFICE: dict[str, Field] = {
     "desks": I(0, 20, doc="desks (top, panel or leg frame, monitors, keyboard, mouse)"),
@@ -16,9 +16,7 @@ OFFICE: dict[str, Field] = {
     "partitions": I(0, 10, 0, "glass partitions or doors (glass in a thin metal frame)"),
     "cabinets": I(0, 20, 0, "filing cabinets with drawers and handles"),
     "shelves": I(0, 20, 0, "shelves with books, binders and boxes"),
-    "clutter": I(0, 200, 0, "loose objects on desks and the floor"),
-    "clutter_size_m": F(0.02, 2.0, {"loguniform": [0.05, 0.3]}, "clutter object size, metres"),
-    "clutter_shapes": S("primitive of each clutter object (box/cylinder/sphere/cone/torus/blob)"),
+    **clutter_fields("desks and the floor", 0, {"loguniform": [0.05, 0.3]}),
     "desk_material": M(doc="class of desk tops and cabinets"),
     "leg_material": M(doc="class of desk frames and legs"),
     "chair_material": M(doc="class of office chair seats and backs (e.g. black plastic, fabric)"),

@@ -5,12 +5,10 @@ mirrors and clutter on the floor and on tables (``[room]``, with the shell's key
 
 from __future__ import annotations
 
-import math
-
 from scenes.builder import Builder, Footprints, Frame
 from scenes.furniture import Shell, bed, cabinet, chair, desk, floor_lamp, shelf, sofa, table, wall_slot
-from scenes.layouts.indoor import SHELL, indoor
-from scenes.schema import SAME, F, Field, I, Layout, M, S, Table
+from scenes.layouts.indoor import SHELL, clutter_fields, indoor, surface_clutter
+from scenes.schema import SAME, F, Field, I, Layout, M, Table
 
 ROOM: dict[str, Field] = {
     "tables": I(0, 20, doc="tables (top + 4 thin legs)"),
@@ -22,9 +20,7 @@ ROOM: dict[str, Field] = {
     "desks": I(0, 10, 0, "desks against walls (monitor with stand, keyboard, mouse)"),
     "lamps": I(0, 20, doc="floor lamps (thin pole + shade)"),
     "mirrors": I(0, 10, doc="wall mirrors"),
-    "clutter": I(0, 200, doc="loose objects on the floor and on tables"),
-    "clutter_size_m": F(0.02, 2.0, doc="clutter object size, metres"),
-    "clutter_shapes": S("primitive of each clutter object (box/cylinder/sphere/cone/torus/blob)"),
+    **clutter_fields("the floor and on tables"),
     "furniture_material": M(doc="class of tables, chairs, cabinets"),
     "leg_material": M(doc="class of thin legs and poles"),
     "shelf_material": M(doc="class of shelves"),
@@ -50,7 +46,7 @@ def _room_contents(b: Builder, shell: Shell, foot: Footprints) -> list:
     """The ``room`` layout's furniture, wall mirrors and clutter."""
     tops = _room_furniture(b, shell, foot)
     _room_wall_items(b, shell)
-    _room_clutter(b, shell.W, shell.D, foot, tops)
+    surface_clutter(b, "room", shell, foot, tops, on_tops=0.5, meshes=True)
     return tops
 
 
@@ -137,37 +133,6 @@ def _room_wall_items(b: Builder, shell: Shell):
             b.group("mirror"),
             "mirror",
             (0, 0, yaw),
-        )
-
-
-def _room_clutter(b: Builder, W, D, foot: Footprints, tops):
-    """Loose objects on the table tops and the floor."""
-    xlim, ylim = (-W / 2, W / 2), (-D / 2, D / 2)
-    mesh_dir, mesh_p = b.draw("room", "mesh_dir"), b.draw("room", "mesh_probability")
-    for _ in range(b.draw("room", "clutter")):
-        size = b.draw("room", "clutter_size_m")
-        mat = b.material("room", "clutter_material")
-        if tops and b.rng.uniform() < 0.5:
-            x, y, z, w, d, yaw = tops[int(b.rng.integers(len(tops)))]
-            size = min(size, 0.9 * w, 0.9 * d)  # desk tops leave a strip in front of the monitors
-            lx, ly = b.u(-w / 2 + size / 2, w / 2 - size / 2), b.u(-d / 2 + size / 2, d / 2 - size / 2)
-            c, s = math.cos(math.radians(yaw)), math.sin(math.radians(yaw))
-            where, on_z = (x + c * lx - s * ly, y + s * lx + c * ly, 0), z
-        else:
-            p = foot.place(size * 0.75, xlim, ylim)
-            if not p:
-                continue
-            where, on_z = (p[0], p[1], 0), 0.0
-        b.primitive(
-            where,
-            size,
-            mat,
-            b.group("clutter"),
-            "clutter",
-            mesh_dir,
-            mesh_p,
-            on_surface_z=on_z,
-            shapes=b.recipe.get("room", "clutter_shapes"),
         )
 
 

@@ -9,7 +9,7 @@ import math
 
 import numpy as np
 
-from scenes.builder import Builder, Footprints, asset_models, r9, sun_lights, world_spec
+from scenes.builder import Builder, Footprints, Frame, asset_models, r9, sun_lights, world_spec
 from scenes.schema import F, Field, I, Layout, M, Table
 
 STREET: dict[str, Field] = {
@@ -349,84 +349,54 @@ def _car(b: Builder, x, y):
     yaw = 90.0 + (180.0 if b.rng.uniform() < 0.5 else 0.0) + b.u(-4, 4)
     length, width, body_h = b.u(3.8, 4.8), b.u(1.65, 1.9), b.u(0.6, 0.8)
     clearance, wheel_r = 0.18, b.u(0.3, 0.36)
-    c, s = math.cos(math.radians(yaw)), math.sin(math.radians(yaw))
-
-    def at(lx, ly, z):  # car-local x = forward, y = left
-        return (x + c * lx - s * ly, y + s * lx + c * ly, z)
-
+    f = Frame(b, x, y, yaw, g)  # car-local x = forward, y = left
     body = b.material("street", "car_material")
-    b.add(
+    f.add(
         "box",
-        at(0, 0, clearance + body_h / 2),
+        0,
+        0,
+        clearance + body_h / 2,
         (length, width, body_h),
         body,
-        g,
         "car_body",
-        (0, 0, yaw),
         bevel_m=r9(b.u(0.05, 0.12)),
         subdivision=0,
     )
     cab_l, cab_h = length * b.u(0.45, 0.6), b.u(0.45, 0.6)
     cab_z = clearance + body_h + cab_h / 2
-    b.add(
-        "box",
-        at(-0.1, 0, cab_z),
-        (cab_l, width * 0.9, cab_h),
-        body,
-        g,
-        "car_cabin",
-        (0, 0, yaw),
-        bevel_m=r9(b.u(0.03, 0.08)),
-    )
+    f.add("box", -0.1, 0, cab_z, (cab_l, width * 0.9, cab_h), body, "car_cabin", bevel_m=r9(b.u(0.03, 0.08)))
     glass = b.shared("street", "glass_material")
     for side in (-1, 1):
-        b.add(
-            "box",
-            at(-0.1, side * width * 0.455, cab_z),
-            (cab_l * 0.85, 0.02, cab_h * 0.75),
-            glass,
-            g,
-            "car_window",
-            (0, 0, yaw),
+        f.add(
+            "box", -0.1, side * width * 0.455, cab_z, (cab_l * 0.85, 0.02, cab_h * 0.75), glass, "car_window"
         )
     for end, role in ((1, "windscreen"), (-1, "rear_window")):
-        b.add(
-            "box",
-            at(-0.1 + end * (cab_l / 2 + 0.005), 0, cab_z),
-            (0.02, width * 0.8, cab_h * 0.75),
-            glass,
-            g,
-            role,
-            (0, 0, yaw),
+        f.add(
+            "box", -0.1 + end * (cab_l / 2 + 0.005), 0, cab_z, (0.02, width * 0.8, cab_h * 0.75), glass, role
         )
-    _wheels(b, g, at, yaw, length, width, wheel_r)
+    _wheels(f, length, width, wheel_r)
 
 
-def _wheels(b: Builder, g: str, at, yaw, length, width, wheel_r) -> None:
-    """Four wheels: a dark rubber tyre (0.2 m wide, flush with the body side) and a metal rim
-    disc (60 % of the tyre's diameter) standing 1.5 cm out of it."""
-    tyre, rim = b.shared("street", "tyre_material"), b.shared("street", "rim_material")
+def _wheels(f: Frame, length, width, wheel_r) -> None:
+    """Four wheels of the car ``f``: a dark rubber tyre (0.2 m wide, flush with the body side) and a
+    metal rim disc (60 % of the tyre's diameter) standing 1.5 cm out of it."""
+    tyre, rim = f.b.shared("street", "tyre_material"), f.b.shared("street", "rim_material")
     tw = 0.2
     for lx in (length * 0.32, -length * 0.32):
         for side in (-1, 1):
             ly = side * (width / 2 - tw / 2 - 0.01)
-            b.add(
-                "cylinder",
-                at(lx, ly, wheel_r),
-                (2 * wheel_r, 2 * wheel_r, tw),
-                tyre,
-                g,
-                "wheel",
-                (90.0, 0.0, yaw),
+            f.add(
+                "cylinder", lx, ly, wheel_r, (2 * wheel_r, 2 * wheel_r, tw), tyre, "wheel", (90.0, 0.0, 0.0)
             )
-            b.add(
+            f.add(
                 "cylinder",
-                at(lx, ly + side * (tw / 2 + 0.0075), wheel_r),
+                lx,
+                ly + side * (tw / 2 + 0.0075),
+                wheel_r,
                 (1.2 * wheel_r, 1.2 * wheel_r, 0.015),
                 rim,
-                g,
                 "rim",
-                (90.0, 0.0, yaw),
+                (90.0, 0.0, 0.0),
             )
 
 
