@@ -48,6 +48,23 @@ def _flash_transient(preset, rng):
     return T + T2 * near[..., None], w
 
 
+def _on_axis_trials(p, kappa: float, d: float, rho: float, ambient_hz: float, trials: int, seed: int):
+    """``trials`` frames of one zone facing an on-axis Lambertian target: ``d`` metres away,
+    reflectance ``rho`` (0..1), ``ambient_hz`` ambient detections per second, ``kappa`` photons per
+    unit transient (:func:`sensors.spad.photons_per_unit_transient`), noise of
+    ``default_rng(seed)``. Returns the signal, the histograms, the estimated targets, whether the
+    first target is valid per trial and the range error (m) of the valid ones."""
+    opl = np.full((trials, 1), 2 * d)
+    amp = spad.lambertian_amplitude(rho, 1.0, np.full((trials, 1), d))
+    sig = spad.signal_from_returns(opl, amp, p, kappa=kappa)
+    hist, _ = spad.simulate(
+        p, np.random.default_rng(seed), signal=sig, ambient_rate_hz=np.full(trials, ambient_hz)
+    )
+    tg = estimate.estimate_targets(hist, p)
+    ok = tg.valid[:, 0]
+    return sig, hist, tg, ok, (tg.distance_m[:, 0] - d)[ok]
+
+
 # (preset, range m, reflectance, in-band ambient irradiance W/m^2): rated-range operating points of
 # the calibrated presets -- the published typical ranges (VL53L5CX 8x8 Table 18: 88 % at 3.5 m in
 # the dark and 1.1 m at 5 kLux = 2 W/m^2; 13 % at 1.3 m dark), apple_lidar's 5 m, the Velodyne
@@ -71,16 +88,8 @@ def rated_range_performance(trials: int = 200, seed: int = 0) -> list[dict]:
         p = get_preset(name).replace_fields({"extrinsics.emitter_offset_m": [0.0, 0.0, 0.0]})
         kappa = np.asarray(spad.photons_per_unit_transient(p)).ravel()
         kappa = float(kappa[kappa.size // 2])
-        opl = np.full((trials, 1), 2 * d)
-        amp = spad.lambertian_amplitude(rho, 1.0, np.full((trials, 1), d))
-        sig = spad.signal_from_returns(opl, amp, p, kappa=kappa)
         amb = float(np.asarray(spad.ambient_rate_hz(p, E, rho)).ravel()[0])
-        hist, _ = spad.simulate(
-            p, np.random.default_rng(seed), signal=sig, ambient_rate_hz=np.full(trials, amb)
-        )
-        tg = estimate.estimate_targets(hist, p)
-        ok = tg.valid[:, 0]
-        err = (tg.distance_m[:, 0] - d)[ok]
+        sig, _, tg, ok, err = _on_axis_trials(p, kappa, d, rho, amb, trials, seed)
         rows.append(
             {
                 "preset": name,
@@ -107,15 +116,7 @@ def near_range_performance(trials: int = 200, seed: int = 0) -> list[dict]:
         p = get_preset(name).replace_fields({"extrinsics.emitter_offset_m": [0.0, 0.0, 0.0]})
         kappa = float(np.asarray(spad.photons_per_unit_transient(p)).ravel()[0])
         for d in distances:
-            opl = np.full((trials, 1), 2 * d)
-            amp = spad.lambertian_amplitude(0.5, 1.0, np.full((trials, 1), d))
-            sig = spad.signal_from_returns(opl, amp, p, kappa=kappa)
-            hist, _ = spad.simulate(
-                p, np.random.default_rng(seed), signal=sig, ambient_rate_hz=np.full(trials, 1e6)
-            )
-            tg = estimate.estimate_targets(hist, p)
-            ok = tg.valid[:, 0]
-            err = (tg.distance_m[:, 0] - d)[ok]
+            _, hist, _, ok, err = _on_axis_trials(p, kappa, d, 0.5, 1e6, trials, seed)
             rows.append(
                 {
                     "preset": name,

@@ -37,7 +37,7 @@ from scipy.special import erf, ndtr
 
 from frameio.units import C_M_S
 from sensors.preset import SensorPreset
-from sensors.spad import Histogram, armed_trials, coates_from_armed
+from sensors.spad import Histogram, coates_from_armed
 
 _SQRT_2PI = math.sqrt(2.0 * math.pi)
 
@@ -316,9 +316,7 @@ def _chunk_input(raw: np.ndarray, corrected: np.ndarray, histogram: Histogram):
         return y, np.broadcast_to(np.ones((1, 1)), y.shape)
     var_scale = np.ones_like(y)
     sub = raw[corrected]
-    armed = armed_trials(
-        sub, histogram.cycles, histogram.spads, histogram.dead_time_bins, histogram.dead_time_fraction
-    )
+    armed = histogram.armed_trials(sub)
     y[corrected] = histogram.cycles * coates_from_armed(sub, armed, histogram.spads)
     var_scale[corrected] = histogram.trials / np.maximum(armed, 1.0)
     return y, var_scale

@@ -47,18 +47,12 @@ def _save_figure(fig, path) -> Path:
     return save_figure(fig, path, dpi=110)
 
 
-def plane(
-    distance_m: float,
-    reflectance: float = 1.0,
-    angle_deg: float = 0.0,
-    size_m: float = 40.0,
-    offset_x_m: float = 0.0,
-    offset_y_m: float = 0.0,
-) -> dict:
-    """A diffuse square facing the sensor (``sensors.mitsuba.shapes.plane``)."""
+def plane(distance_m: float, *args, **kwargs) -> dict:
+    """A diffuse square facing the sensor ``distance_m`` metres away: :func:`sensors.mitsuba.shapes.plane`
+    (same arguments), whose module imports Mitsuba, which this one loads only when it renders."""
     from .mitsuba import shapes
 
-    return shapes.plane(distance_m, reflectance, angle_deg, size_m, offset_x_m, offset_y_m)
+    return shapes.plane(distance_m, *args, **kwargs)
 
 
 def _returns(shapes, preset, settings):
@@ -237,9 +231,7 @@ def pileup_sweep(
         t_cor = estimate.estimate_targets(hist, preset, coates=True, directions=None)
         counts = hist.counts[:, 0].astype(float)
         trials_per_cycle = hist.cycles * hist.spads
-        armed = spad.armed_trials(
-            hist.counts[:, 0], hist.cycles, hist.spads, hist.dead_time_bins, hist.dead_time_fraction
-        )
+        armed = hist.armed_trials(hist.counts[:, 0])
         cor = spad.coates_from_armed(hist.counts[:, 0], armed, hist.spads)
         out["raw_hist"].append(counts.mean(0) / trials_per_cycle)
         # past the bin where every trial has fired (first-photon, high flux) nothing is measured
@@ -627,6 +619,15 @@ def plot_angle(result: dict, path: str | Path) -> Path:
 
 STUDIES = ("ranging", "angle", "pileup", "two_targets", "corner", "datasheet")
 
+_PLOTS = {
+    "ranging": plot_ranging,
+    "angle": plot_angle,
+    "pileup": plot_pileup,
+    "two_targets": plot_two_targets,
+    "corner": plot_corner,
+}
+"""study -> the function that draws its result (``datasheet`` draws its own)."""
+
 
 def run_experiments(
     out_dir: str | Path,
@@ -662,31 +663,19 @@ def run_experiments(
         if name == "ranging":
             dist = np.linspace(0.25, 1.2 * rmax, 6 if quick else 14)
             res = ranging_sweep(p, dist, trials=10 if quick else 40, rng=rng)
-            written.append(plot_ranging(res, out / f"{p.name}_ranging.png"))
         elif name == "angle":
-            res = angle_sweep(
-                p,
-                trials=10 if quick else 20,
-                rng=rng,
-                angles_deg=(0, 30, 50, 70) if quick else (0, 15, 30, 45, 60, 70, 80),
-            )
-            written.append(plot_angle(res, out / f"{p.name}_angle.png"))
+            angles = (0, 30, 50, 70) if quick else (0, 15, 30, 45, 60, 70, 80)
+            res = angle_sweep(p, trials=10 if quick else 20, rng=rng, angles_deg=angles)
         elif name == "pileup":
             res = pileup_sweep(p, trials=5 if quick else 20, rng=rng)
-            written.append(plot_pileup(res, out / f"{p.name}_pileup.png"))
         elif name == "two_targets":
-            res = two_target_sweep(
-                p,
-                trials=10 if quick else 20,
-                rng=rng,
-                separations_m=(0.15, 0.3, 0.6, 0.9) if quick else (0.1, 0.2, 0.3, 0.45, 0.6, 0.8, 1.0),
-            )
-            written.append(plot_two_targets(res, out / f"{p.name}_two_targets.png"))
+            seps = (0.15, 0.3, 0.6, 0.9) if quick else (0.1, 0.2, 0.3, 0.45, 0.6, 0.8, 1.0)
+            res = two_target_sweep(p, trials=10 if quick else 20, rng=rng, separations_m=seps)
         elif name == "corner":
             res = corner_study(
                 p, settings=RenderSettings(mode="transient", subpixels=8, spp=8 if quick else 32)
             )
-            written.append(plot_corner(res, out / f"{p.name}_corner.png"))
+        written.append(_PLOTS[name](res, out / f"{p.name}_{name}.png"))
         save_npz(
             out / f"{p.name}_{name}.npz",
             **{k: np.asarray(v) for k, v in res.items() if not isinstance(v, str)},

@@ -51,21 +51,18 @@ def make_preview(
     dataset: str | Path,
     out_dir: str | Path | None = None,
     panels: Sequence[str] = DEFAULT_PANELS,
-    max_frames: int = 16,
-    width: int = 320,
-    progress: bool = True,
-    frames=None,
+    *,
     sensor: str | None = None,
     augment: str | None = None,
+    **options,
 ) -> Path:
     """:func:`viz.preview.make_preview` with the ``sensor``/``augment`` panels added
     (:func:`resolve_panels`), by default into ``<dataset>/<preview_folder_name(...)>``; returns the
-    contact sheet path."""
+    contact sheet path. ``options`` go to :func:`viz.preview.make_preview` as they are
+    (``max_frames``, ``width`` in pixels, ``progress``, ``frames``)."""
     if out_dir is None:
         out_dir = Path(dataset) / preview_folder_name(panels, sensor, augment)
-    return preview.make_preview(
-        dataset, out_dir, resolve_panels(panels, sensor, augment), max_frames, width, progress, frames
-    )
+    return preview.make_preview(dataset, out_dir, resolve_panels(panels, sensor, augment), **options)
 
 
 __all__ = [

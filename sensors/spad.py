@@ -363,6 +363,20 @@ class Histogram:
         """Independent first-photon trials per zone: cycles * spads."""
         return self.cycles * self.spads
 
+    def armed_trials(self, counts: np.ndarray | None = None) -> np.ndarray:
+        """Trials (SPAD-cycles) still armed at each bin, (..., n_bins), given ``counts`` counted
+        like these (their cycles, SPADs and dead time; default these counts): A_i = n L -
+        sum_{j<i} N_j + (1 - f) sum_{j <= i-d-1} N_j + f sum_{j <= i-d-2} N_j, f the dead-time
+        fraction (first-photon: n L - sum_{j<i} N_j)."""
+        counts = self.counts if counts is None else counts
+        return _armed_trials(counts, self.trials, self.dead_time_bins, self.dead_time_fraction)
+
+
+def _dead_bins(n_bins: int, dead_time_bins: int | None) -> int:
+    """Whole bins a SPAD stays blind after a detection: ``dead_time_bins``, or ``n_bins`` (blind
+    for the rest of the cycle: first-photon) when it is None."""
+    return n_bins if dead_time_bins is None else int(dead_time_bins)
+
 
 def detections_per_cycle_per_spad(flux: np.ndarray, spads: int = 1) -> np.ndarray:
     """Probability that a SPAD detects at least one photon in the window per cycle, (...)."""
@@ -422,7 +436,7 @@ def expected_counts(
     a_i = prod_{j<i} (1 - q_j))."""
     flux = np.asarray(flux, dtype=float)
     n_bins = flux.shape[-1]
-    dead = n_bins if dead_time_bins is None else int(dead_time_bins)
+    dead = _dead_bins(n_bins, dead_time_bins)
     poisson = cycles * flux
     q = -np.expm1(-flux / spads)
     piled = _alive_recursion(q, dead, float(cycles * spads), frac=dead_time_fraction)
@@ -460,7 +474,7 @@ def simulate_counts(
     if int(cycles) < 1 or int(spads) < 1:
         raise ValueError(f"cycles = {cycles!r}, spads = {spads!r}: both must be >= 1")
     n_bins = flux.shape[-1]
-    dead = n_bins if dead_time_bins is None else int(dead_time_bins)
+    dead = _dead_bins(n_bins, dead_time_bins)
     pileup = choose_pileup(flux, spads, mode, pileup_threshold)
     low = ~pileup
     if not np.any(pileup):  # fast paths: no boolean gathers of big arrays
@@ -688,31 +702,25 @@ def device_signal(signal: np.ndarray, preset: SensorPreset, zone_offsets=None) -
     return signal
 
 
-def armed_trials(
-    counts: np.ndarray,
-    cycles: int,
-    spads: int = 1,
-    dead_time_bins: int | None = None,
-    dead_time_fraction: float = 0.0,
-) -> np.ndarray:
-    """Trials (SPAD-cycles) still armed at each bin given the observed counts, (..., n_bins):
-    A_i = n L - sum_{j<i} N_j + (1 - f) sum_{j <= i-d-1} N_j + f sum_{j <= i-d-2} N_j (f the
-    dead-time fraction; first-photon: n L - sum_{j<i} N_j)."""
+def _armed_trials(counts: np.ndarray, trials: float, dead: int, fraction: float) -> np.ndarray:
+    """Trials (SPAD-cycles) still armed at each bin given the observed counts N, (..., n_bins):
+    A_i = n L - sum_{j<i} N_j + (1 - f) sum_{j <= i-d-1} N_j + f sum_{j <= i-d-2} N_j (n L =
+    ``trials``, d = ``dead`` bins, f = ``fraction``, the dead-time fraction; first-photon, d >=
+    n_bins: n L - sum_{j<i} N_j)."""
     N = np.asarray(counts).astype(float)
     n_bins = N.shape[-1]
-    dead = n_bins if dead_time_bins is None else int(dead_time_bins)
     cum = np.cumsum(N, axis=-1)
     before = np.concatenate([np.zeros(N.shape[:-1] + (1,)), cum[..., :-1]], axis=-1)  # sum_{j<i}
     if dead < n_bins:
         lag = np.zeros_like(before)
         lag[..., dead + 1 :] = cum[..., : n_bins - dead - 1]  # sum_{j <= i-d-1}
-        if dead_time_fraction > 0.0:
+        if fraction > 0.0:
             lag2 = np.zeros_like(before)
             if dead + 2 < n_bins:
                 lag2[..., dead + 2 :] = cum[..., : n_bins - dead - 2]
-            lag = (1.0 - dead_time_fraction) * lag + dead_time_fraction * lag2
-        return float(cycles * spads) - (before - lag)
-    return float(cycles * spads) - before
+            lag = (1.0 - fraction) * lag + fraction * lag2
+        return float(trials) - (before - lag)
+    return float(trials) - before
 
 
 def coates_correction(
@@ -729,11 +737,12 @@ def coates_correction(
     "log" in the log-matched filter. Bins with no armed trials give 0; a bin where every armed
     trial fired is clipped at N = A - 1/2."""
     N = np.asarray(counts).astype(float)
-    return coates_from_armed(N, armed_trials(N, cycles, spads, dead_time_bins, dead_time_fraction), spads)
+    dead = _dead_bins(N.shape[-1], dead_time_bins)
+    return coates_from_armed(N, _armed_trials(N, cycles * spads, dead, dead_time_fraction), spads)
 
 
 def coates_from_armed(counts: np.ndarray, armed: np.ndarray, spads: int = 1) -> np.ndarray:
-    """:func:`coates_correction` given the armed trials A_i (from :func:`armed_trials`), so that a
+    """:func:`coates_correction` given the armed trials A_i (from :meth:`Histogram.armed_trials`), so that a
     caller who also needs A_i (the estimator's variance weights) computes it once."""
     N = np.asarray(counts, dtype=float)
     with np.errstate(divide="ignore", invalid="ignore"):

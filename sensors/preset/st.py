@@ -16,18 +16,7 @@ import numpy as np
 
 from sensors.illuminants import in_band_irradiance_per_lux
 
-from .schema import (
-    Datasheet,
-    Detector,
-    DeviceErrors,
-    Estimation,
-    Extrinsics,
-    Geometry,
-    PhotonBudget,
-    SensorPreset,
-    Timing,
-    rigid,
-)
+from . import schema
 from .tables import Table, read_table
 from .validate import PresetError
 
@@ -46,7 +35,7 @@ def _st_table(source, rows, accuracy, top_m):
     accuracy rows (ambient, reflectance, from mm, to mm, abs mm, rel); entries at the device's
     range limit (``top_m``) are marked capped."""
     acc = list(accuracy)
-    return Datasheet(
+    return schema.Datasheet(
         source=source,
         ambient_w_m2=tuple(float(r[0]) for r in rows),
         reflectance=tuple(float(r[1]) for r in rows),
@@ -137,23 +126,25 @@ SPADs per zone)."""
 def _inner_flash_share(res: int, fov_deg: float, exponent: float) -> float:
     """The central 2x2 zones' flash intensity relative to a uniform-per-sr flash of the same
     energy (``sensors.spad.flash_profile`` there) for a cos^-exponent profile."""
-    g = Geometry(kind="flash", zones_x=res, zones_y=res, fov_x_deg=fov_deg, fov_y_deg=fov_deg)
+    g = schema.Geometry(kind="flash", zones_x=res, zones_y=res, fov_x_deg=fov_deg, fov_y_deg=fov_deg)
     w = g.zone_directions()[..., 2] ** (-exponent)
     omega = g.zone_solid_angle_sr()
     c = res // 2
     return float(np.mean(w[c - 1 : c + 1, c - 1 : c + 1]) * omega.sum() / (w * omega).sum())
 
 
-def _st_multizone(part: str, res: int, fov_deg: float, cal: StCalibration, table, sources) -> SensorPreset:
+def _st_multizone(
+    part: str, res: int, fov_deg: float, cal: StCalibration, table, sources
+) -> schema.SensorPreset:
     """An ST FlightSense multizone sensor (VL53L5CX / VL53L7CX / VL53L8CX) in its 4x4 or 8x8
     mode, with its datasheet table; ``cal`` holds the fitted unpublished numbers."""
     rep_hz = 2.0e6  # assumed; 500 ns period > the 32 ns window
     cycles = int(round(0.9 * rep_hz / cal.frame_rate_hz))
-    return SensorPreset(
+    return schema.SensorPreset(
         name=f"{part}_{res}x{res}",
         description=f"ST {part.upper()} multizone dToF, {res}x{res} zones over {fov_deg:g}x{fov_deg:g} deg, "
         "940 nm flash",
-        geometry=Geometry(
+        geometry=schema.Geometry(
             kind="flash",
             zones_x=res,
             zones_y=res,
@@ -171,7 +162,7 @@ def _st_multizone(part: str, res: int, fov_deg: float, cal: StCalibration, table
             receiver_cos_power=0.0,
             subpixels=16 if res == 8 else 32,
         ),
-        timing=Timing(
+        timing=schema.Timing(
             n_bins=256,  # 256 x 125 ps = 32 ns window: direct returns up to 4.8 m
             bin_width_s=125e-12,
             start_s=0.0,
@@ -192,7 +183,7 @@ def _st_multizone(part: str, res: int, fov_deg: float, cal: StCalibration, table
         # collects A_lens Omega_zone / n ~ (12 um)^2 pi / (4 N^2), which puts full sun at 940 nm on
         # a white target at 1e4-3e4 kcps/SPAD (outdoor worst cases of real sensors). Zone totals
         # (what ranging statistics depend on) do not depend on the SPAD count; pile-up does.
-        budget=PhotonBudget(
+        budget=schema.PhotonBudget(
             wavelength_m=940e-9,
             pulse_energy_j=cal.pulse_energy_j,
             aperture_diameter_m=1.5e-3,  # assumed receiver lens
@@ -202,7 +193,7 @@ def _st_multizone(part: str, res: int, fov_deg: float, cal: StCalibration, table
             spads_per_zone=256 if res == 8 else 1024,  # assumed: 128 x 128 SPADs split into zones
             filter_bandwidth_m=ST_AMBIENT.filter_bandwidth_m,  # implied by ST's 5 kLux = 2 W/m^2
         ),
-        estimation=Estimation(
+        estimation=schema.Estimation(
             max_targets=4,
             detection_k=4.0,
             min_signal_counts=10.0,
@@ -219,7 +210,7 @@ def _st_multizone(part: str, res: int, fov_deg: float, cal: StCalibration, table
         # corners, where the datasheet allows 4 % more), and a walk of 1 cm per decade of signal
         # rate (weak returns read long), zero at the rate of a white target at ~20 cm (10 kcps per
         # SPAD at the VL53L5CX 8x8's pulse energy; the rate per SPAD scales with the energy)
-        device=DeviceErrors(
+        device=schema.DeviceErrors(
             zone_offset_sigma_m=0.005,
             corner_offset_gain=1.2,
             offset_seed=0,
@@ -232,9 +223,11 @@ def _st_multizone(part: str, res: int, fov_deg: float, cal: StCalibration, table
             * _inner_flash_share(res, fov_deg, cal.flash_profile_exponent)
             / _inner_flash_share(res, fov_deg, 5.0),
         ),
-        detector=Detector(dss_target_rate_mcps=ST_DSS_TARGET_MCPS),
+        detector=schema.Detector(dss_target_rate_mcps=ST_DSS_TARGET_MCPS),
         # assumed mount: sensor 2 cm to the right of the RGB camera, emitter 4 mm beside the receiver
-        extrinsics=Extrinsics(rgb_from_sensor=rigid(0.02, 0.0, 0.0), emitter_offset_m=(0.004, 0.0, 0.0)),
+        extrinsics=schema.Extrinsics(
+            rgb_from_sensor=schema.rigid(0.02, 0.0, 0.0), emitter_offset_m=(0.004, 0.0, 0.0)
+        ),
         datasheet=table,
         range_max_m=4.0,
         range_min_m=0.02,
@@ -303,7 +296,7 @@ def st_part(part: str) -> StPart:
     return StPart(fov_deg=fov_deg, sources=sources, path=str(t.path), accuracy_of=accuracy_of, modes=parsed)
 
 
-def st_preset(part: str, res: int) -> SensorPreset:
+def st_preset(part: str, res: int) -> schema.SensorPreset:
     """The preset ``<part>_<res>x<res>`` of an ST multizone part, from its data file."""
     spec = st_part(part)
     if res not in spec.modes:

@@ -46,6 +46,25 @@ def _check(cond: bool, field_name: str, value, why: str) -> None:
         raise PresetError(f"{field_name} = {value!r}: {why}")
 
 
+def _check_finite(section, name: str, field: str, lo: float, why: str) -> None:
+    """``name.field`` (the attribute ``field`` of ``section``) must be a finite number >= ``lo``."""
+    v = getattr(section, field)
+    _check(v >= lo and math.isfinite(v), f"{name}.{field}", v, why)
+
+
+def _check_entries(section, name: str, field: str, ok, why: str) -> None:
+    """Every entry of ``name.field`` (a sequence attribute of ``section``) must be ``ok``."""
+    v = getattr(section, field)
+    _check(all(ok(x) for x in v), f"{name}.{field}", v, why)
+
+
+def _check_count(section, name: str, field: str, counts: tuple[int, ...], why: str) -> None:
+    """``name.field`` (a sequence attribute of ``section``) must have one of ``counts`` entries;
+    the error reports its length."""
+    n = len(getattr(section, field))
+    _check(n in counts, f"{name}.{field}", n, why)
+
+
 def validate(p: SensorPreset) -> None:
     """Raise PresetError naming the first non-physical field of ``p``."""
     _check(
@@ -189,12 +208,7 @@ def _validate_timing(t: Timing) -> None:
         t.pulse_tail_fraction,
         "must be in [0, 1)",
     )
-    _check(
-        t.pulse_tail_s >= 0.0 and math.isfinite(t.pulse_tail_s),
-        "timing.pulse_tail_s",
-        t.pulse_tail_s,
-        "must be >= 0 seconds",
-    )
+    _check_finite(t, "timing", "pulse_tail_s", 0.0, "must be >= 0 seconds")
 
 
 def _validate_budget(b: PhotonBudget, e: Estimation) -> None:
@@ -231,12 +245,7 @@ def _validate_budget(b: PhotonBudget, e: Estimation) -> None:
     _check(e.merge_width_ratio > 1.0, "estimation.merge_width_ratio", e.merge_width_ratio, "must be > 1")
     _check(e.max_sigma_m >= 0.0, "estimation.max_sigma_m", e.max_sigma_m, "must be >= 0 m")
     _check(abs(e.range_offset_m) < 1.0, "estimation.range_offset_m", e.range_offset_m, "must be in (-1, 1) m")
-    _check(
-        e.min_signal_rate_mcps >= 0.0 and math.isfinite(e.min_signal_rate_mcps),
-        "estimation.min_signal_rate_mcps",
-        e.min_signal_rate_mcps,
-        "must be >= 0 Mcps",
-    )
+    _check_finite(e, "estimation", "min_signal_rate_mcps", 0.0, "must be >= 0 Mcps")
 
 
 def _validate_rig(p: SensorPreset) -> None:
@@ -261,12 +270,13 @@ def _validate_rig(p: SensorPreset) -> None:
 
 
 def _validate_device(d: DeviceErrors, det: Detector) -> None:
-    for f in ("zone_offset_sigma_m", "corner_offset_gain", "range_walk_m_per_decade"):
-        v = getattr(d, f)
-        _check(v >= 0.0 and math.isfinite(v), f"device.{f}", v, "must be finite and >= 0")
-    for f in ("crosstalk_kcps_per_spad",):
-        v = getattr(d, f)
-        _check(v >= 0.0 and math.isfinite(v), f"device.{f}", v, "must be finite and >= 0")
+    for f in (
+        "zone_offset_sigma_m",
+        "corner_offset_gain",
+        "range_walk_m_per_decade",
+        "crosstalk_kcps_per_spad",
+    ):
+        _check_finite(d, "device", f, 0.0, "must be finite and >= 0")
     _check(
         isinstance(d.offset_seed, int) and d.offset_seed >= 0,
         "device.offset_seed",
@@ -286,94 +296,38 @@ def _validate_device(d: DeviceErrors, det: Detector) -> None:
         "must be in [0, 0.1] m",
     )
     _check(det.kind in DETECTOR_KINDS, "detector.kind", det.kind, f"must be one of {DETECTOR_KINDS}")
-    _check(
-        det.excess_noise_factor >= 1.0 and math.isfinite(det.excess_noise_factor),
-        "detector.excess_noise_factor",
-        det.excess_noise_factor,
-        "must be >= 1",
-    )
-    _check(
-        det.amplifier_noise_pe >= 0.0 and math.isfinite(det.amplifier_noise_pe),
-        "detector.amplifier_noise_pe",
-        det.amplifier_noise_pe,
-        "must be >= 0 photoelectrons",
-    )
-    _check(
-        det.dss_target_rate_mcps >= 0.0 and math.isfinite(det.dss_target_rate_mcps),
-        "detector.dss_target_rate_mcps",
-        det.dss_target_rate_mcps,
-        "must be finite and >= 0 Mcps (0 = off)",
-    )
+    _check_finite(det, "detector", "excess_noise_factor", 1.0, "must be >= 1")
+    _check_finite(det, "detector", "amplifier_noise_pe", 0.0, "must be >= 0 photoelectrons")
+    _check_finite(det, "detector", "dss_target_rate_mcps", 0.0, "must be finite and >= 0 Mcps (0 = off)")
 
 
 def _validate_datasheet(ds: Datasheet) -> None:
     n = len(ds.max_range_m)
     for f in ("ambient_w_m2", "reflectance", "zone"):
-        _check(
-            len(getattr(ds, f)) == n,
-            f"datasheet.{f}",
-            len(getattr(ds, f)),
-            f"needs {n} entries (max_range_m)",
-        )
-    _check(
-        len(ds.range_capped) in (0, n),
-        "datasheet.range_capped",
-        len(ds.range_capped),
-        f"needs 0 or {n} entries",
-    )
+        _check_count(ds, "datasheet", f, (n,), f"needs {n} entries (max_range_m)")
+    _check_count(ds, "datasheet", "range_capped", (0, n), f"needs 0 or {n} entries")
     _check(
         ds.ambient_illuminant in ILLUMINANTS,
         "datasheet.ambient_illuminant",
         ds.ambient_illuminant,
         f"must be one of {ILLUMINANTS}",
     )
-    _check(
-        all(x >= 0 for x in ds.ambient_w_m2),
-        "datasheet.ambient_w_m2",
-        ds.ambient_w_m2,
-        "must be >= 0 W/m^2",
-    )
-    _check(
-        all(0 < x <= 1 for x in ds.reflectance),
-        "datasheet.reflectance",
-        ds.reflectance,
-        "must be in (0, 1]",
-    )
-    _check(
-        all(z in ZONE_CLASSES for z in ds.zone),
-        "datasheet.zone",
-        ds.zone,
-        f"entries must be in {ZONE_CLASSES}",
-    )
-    _check(all(x > 0 for x in ds.max_range_m), "datasheet.max_range_m", ds.max_range_m, "must be > 0 m")
+    _check_entries(ds, "datasheet", "ambient_w_m2", lambda x: x >= 0, "must be >= 0 W/m^2")
+    _check_entries(ds, "datasheet", "reflectance", lambda x: 0 < x <= 1, "must be in (0, 1]")
+    _check_entries(ds, "datasheet", "zone", lambda z: z in ZONE_CLASSES, f"entries must be in {ZONE_CLASSES}")
+    _check_entries(ds, "datasheet", "max_range_m", lambda x: x > 0, "must be > 0 m")
     m = len(ds.accuracy_from_m)
     for f in ("accuracy_ambient_w_m2", "accuracy_reflectance", "accuracy_to_m", "accuracy_abs_m"):
-        _check(len(getattr(ds, f)) == m, f"datasheet.{f}", len(getattr(ds, f)), f"needs {m} entries")
-    for f in ("accuracy_rel",):
-        _check(
-            len(getattr(ds, f)) == m,
-            f"datasheet.{f}",
-            len(getattr(ds, f)),
-            f"needs {m} entries (accuracy_from_m)",
-        )
+        _check_count(ds, "datasheet", f, (m,), f"needs {m} entries")
+    _check_count(ds, "datasheet", "accuracy_rel", (m,), f"needs {m} entries (accuracy_from_m)")
     _check(
         all(0 <= a < b for a, b in zip(ds.accuracy_from_m, ds.accuracy_to_m, strict=True)),
         "datasheet.accuracy_to_m",
         ds.accuracy_to_m,
         "each interval needs 0 <= accuracy_from_m < accuracy_to_m",
     )
-    _check(
-        all(x >= 0 for x in ds.accuracy_abs_m),
-        "datasheet.accuracy_abs_m",
-        ds.accuracy_abs_m,
-        "must be >= 0 m",
-    )
-    _check(
-        all(0 <= x < 1 for x in ds.accuracy_rel),
-        "datasheet.accuracy_rel",
-        ds.accuracy_rel,
-        "must be in [0, 1)",
-    )
+    _check_entries(ds, "datasheet", "accuracy_abs_m", lambda x: x >= 0, "must be >= 0 m")
+    _check_entries(ds, "datasheet", "accuracy_rel", lambda x: 0 <= x < 1, "must be in [0, 1)")
     keys = list(zip(ds.accuracy_ambient_w_m2, ds.accuracy_reflectance, strict=True))
     for cond in sorted(set(keys)):
         starts = [a for a, c in zip(ds.accuracy_from_m, keys, strict=True) if c == cond]

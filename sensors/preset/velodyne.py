@@ -7,17 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .schema import (
-    Datasheet,
-    Detector,
-    Estimation,
-    Extrinsics,
-    Geometry,
-    PhotonBudget,
-    SensorPreset,
-    Timing,
-    rigid,
-)
+from . import schema
 from .tables import read_table
 
 # A Velodyne frame (x fwd, y left, z up) mounted looking along the camera's z axis:
@@ -45,7 +35,7 @@ VELODYNE_RATED_REFLECTANCE = 0.8
 
 
 def _velodyne_table(name, rng_max, accuracy_m):
-    return Datasheet(
+    return schema.Datasheet(
         source=f"Velodyne {name} manual: rated range {rng_max:g} m, no reflectance stated (assumed 80 %, "
         "unverified: see VELODYNE_RATED_REFLECTANCE), accuracy +-{:g} cm".format(100 * accuracy_m),
         ambient_w_m2=(0.0,),
@@ -65,10 +55,10 @@ def _velodyne_table(name, rng_max, accuracy_m):
 def _velodyne(name, elevation, az_offset, v_offset, rng_max, step_deg, n_bins, desc, sources, fire_hz, acc_m):
     # pulse energy scaled so that the rated range holds at 80 % for each model's APD noise floor
     energy = VELODYNE_PULSE_ENERGY_J * (rng_max / 100.0) ** 2
-    return SensorPreset(
+    return schema.SensorPreset(
         name=name,
         description=desc,
-        geometry=Geometry(
+        geometry=schema.Geometry(
             kind="rotating",
             zones_x=1,
             zones_y=len(elevation),
@@ -83,7 +73,7 @@ def _velodyne(name, elevation, az_offset, v_offset, rng_max, step_deg, n_bins, d
             subpixels=4,
         ),
         # 2 ns waveform samples: sub-sample fitting gives cm accuracy; window covers the rated range
-        timing=Timing(
+        timing=schema.Timing(
             n_bins=n_bins,
             bin_width_s=2.0e-9,
             pulse_fwhm_s=5.0e-9,
@@ -93,7 +83,7 @@ def _velodyne(name, elevation, az_offset, v_offset, rng_max, step_deg, n_bins, d
             dead_time_s=0.0,
             frame_rate_hz=10.0,
         ),
-        budget=PhotonBudget(
+        budget=schema.PhotonBudget(
             wavelength_m=903e-9,
             pulse_energy_j=energy,  # fitted (effective: atmosphere and optics losses folded in)
             aperture_diameter_m=2.5e-2,
@@ -107,8 +97,8 @@ def _velodyne(name, elevation, az_offset, v_offset, rng_max, step_deg, n_bins, d
         # TIA of ~5 pA/sqrt(Hz) over ~250 MHz adds ~1000 electrons rms per 2 ns sample, ~30
         # photoelectrons referred to the input (assumed). Full sun on a white target (~400
         # photoelectrons per sample) then raises the noise ~1.7x: range drops by a quarter.
-        detector=Detector(kind="apd", excess_noise_factor=2.5, amplifier_noise_pe=30.0),
-        estimation=Estimation(
+        detector=schema.Detector(kind="apd", excess_noise_factor=2.5, amplifier_noise_pe=30.0),
+        estimation=schema.Estimation(
             max_targets=1,  # Velodyne's default return mode "Strongest"; 2 = dual return
             detection_k=5.0,  # the analog threshold, in noise standard deviations of the window
             min_signal_counts=0.0,
@@ -117,7 +107,7 @@ def _velodyne(name, elevation, az_offset, v_offset, rng_max, step_deg, n_bins, d
             merge_width_ratio=1.3,
         ),
         # assumed mount: 10 cm above the RGB camera, beams' azimuth 0 along the camera's optical axis
-        extrinsics=Extrinsics(rgb_from_sensor=rigid(0.0, -0.10, 0.0, _CAMERA_FROM_VELODYNE)),
+        extrinsics=schema.Extrinsics(rgb_from_sensor=schema.rigid(0.0, -0.10, 0.0, _CAMERA_FROM_VELODYNE)),
         datasheet=_velodyne_table(name, rng_max, acc_m),
         range_max_m=rng_max,
         range_min_m=0.5,
@@ -135,7 +125,7 @@ VELODYNE_PULSE_ENERGY_J = 2.0e-8
 with the APD noise above (fitted; scaled by (rated range / 100 m)^2 for the other models)."""
 
 
-def velodyne_preset(name: str) -> SensorPreset:
+def velodyne_preset(name: str) -> schema.SensorPreset:
     """The preset ``name`` from ``data/<name>.toml`` (every key checked; errors name the file and key)."""
     with read_table(name) as t:
         spec = dict(
