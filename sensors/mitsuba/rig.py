@@ -11,7 +11,7 @@ as ``sensors.preset`` defines it.
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import mitsuba as mi
@@ -96,27 +96,9 @@ def footprints_for_preset(
         if np.any(e[:2]):
             margin = np.array([fp.half_u[0] - half, fp.half_v[0] - half])
             shift = e[:2] / np.linalg.norm(e[:2]) * margin
-            fp = Footprints(
-                anchor=fp.anchor + np.array([shift[0], shift[1], 0.0]),
-                axis_u=fp.axis_u,
-                axis_v=fp.axis_v,
-                half_u=fp.half_u,
-                half_v=fp.half_v,
-                aperture_normal=fp.aperture_normal,
-                grid_shape=fp.grid_shape,
-                kind="dots",
-            )
+            fp = replace(fp, anchor=fp.anchor + np.array([shift[0], shift[1], 0.0]))
         pat = geometry.planar_grid_pattern(g.zones_y, g.zones_x, g.fov_x_deg, g.fov_y_deg)
-        pat = LaserPattern(
-            coords="planar",
-            col_start=pat.col_start,
-            col_step=pat.col_step,
-            cols=pat.cols,
-            row_centres=pat.row_centres,
-            half_col=half,
-            half_row=half,
-        )
-        return fp, pat
+        return fp, replace(pat, half_col=half, half_row=half)
     if g.kind == "rotating":
         step = g.azimuth_step_deg if azimuth_step_deg is None else azimuth_step_deg
         return geometry.spinning_footprints(
