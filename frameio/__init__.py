@@ -14,7 +14,8 @@ npz), :mod:`~frameio.exr` and :mod:`~frameio.png` (the image codecs), :mod:`~fra
 :mod:`~frameio.locks` (claiming frames among concurrent writers), :mod:`~frameio.confine` (output
 paths built from user-given names), :mod:`~frameio.errors` (the user-error types, stdlib only),
 :mod:`~frameio.stop` (the one graceful stop on SIGINT/SIGTERM), :mod:`~frameio.command` (what
-every command line shares: the one-line parser, argparse types, the one error path).
+every command line shares: the one-line parser, argparse types, the one error path),
+:mod:`~frameio.lazy` (package names imported on first use: this package's, the trainer's, the studio's).
 
 Names are imported on first use, so ``frameio.selection`` (stdlib only) works where numpy is
 missing, and ``import frameio`` costs nothing until a codec is needed.
@@ -22,7 +23,7 @@ missing, and ``import frameio`` costs nothing until a codec is needed.
 
 from __future__ import annotations
 
-import importlib
+from frameio.lazy import lazy_getattr
 
 _EXPORTS: dict[str, str] = {
     "append_line": "frameio.atomic",
@@ -125,13 +126,7 @@ _EXPORTS: dict[str, str] = {
 __all__ = sorted(_EXPORTS)
 
 
-def __getattr__(name: str):
-    module = _EXPORTS.get(name)
-    if module is None:
-        raise AttributeError(f"module 'frameio' has no attribute {name!r}")
-    value = getattr(importlib.import_module(module), name)
-    globals()[name] = value
-    return value
+__getattr__ = lazy_getattr(globals(), _EXPORTS)
 
 
 def __dir__() -> list[str]:

@@ -23,21 +23,16 @@ from pathlib import Path
 
 import numpy as np
 
-from frameio.errors import ConfigError, FrameError, OutputError, output_error
+from frameio.errors import ConfigError, FrameError, OutputError, output_error, output_errors
 from frameio.layout import frame_dir, stale_temp_dirs, temp_frame_dir
 
 
 def atomic_write(path: str | os.PathLike, write: Callable[[str], None], suffix: str = "") -> Path:
     """Call ``write(tmp_path)`` and rename the result to ``path``; remove the temp file on failure."""
     path = Path(path)
-    try:
+    with output_errors(path):
         path.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.tmp-", suffix=suffix or path.suffix, dir=path.parent)
-    except OSError as exc:
-        translated = output_error(exc, path)
-        if translated is exc:
-            raise
-        raise translated from None
     os.close(fd)
     try:
         write(tmp)
@@ -63,6 +58,16 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
             os.fsync(f.fileno())
 
     return atomic_write(path, write)
+
+
+def atomic_write_encoded(path: str | os.PathLike, encode: Callable[[np.ndarray], bytes], array) -> Path:
+    """Write ``encode(array)`` to ``path`` atomically (:func:`atomic_write_bytes`); the encoder's
+    ``ValueError`` (an array the format cannot store) is raised again with ``path`` in front."""
+    try:
+        data = encode(array)
+    except ValueError as exc:
+        raise ValueError(f"{path}: {exc}") from None
+    return atomic_write_bytes(path, data)
 
 
 def atomic_write_text(path: str | os.PathLike, text: str) -> Path:
@@ -202,41 +207,26 @@ def append_line(path: str | os.PathLike, line: str) -> None:
     if "\n" in line:  # our own records (manifests, logs): a bug, not user input
         raise ValueError("append_line takes a single line")
     data = (line + "\n").encode("utf-8")
-    try:
+    with output_errors(path, "cannot append"):
         fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
         try:
             if os.write(fd, data) != len(data):  # a short append: the disk filled up mid-line
                 raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(path))
         finally:
             os.close(fd)
-    except OSError as exc:
-        translated = output_error(exc, path, "cannot append")
-        if translated is exc:
-            raise
-        raise translated from None
 
 
 def probe_writable(folder: str | os.PathLike, nbytes: int = 65536) -> None:
     """Write, fsync and remove ``nbytes`` in ``folder``; :class:`~frameio.errors.OutputError` naming
     the folder when it cannot take them (disk full, quota, read-only, no permission)."""
     folder = Path(folder)
-    try:
+    with output_errors(folder):
         fd, tmp = tempfile.mkstemp(prefix=".probe-", dir=folder)
-    except OSError as exc:
-        translated = output_error(exc, folder)
-        if translated is exc:
-            raise
-        raise translated from None
     try:
-        with os.fdopen(fd, "wb") as f:
+        with output_errors(folder), os.fdopen(fd, "wb") as f:
             f.write(b"\0" * nbytes)
             f.flush()
             os.fsync(f.fileno())
-    except OSError as exc:
-        translated = output_error(exc, folder)
-        if translated is exc:
-            raise
-        raise translated from None
     finally:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
@@ -248,13 +238,8 @@ def ensure_dir(path: str | os.PathLike, what: str = "output folder") -> Path:
     path = Path(path)
     if path.exists() and not path.is_dir():
         raise OutputError(f"{what} {path}: is a file, expected a folder (or a path that does not exist)")
-    try:
+    with output_errors(path, f"cannot create the {what}"):
         path.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        translated = output_error(exc, path, f"cannot create the {what}")
-        if translated is exc:
-            raise
-        raise translated from None
     return path
 
 

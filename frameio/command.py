@@ -38,26 +38,26 @@ def frames_type(text: str):
         raise argparse.ArgumentTypeError(str(exc)) from None
 
 
-def positive_int(text: str) -> int:
-    """argparse ``type=``: an integer >= 1."""
+def _int_at_least(text: str, lo: int) -> int:
+    """``text`` as a whole number >= ``lo``; argparse reports the ``ArgumentTypeError`` it raises
+    otherwise (naming the text)."""
     try:
         value = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"{text!r}: expected a whole number") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"{text}: must be >= 1")
+    if value < lo:
+        raise argparse.ArgumentTypeError(f"{text}: must be >= {lo}")
     return value
+
+
+def positive_int(text: str) -> int:
+    """argparse ``type=``: an integer >= 1."""
+    return _int_at_least(text, 1)
 
 
 def non_negative_int(text: str) -> int:
     """argparse ``type=``: an integer >= 0."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r}: expected a whole number") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"{text}: must be >= 0")
-    return value
+    return _int_at_least(text, 0)
 
 
 FRAMES_HELP = (

@@ -15,6 +15,7 @@ message that names the file, key or value at fault and what was expected.
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import os
 import re
@@ -89,3 +90,16 @@ def output_error(exc: OSError, path: str | os.PathLike, what: str = "cannot writ
     err = OutputError(f"{path}: {what} ({OUTPUT_ERRNOS[exc.errno]}); finished outputs are left as they were")
     err.errno = exc.errno
     return err
+
+
+@contextlib.contextmanager
+def output_errors(path: str | os.PathLike, what: str = "cannot write"):
+    """Inside the block, an ``OSError`` that :func:`output_error` translates is raised as its
+    :class:`OutputError` naming ``path`` (without the OS error chained); any other goes on as it is."""
+    try:
+        yield
+    except OSError as exc:
+        translated = output_error(exc, path, what)
+        if translated is exc:
+            raise
+        raise translated from None

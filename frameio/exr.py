@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from frameio.atomic import atomic_write_bytes
+from frameio.atomic import atomic_write_encoded
 from frameio.errors import FrameError
 
 _MAGIC = 20000630
@@ -292,8 +292,4 @@ def encode_exr(array: np.ndarray) -> bytes:
 
 def write_exr(path: str | os.PathLike, array: np.ndarray) -> Path:
     """Write ``array`` (HxW or HxWx3) as a float32 EXR atomically (see :func:`encode_exr`)."""
-    try:
-        data = encode_exr(array)
-    except ValueError as exc:
-        raise ValueError(f"{path}: {exc}") from None
-    return atomic_write_bytes(path, data)
+    return atomic_write_encoded(path, encode_exr, array)

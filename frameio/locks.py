@@ -24,7 +24,7 @@ import socket
 import time
 from pathlib import Path
 
-from frameio.errors import output_error
+from frameio.errors import output_errors
 from frameio.layout import SENSOR_DIR, frame_name
 
 MUTEX = ".claims.lock"
@@ -115,21 +115,17 @@ def _create(lock: Path) -> bool:
     never exists without its content, even when its writer is killed mid-way."""
     tmp = lock.with_name(f"{lock.name}.tmp-{os.getpid()}")
     try:
-        fd = os.open(tmp, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
-        try:
-            os.write(fd, json.dumps(_me()).encode("utf-8"))
-        finally:
-            os.close(fd)
-        try:
-            os.link(tmp, lock)
-        except FileExistsError:
-            return False
-        return True
-    except OSError as exc:
-        translated = output_error(exc, lock, "cannot create lock file")
-        if translated is exc:
-            raise
-        raise translated from None
+        with output_errors(lock, "cannot create lock file"):
+            fd = os.open(tmp, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+            try:
+                os.write(fd, json.dumps(_me()).encode("utf-8"))
+            finally:
+                os.close(fd)
+            try:
+                os.link(tmp, lock)
+            except FileExistsError:
+                return False
+            return True
     finally:
         with contextlib.suppress(OSError):  # absent, or a read-only folder that refused it anyway
             tmp.unlink()
@@ -141,13 +137,8 @@ def folder_mutex(folder: str | os.PathLike):
     it): stale-lock reclaims, and dataset-level records that a check-then-write must not race
     (``dtof import``'s ``import.json``), are serialised by it."""
     folder = Path(folder)
-    try:
+    with output_errors(folder / MUTEX, "cannot create lock file"):
         fd = os.open(folder / MUTEX, os.O_CREAT | os.O_RDWR, 0o644)
-    except OSError as exc:
-        translated = output_error(exc, folder / MUTEX, "cannot create lock file")
-        if translated is exc:
-            raise
-        raise translated from None
     try:
         fcntl.flock(fd, fcntl.LOCK_EX)
         yield

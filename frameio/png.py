@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from frameio.atomic import atomic_write, atomic_write_bytes
+from frameio.atomic import atomic_write, atomic_write_encoded
 from frameio.errors import FrameError
 
 _SIGNATURE = b"\x89PNG\r\n\x1a\n"
@@ -84,11 +84,7 @@ def encode_png(array: np.ndarray, level: int = 6) -> bytes:
 
 def write_png(path: str | os.PathLike, array: np.ndarray) -> Path:
     """Write ``array`` as PNG atomically (see :func:`encode_png`)."""
-    try:
-        data = encode_png(array)
-    except ValueError as exc:
-        raise ValueError(f"{path}: {exc}") from None
-    return atomic_write_bytes(path, data)
+    return atomic_write_encoded(path, encode_png, array)
 
 
 # --------------------------------------------------------------------------- decoding

@@ -5,7 +5,7 @@ API: :func:`run_batch` (``studio.batch``), imported when first used so that ``im
 (and ``studio.passes_defaults``) works without bpy.
 """
 
-import importlib
+from frameio.lazy import lazy_getattr
 
 __version__ = "0.1.0"
 
@@ -13,9 +13,4 @@ _API = {"run_batch": "studio.batch"}
 __all__ = ["run_batch"]
 
 
-def __getattr__(name: str):
-    if name in _API:
-        value = getattr(importlib.import_module(_API[name]), name)
-        globals()[name] = value
-        return value
-    raise AttributeError(f"module 'studio' has no attribute {name!r}")
+__getattr__ = lazy_getattr(globals(), _API)

@@ -10,9 +10,10 @@ API (each imported when first used, so ``import trainer`` alone does not load to
 the module. Import names from the module with ``from trainer.train import TrainConfig`` as usual.
 """
 
-import importlib
 import sys
 import types
+
+from frameio.lazy import lazy_getattr
 
 _API = {
     "build_model": "trainer.models.registry",
@@ -25,12 +26,7 @@ _API = {
 __all__ = sorted(_API)
 
 
-def __getattr__(name: str):
-    if name in _API:
-        value = getattr(importlib.import_module(_API[name]), name)
-        globals()[name] = value
-        return value
-    raise AttributeError(f"module 'trainer' has no attribute {name!r}")
+__getattr__ = lazy_getattr(globals(), _API)
 
 
 class _Package(types.ModuleType):
