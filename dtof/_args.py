@@ -68,6 +68,18 @@ def add_network_flags(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def network_options(args: argparse.Namespace) -> dict:
+    """The :func:`add_network_flags` flags as the keyword arguments of the trainer's checkpoint
+    runners (``rgb_tokens``, ``depth_tokens``, ``amp``, ``working_max_side`` in pixels); the
+    ``--device`` each command passes itself."""
+    return {
+        "rgb_tokens": args.rgb_tokens,
+        "depth_tokens": args.depth_tokens,
+        "amp": args.amp,
+        "working_max_side": args.working_size,
+    }
+
+
 def field_docs(cls) -> dict[str, str]:
     """``{field name: docstring}`` of a dataclass whose fields carry a string literal under them."""
     docs: dict[str, str] = {}

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from dtof._args import FRAMES_HELP, add_network_flags, frames_type
+from dtof._args import FRAMES_HELP, add_network_flags, frames_type, network_options
 
 
 def _ablation(text: str) -> tuple[str, str]:
@@ -60,10 +60,7 @@ def run(args: argparse.Namespace) -> int:
         max_frames=args.max_frames,
         seed=args.seed,
         device=args.device,
-        rgb_tokens=args.rgb_tokens,
-        depth_tokens=args.depth_tokens,
-        amp=args.amp,
-        working_max_side=args.working_size,
+        **network_options(args),
     )
     print(result["markdown"])
     print("wrote " + ", ".join(result["files"]))

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from dtof._args import add_network_flags, intrinsics_type
+from dtof._args import add_network_flags, intrinsics_type, network_options
 
 DEFAULT_MODEL = Path(__file__).resolve().parent.parent / "models" / "small-cpu.pt"
 """The committed CPU-trained model (``python -m trainer.recipes small-cpu``, models/README.md)."""
@@ -66,11 +66,8 @@ def run(args: argparse.Namespace) -> int:
         K=args.K,
         device=resolve_device(args.device),
         max_side=args.max_side,
-        rgb_tokens=args.rgb_tokens,
-        depth_tokens=args.depth_tokens,
-        amp=args.amp,
-        working_max_side=args.working_size,
         progress=progress,
+        **network_options(args),
     )
     (h, w), (H, W) = out.working_hw, out.output_hw
     at = f"completed at {w}x{h}" + (f", outputs at {W}x{H}" if (h, w) != (H, W) else "")

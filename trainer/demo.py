@@ -78,7 +78,7 @@ class DemoConfig:
 
 
 def stage_render(cfg: DemoConfig) -> list[Path]:
-    from trainer.fresh_process import render_dataset
+    from trainer.fresh_process import render_recipe
 
     dirs = []
     for recipe in cfg.recipes:
@@ -89,14 +89,8 @@ def stage_render(cfg: DemoConfig) -> list[Path]:
             print(f"render: {out} has {len(done)} frames, skipping")
             continue
         print(f"render: {recipe} -> {out}", flush=True)
-        counts = render_dataset(
-            recipe=str(REPO / "scenes" / f"{recipe}.toml"),
-            count=cfg.frames_per_recipe,
-            seed=cfg.seed,
-            out=str(out),
-            width=cfg.width,
-            height=cfg.height,
-            samples=cfg.samples,
+        counts = render_recipe(
+            recipe, out, cfg.frames_per_recipe, cfg.seed, cfg.width, cfg.height, cfg.samples
         )
         if counts["failed"]:
             raise SystemExit(

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import traceback
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 
@@ -77,6 +78,25 @@ def render_dataset(**values) -> dict:
     from studio.options import render, render_args
 
     return call_in_fresh_process(render, render_args(**values))
+
+
+def render_recipe(
+    recipe: str, out: str | Path, count: int, seed: int, width: int, height: int, samples: int, **values
+) -> dict:
+    """:func:`render_dataset` of ``count`` frames of this repository's ``scenes/<recipe>.toml``
+    into ``out``: frame seeds from ``seed``, ``width`` x ``height`` pixels, ``samples`` render samples
+    per pixel; ``values`` are further flags of ``dtof render``. Returns the batch's counts."""
+    scenes = Path(__file__).resolve().parent.parent / "scenes"
+    return render_dataset(
+        recipe=str(scenes / f"{recipe}.toml"),
+        count=count,
+        seed=seed,
+        out=str(out),
+        width=width,
+        height=height,
+        samples=samples,
+        **values,
+    )
 
 
 def _simulate(dataset: str, preset: str, mode: str, frames: str | None, seed: int) -> int:

@@ -159,7 +159,7 @@ def render_stage(recipe: Recipe) -> list[Path]:
     """Render each dataset that has fewer finished frames than asked (the studio's render in a
     fresh process, :mod:`trainer.fresh_process`: bpy never shares a process with torch); returns
     the dataset folders."""
-    from trainer.fresh_process import render_dataset
+    from trainer.fresh_process import render_recipe
 
     dirs = []
     for spec in recipe.renders:
@@ -169,14 +169,14 @@ def render_stage(recipe: Recipe) -> list[Path]:
             print(f"recipe {recipe.name}: {out} has its {spec.count} frames, reused", flush=True)
             continue
         print(f"recipe {recipe.name}: rendering {spec.count} frames of {spec.recipe} into {out}", flush=True)
-        counts = render_dataset(
-            recipe=str(REPO / "scenes" / f"{spec.recipe}.toml"),
-            count=spec.count,
-            seed=spec.seed,
-            out=str(out),
-            width=spec.width,
-            height=spec.height,
-            samples=spec.samples,
+        counts = render_recipe(
+            spec.recipe,
+            out,
+            spec.count,
+            spec.seed,
+            spec.width,
+            spec.height,
+            spec.samples,
             no_mitsuba=not spec.mitsuba,
         )
         if counts["failed"]:

@@ -147,13 +147,7 @@ class StepBatchSampler:
         return max(0, self.total_steps - self.start_step)
 
     def state_dict(self) -> dict:
-        return {
-            "start_step": self.start_step,
-            "seed": self.seed,
-            "rank": self.rank,
-            "world_size": self.world_size,
-            "n_frames": self.n_frames,
-        }
+        return {k: getattr(self, k) for k in ("start_step", "seed", "rank", "world_size", "n_frames")}
 
     def load_state_dict(self, state: dict) -> None:
         if int(state["n_frames"]) != self.n_frames:
