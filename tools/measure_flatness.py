@@ -12,6 +12,13 @@ Per image (grey = OpenCV's BT.601 luma of the 8-bit sRGB image, 0..255):
   ``depth/*.png`` beside a real ``color/*.jpg``): share of Canny edge pixels within 2 px of a depth
   discontinuity (relative depth step > 5 % between 4-neighbours, or a valid/invalid boundary).
   In real photographs most edges are texture and print, so this share is small.
+- ``luminance_median`` and ``contrast``: the median and the standard deviation of the grey image,
+  0..1 (issue 26: real indoor captures 0.28-0.57 and 0.15-0.27);
+- rendered frames only (they have ``instance.png`` and ``nir_reflectance.exr``):
+  ``largest_surface_share``, the share of the image covered by its largest instance, and
+  ``one_surface`` (1 when that is above 0.6, a close-up of one wall, floor or piece of furniture);
+  ``nir_cv``, the median coefficient of variation (std / mean) of ``nir_reflectance`` inside the
+  instances that cover at least 2 % of the image (NIR that follows the texture).
 
 Frames are the folders under each dataset with an ``rgb.png``. Figures are means over images
 (with the per-image spread). This script lives in tools/ because it uses OpenCV, which studio/
@@ -72,28 +79,61 @@ def depth_edges(depth: np.ndarray) -> np.ndarray:
     return cv2.dilate(e.astype(np.uint8), np.ones((k, k), np.uint8)) > 0
 
 
-def measure(bgr: np.ndarray, depth: np.ndarray | None) -> dict:
-    g = grey(bgr)
-    edges = canny(g)
-    out = {"flat_blocks": flat_blocks(g), "canny_density": float(edges.mean())}
-    if depth is not None and edges.any():
-        out["depth_edge_share"] = float((edges & depth_edges(depth)).sum() / edges.sum())
+ONE_SURFACE_SHARE = 0.6
+"""A frame whose largest instance covers more than this share of the image is a one-surface frame."""
+LARGE_INSTANCE_SHARE = 0.02
+"""Instances covering at least this share of the image count for ``nir_cv``."""
+
+
+def surfaces(instance: np.ndarray, nir: np.ndarray | None) -> dict:
+    """``largest_surface_share``, ``one_surface`` and (with ``nir``) ``nir_cv`` of a rendered frame."""
+    ids, counts = np.unique(instance[instance > 0], return_counts=True)
+    if ids.size == 0:
+        return {}
+    share = counts / instance.size
+    out = {"largest_surface_share": float(share.max()), "one_surface": float(share.max() > ONE_SURFACE_SHARE)}
+    if nir is not None:
+        cvs = []
+        for i in ids[share >= LARGE_INSTANCE_SHARE]:
+            values = nir[instance == i].astype(np.float64)
+            if values.mean() > 1e-6:
+                cvs.append(values.std() / values.mean())
+        if cvs:
+            out["nir_cv"] = float(np.median(cvs))
     return out
 
 
+def measure(bgr: np.ndarray, depth: np.ndarray | None, extra: dict | None = None) -> dict:
+    g = grey(bgr)
+    edges = canny(g)
+    out = {
+        "flat_blocks": flat_blocks(g),
+        "canny_density": float(edges.mean()),
+        "luminance_median": float(np.median(g) / 255.0),
+        "contrast": float(g.std() / 255.0),
+    }
+    if depth is not None and edges.any():
+        out["depth_edge_share"] = float((edges & depth_edges(depth)).sum() / edges.sum())
+    return {**out, **(extra or {})}
+
+
 def rendered_images(dataset: Path):
-    from frameio import read_exr
+    from frameio import read_exr, read_image
 
     for rgb in sorted(dataset.glob("*/rgb.png")):
-        z = rgb.parent / "z_depth.exr"
-        yield rgb, cv2.imread(str(rgb), cv2.IMREAD_COLOR), read_exr(z) if z.is_file() else None
+        folder = rgb.parent
+        z, inst, nir = folder / "z_depth.exr", folder / "instance.png", folder / "nir_reflectance.exr"
+        extra = {}
+        if inst.is_file():
+            extra = surfaces(read_image(inst), read_exr(nir) if nir.is_file() else None)
+        yield rgb, cv2.imread(str(rgb), cv2.IMREAD_COLOR), read_exr(z) if z.is_file() else None, extra
 
 
 def real_images(color_dir: Path):
     for jpg in sorted(color_dir.glob("*.jpg")):
         dpath = color_dir.parent / "depth" / (jpg.stem + ".png")
         depth = cv2.imread(str(dpath), cv2.IMREAD_UNCHANGED) if dpath.is_file() else None
-        yield jpg, cv2.imread(str(jpg), cv2.IMREAD_COLOR), depth
+        yield jpg, cv2.imread(str(jpg), cv2.IMREAD_COLOR), depth, {}
 
 
 def summarise(rows: list[dict]) -> dict:
@@ -103,6 +143,7 @@ def summarise(rows: list[dict]) -> dict:
         vals = np.array([r[k] for r in rows if k in r])
         out[k] = {
             "mean": round(float(vals.mean()), 4),
+            "median": round(float(np.median(vals)), 4),
             "min": round(float(vals.min()), 4),
             "max": round(float(vals.max()), 4),
         }
@@ -120,10 +161,10 @@ def main(argv=None) -> int:
     sources += [(str(r), real_images(r)) for r in args.real]
     for name, images in sources:
         rows = []
-        for path, bgr, depth in images:
+        for path, bgr, depth, extra in images:
             if bgr is None:
                 raise SystemExit(f"{path}: not a readable image")
-            rows.append({"image": str(path), **measure(bgr, depth)})
+            rows.append({"image": str(path), **measure(bgr, depth, extra)})
         if not rows:
             raise SystemExit(f"{name}: no images found")
         result[name] = summarise(rows)
@@ -132,6 +173,12 @@ def main(argv=None) -> int:
         line += f"Canny edge density {s['canny_density']['mean']:.4f}"
         if "depth_edge_share" in s:
             line += f", edges at depth edges {s['depth_edge_share']['mean']:.3f}"
+        line += f", median luminance {s['luminance_median']['median']:.2f}"
+        line += f", contrast {s['contrast']['median']:.3f}"
+        if "one_surface" in s:
+            line += f", one-surface frames {s['one_surface']['mean']:.2f}"
+        if "nir_cv" in s:
+            line += f", NIR CV {s['nir_cv']['median']:.3f}"
         print(line)
     if args.json:
         args.json.write_text(json.dumps(result, indent=1) + "\n")

@@ -80,3 +80,23 @@ def test_flat_blocks_count_the_uniform_blocks(tmp_path):
     depth = np.ones((64, 64))
     depth[:, 32:] = 2.0  # a depth step where the noise begins: some edges lie on it
     assert 0.0 < measure_flatness.measure(img, depth)["depth_edge_share"] < 1.0
+
+
+@pytest.mark.core
+def test_flatness_tool_measures_luminance_contrast_surfaces_and_nir_variation():
+    img = np.zeros((40, 50, 3), np.uint8)
+    img[:, 25:] = 255  # half black, half white: median between, contrast 0.5
+    stats = measure_flatness.measure(img, None)
+    assert stats["contrast"] == pytest.approx(0.5, abs=1e-3)
+    assert 0.0 <= stats["luminance_median"] <= 1.0
+    img[:] = 64
+    assert measure_flatness.measure(img, None)["luminance_median"] == pytest.approx(64 / 255)
+    instance = np.ones((40, 50), np.uint16)
+    instance[:, 40:] = 2  # a wall covering 80 %: a one-surface frame
+    nir = np.where(instance == 1, 0.5, 0.2).astype(np.float32)
+    nir[::2, :40] = 0.6  # the wall's NIR varies: CV = 0.05 / 0.55; the small part is uniform
+    s = measure_flatness.surfaces(instance, nir)
+    assert s["largest_surface_share"] == pytest.approx(0.8) and s["one_surface"] == 1.0
+    assert s["nir_cv"] == pytest.approx(np.median([0.05 / 0.55, 0.0]), rel=1e-6)
+    instance[:, 20:] = 3  # now 40 / 60 %: not a one-surface frame
+    assert measure_flatness.surfaces(instance, None)["one_surface"] == 0.0
