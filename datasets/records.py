@@ -67,6 +67,14 @@ class FrameData:
     extra: dict = dataclasses.field(default_factory=dict)
     """JSON-able facts for ``spec.json`` (depth encoding, scale, which conversions were made)."""
 
+    def valid_mask(self) -> np.ndarray:
+        """HxW bool: where the ground truth is usable: only where ``z_depth`` holds a finite value
+        > 0, and there where ``valid`` says so (everywhere when ``valid`` is None). Read this, not
+        ``valid``, which may be None."""
+        z = np.asarray(self.z_depth)
+        mask = np.isfinite(z) & (z > 0)
+        return mask if self.valid is None else mask & np.asarray(self.valid, dtype=bool)
+
 
 @dataclasses.dataclass(frozen=True)
 class DatasetFormat:
@@ -155,7 +163,7 @@ def read_split_listing(fmt: str, src: str | os.PathLike, listing: Path, split: s
     and DELTAR's ``data.json``; each path checked by :func:`listed_path`. Another form is a
     :class:`LayoutError` naming the listing and the expected form."""
     try:
-        names = [e["filename"] for e in json.loads(listing.read_text())[split]]
+        names = [e["filename"] for e in json.loads(read_text(fmt, listing, "split listing"))[split]]
     except (json.JSONDecodeError, KeyError, TypeError) as exc:
         raise layout_error(fmt, listing, f'expected {{"{split}": [{{"filename": ...}}]}} ({exc})') from None
     return [listed_path(fmt, src, listing, n) for n in names]
@@ -167,6 +175,41 @@ def require_file(fmt: str, path: str | os.PathLike, what: str) -> Path:
     if not path.is_file():
         raise layout_error(fmt, path, f"{what} not found")
     return path
+
+
+def read_text(fmt: str, path: str | os.PathLike, what: str) -> str:
+    """The text of file ``path`` (UTF-8): index files, lists, calibration and pose tables. A
+    :class:`LayoutError` naming it when it is missing or not text (``UnicodeDecodeError`` is a
+    ``ValueError`` no reader expects, which ended in a traceback)."""
+    path = require_file(fmt, path, what)
+    data = path.read_bytes()
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise layout_error(
+            fmt,
+            path,
+            f"{what} is not a text file (byte {data[exc.start]:#04x} at offset {exc.start} is not UTF-8)",
+        ) from None
+
+
+def read_number_rows(fmt: str, path: str | os.PathLike, columns: int, what: str) -> np.ndarray:
+    """A table of whitespace-separated numbers, ``columns`` per line (``#`` comments and blank lines
+    skipped), as (N, columns) float64; a line that is not that is a :class:`LayoutError` naming
+    the file and the line."""
+    rows = []
+    for n, line in enumerate(read_text(fmt, path, what).splitlines(), 1):
+        line = line.split("#", 1)[0].strip()
+        if not line:
+            continue
+        try:
+            row = [float(x) for x in line.split()]
+        except ValueError:
+            row = []
+        if len(row) != columns:
+            raise layout_error(fmt, path, f"{what} line {n}: expected {columns} numbers, found {line[:60]!r}")
+        rows.append(row)
+    return np.array(rows, dtype=np.float64).reshape(-1, columns)
 
 
 def require_dir(fmt: str, path: str | os.PathLike, what: str) -> Path:
@@ -305,7 +348,7 @@ def read_matrix_text(fmt: str, path: str | os.PathLike, shape: tuple[int, int], 
     """A whitespace-separated matrix of exactly ``shape`` (e.g. a 3x3 K on one or three lines)."""
     path = require_file(fmt, path, what)
     try:
-        values = np.array(path.read_text().split(), dtype=np.float64)
+        values = np.array(read_text(fmt, path, what).split(), dtype=np.float64)
     except ValueError:
         raise layout_error(fmt, path, f"{what}: expected {shape[0]}x{shape[1]} numbers") from None
     if values.size != shape[0] * shape[1]:
@@ -388,9 +431,7 @@ def _check_frame(fmt: str, src: SourceFrame, data: FrameData) -> FrameData:
             src.files.get("depth", where),
             f"depth is {z.shape[1]}x{z.shape[0]} but the image is {hw[1]}x{hw[0]}",
         )
-    valid = np.isfinite(z) & (z > 0)
-    if data.valid is not None:
-        valid = np.asarray(data.valid, dtype=bool) & valid
+    valid = dataclasses.replace(data, z_depth=z).valid_mask()
     z = np.where(valid, z, 0.0).astype(np.float32)
     K = np.asarray(data.K, dtype=np.float64)
     if K.shape != (3, 3) or not np.isfinite(K).all() or K[0, 0] <= 0 or K[1, 1] <= 0:

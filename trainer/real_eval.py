@@ -56,7 +56,7 @@ def load_rgbd_open3d(root: str | Path = REAL_ROOT) -> list[RealFrame]:
         fmt.scan(root, None, {}), key=lambda f: (not f.source_id.startswith("redwood"), f.source_id)
     ):
         data = fmt.load(src)
-        z = np.where(data.valid, data.z_depth, 0.0).astype(np.float32)
+        z = np.where(data.valid_mask(), data.z_depth, 0.0).astype(np.float32)
         frames.append(RealFrame(src.source_id.replace("/", "_"), data.rgb, z, np.asarray(data.K, np.float64)))
     return frames
 
