@@ -161,7 +161,7 @@ def test_fast_attention_equals_explicit_masked_formula(fusion, use_mask):
     qi, ki, vi = _qkv(37, 1)
     qd, kd, vd = _qkv(23, 2)
     fast_i, fast_d = joint_attention(qi, ki, vi, qd, kd, vd, fusion)
-    ref_i, ref_d = masked_joint_attention_reference(qi, ki, vi, qd, kd, vd, use_mask=use_mask)
+    ref_i, ref_d = masked_joint_attention_reference((qi, ki, vi), (qd, kd, vd), use_mask=use_mask)
     torch.testing.assert_close(fast_i, ref_i, atol=1e-5, rtol=0)
     torch.testing.assert_close(fast_d, ref_d, atol=1e-5, rtol=0)
 
@@ -509,7 +509,7 @@ def test_fast_path_never_materialises_the_joint_mask_or_logits():
     q = torch.randn(1, 3, n_img, 32)
     d = torch.randn(1, 3, n_dep, 32)
     with recorder:
-        masked_joint_attention_reference(q, q, q, d, d, d)
+        masked_joint_attention_reference((q, q, q), (d, d, d))
     assert (joint, joint) in {s[-2:] for s in recorder.shapes}
 
 

@@ -71,27 +71,21 @@ def directional_mask(n_img: int, n_dep: int, device: torch.device | None = None)
 
 
 def masked_joint_attention_reference(
-    q_img: torch.Tensor,
-    k_img: torch.Tensor,
-    v_img: torch.Tensor,
-    q_dep: torch.Tensor,
-    k_dep: torch.Tensor,
-    v_dep: torch.Tensor,
+    image_qkv: tuple[torch.Tensor, torch.Tensor, torch.Tensor],
+    depth_qkv: tuple[torch.Tensor, torch.Tensor, torch.Tensor],
     use_mask: bool = True,
 ) -> tuple[torch.Tensor, torch.Tensor]:
-    """The explicit formula softmax(mask(Q K^T / sqrt(d), G)) V on the concatenated tokens.
+    """The explicit formula softmax(mask(Q K^T / sqrt(d), G)) V on the concatenated tokens, for
+    the image's and the depth's (q, k, v), each (B, heads, N, head_dim); returns (O_I, O_Z).
 
     Materialises the full (N_I + N_Z)^2 logits and mask: for tests and documentation only.
     """
-    q = torch.cat([q_img, q_dep], dim=2)
-    k = torch.cat([k_img, k_dep], dim=2)
-    v = torch.cat([v_img, v_dep], dim=2)
+    q, k, v = (torch.cat([a, b], dim=2) for a, b in zip(image_qkv, depth_qkv))
+    n_img, n_dep = image_qkv[0].shape[2], depth_qkv[0].shape[2]
     logits = q @ k.transpose(-2, -1) / math.sqrt(q.shape[-1])
     if use_mask:
-        g = directional_mask(q_img.shape[2], q_dep.shape[2], device=q.device)
-        logits = logits.masked_fill(~g, float("-inf"))
+        logits = logits.masked_fill(~directional_mask(n_img, n_dep, device=q.device), float("-inf"))
     o = torch.softmax(logits, dim=-1) @ v
-    n_img = q_img.shape[2]
     return o[:, :, :n_img], o[:, :, n_img:]
 
 
