@@ -23,14 +23,9 @@ default 64 px a material costs about 5-20 kB on disk (128 px: 20-60 kB).
 
 from __future__ import annotations
 
-import contextlib
-import ctypes
 import dataclasses
 import hashlib
 import json
-import os
-import sys
-import tempfile
 from collections import OrderedDict
 from pathlib import Path
 
@@ -41,6 +36,7 @@ from frameio import atomic_write_bytes, encode_exr, encode_png
 from scenes.materials import IMAGE_PATTERN
 from scenes.spec import MaterialSpec, SceneSpec
 from studio.build import BUMP_DISTANCE_M, PATTERN_SOCKETS, UV_MAP, sky_radiance
+from studio.console import filtered_stdout
 from studio.materials import Nodes, finish_tree
 from studio.passes_defaults import DEFAULTS
 
@@ -272,41 +268,10 @@ saved to internal image, save it externally or pack it"): the atlas is read from
 removed, so for ``dtof render`` it is noise, once per frame."""
 
 
-def _flush_c_stdout() -> None:
-    """fflush(NULL): Blender writes its reports with C stdio, buffered when stdout is a pipe."""
-    with contextlib.suppress(OSError, AttributeError, TypeError):
-        ctypes.CDLL(None).fflush(None)
-
-
-@contextlib.contextmanager
 def _without_bake_notice():
     """Drop :data:`BAKE_NOTICE` lines from what is written to file descriptor 1 inside the block
-    (Blender's C code and Python alike); every other line is passed on to stdout afterwards. A
-    process without a usable descriptor 1 runs the block as is."""
-    try:
-        sys.stdout.flush()
-        saved = os.dup(1)
-    except (OSError, ValueError, AttributeError):
-        saved = None
-    if saved is None:
-        yield
-        return
-    with tempfile.TemporaryFile() as captured:
-        os.dup2(captured.fileno(), 1)
-        try:
-            yield
-        finally:
-            with contextlib.suppress(OSError, ValueError):
-                sys.stdout.flush()
-            _flush_c_stdout()
-            os.dup2(saved, 1)
-            os.close(saved)
-            captured.seek(0)
-            text = captured.read().decode("utf-8", errors="replace")
-            rest = "".join(line for line in text.splitlines(keepends=True) if BAKE_NOTICE not in line)
-            if rest:
-                sys.stdout.write(rest)
-                sys.stdout.flush()
+    (Blender's C code and Python alike); every other line is passed on to stdout afterwards."""
+    return filtered_stdout(lambda line: BAKE_NOTICE not in line)
 
 
 def _bake(scene, materials: list[MaterialSpec], px: int) -> dict[str, dict[str, bytes]]:

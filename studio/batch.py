@@ -61,6 +61,7 @@ from scenes.spec import SPEC_VERSION, read_spec, write_spec
 from studio import compat
 from studio.assets import check_assets
 from studio.build import blender_matrix_world, build_scene, reset_scene
+from studio.console import silenced_stdout
 from studio.imaging import (
     develop,
     jpeg_roundtrip,
@@ -151,23 +152,9 @@ def override_recipe(recipe: Recipe, width: int | None, height: int | None) -> Re
     return dataclasses.replace(recipe, sections={**recipe.sections, "camera": cam})
 
 
-@contextlib.contextmanager
-def _quiet_stdout(enabled: bool):
-    """Redirect the process's stdout file descriptor (Cycles prints from C) to /dev/null."""
-    if not enabled:
-        yield
-        return
-    sys.stdout.flush()
-    saved = os.dup(1)
-    devnull = os.open(os.devnull, os.O_WRONLY)
-    try:
-        os.dup2(devnull, 1)
-        yield
-    finally:
-        sys.stdout.flush()
-        os.dup2(saved, 1)
-        os.close(saved)
-        os.close(devnull)
+def _quiet_stdout(enabled: bool) -> contextlib.AbstractContextManager:
+    """Hold back what Cycles prints (from C) on stdout during a frame's renders, when ``enabled``."""
+    return silenced_stdout() if enabled else contextlib.nullcontext()
 
 
 _stop = GracefulStop()

@@ -21,6 +21,7 @@ from frameio import read_exr
 from scenes.materials import IMAGE_PATTERN
 from scenes.spec import LightSpec, MaterialSpec, ObjectSpec, SceneSpec, WorldSpec
 from studio import compat
+from studio.console import silenced_stdout
 from studio.imaging import render_camera
 from studio.materials import (
     UV_MAP,
@@ -640,7 +641,8 @@ def _render_panorama(world, px: int) -> np.ndarray:
             obj.rotation_euler = (math.pi / 2, 0.0, -math.pi / 2)
             tmp.camera = obj
             tmp.render.filepath = str(path)
-            bpy.ops.render.render(write_still=True, scene=tmp.name)
+            with silenced_stdout():  # a scratch render: its "Saved: .../sky.exr" is noise
+                bpy.ops.render.render(write_still=True, scene=tmp.name)
             sky = read_exr(path)
         finally:
             bpy.data.objects.remove(obj)
