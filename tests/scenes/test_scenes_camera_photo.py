@@ -12,7 +12,9 @@ from scenes.spec import spec_from_json, spec_to_json, validate_spec
 
 pytestmark = pytest.mark.core
 
-RECIPE = Path(__file__).resolve().parents[2] / "scenes" / "tabletop.toml"
+SHIPPED = Path(__file__).resolve().parents[2] / "scenes" / "tabletop.toml"
+SHIPPED_TEXT, _, SHIPPED_PHOTO = SHIPPED.read_text().partition("\n[photo]\n")
+"""The shipped recipe without its [photo] table (its last one) and that table's body."""
 LENS = "k1 = {uniform = [-0.15, -0.05]}\nk2 = 0.01\np1 = {uniform = [-0.002, 0.002]}\n"
 PHOTO = (
     "\n[photo]\nauto_exposure = true\nexposure_compensation_ev = {uniform = [-0.5, 0.5]}\n"
@@ -22,14 +24,25 @@ PHOTO = (
 
 
 def _recipe(tmp_path, camera_lines: str = "", photo: str = "", name: str = "r.toml") -> Path:
-    text = RECIPE.read_text().replace("[camera]\n", "[camera]\n" + camera_lines, 1) + photo
+    text = SHIPPED_TEXT.replace("[camera]\n", "[camera]\n" + camera_lines, 1) + photo
     path = tmp_path / name
     path.write_text(text)
     return path
 
 
+def test_the_shipped_recipes_develop_their_frames_like_a_camera():
+    # issue 26: metering, noise, white balance and JPEG on by default, drawn per frame
+    for path in sorted(SHIPPED.parent.glob("*.toml")):
+        photos = [sample(path, 0, i).photo for i in range(4)]
+        for p in photos:
+            assert p.active and p.auto_exposure and p.noise_shot > 0 and p.noise_read > 0, path.name
+            assert 75 <= p.jpeg_quality <= 95 and 5500 <= p.white_balance_kelvin <= 7800, path.name
+            assert 0.09 <= p.exposure_target <= 0.18, path.name
+        assert len({p.noise_seed for p in photos}) == 4 and len({p.jpeg_quality for p in photos}) > 1
+
+
 def test_defaults_are_off_and_leave_the_scene_unchanged(tmp_path):
-    plain = sample(RECIPE, 3, 2)
+    plain = sample(_recipe(tmp_path, name="plain.toml"), 3, 2)
     assert plain.camera.distortion == (0.0,) * 5 and not plain.photo.active
     on = sample(_recipe(tmp_path, LENS, PHOTO), 3, 2)
     # lens and photo draw from their own stream: same objects, materials and camera pose
@@ -90,7 +103,7 @@ def test_mild_barrel_is_accepted_and_a_folding_spec_is_refused(tmp_path):
 
 
 def test_old_spec_json_without_lens_or_photo_still_reads(tmp_path):
-    spec = sample(RECIPE, 0, 1)
+    spec = sample(_recipe(tmp_path), 0, 1)
     text = spec_to_json(spec)
     import json
 

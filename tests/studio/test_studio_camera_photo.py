@@ -255,7 +255,9 @@ def test_mitsuba_renderer_develops_photo_effects_like_cycles(tmp_path):
 
 
 def test_recipe_with_lens_and_photo_same_seed_same_frame(tmp_path):
-    text = (ROOT / "scenes" / "tabletop.toml").read_text().replace("[camera]\n", "[camera]\nk1 = -0.1\n", 1)
+    # the shipped [photo] table is cut off: this test appends its own
+    shipped = (ROOT / "scenes" / "tabletop.toml").read_text().partition("\n[photo]\n")[0]
+    text = shipped.replace("[camera]\n", "[camera]\nk1 = -0.1\n", 1)
     path = tmp_path / "lens_photo.toml"
     path.write_text(
         text + "\n[photo]\nauto_exposure = true\nnoise_shot = 0.02\njpeg = true\njpeg_quality = 70\n"
