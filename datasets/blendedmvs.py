@@ -28,6 +28,7 @@ from datasets.base import (
     listed_path,
     read_image,
     read_pfm,
+    read_text,
     require_file,
 )
 
@@ -38,7 +39,7 @@ SPLIT_FILES = {"train": "training_list.txt", "val": "validation_list.txt"}
 def read_cam(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     """``(K, camera_from_world)`` of an MVSNet-style ``*_cam.txt``."""
     path = require_file(NAME, path, "camera file")
-    tokens = path.read_text().split()
+    tokens = read_text(NAME, path, "camera file").split()
     try:
         e = tokens.index("extrinsic")
         i = tokens.index("intrinsic")
@@ -54,7 +55,7 @@ def read_cam(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
 def scan(src: Path, split: str | None, options: dict) -> list[SourceFrame]:
     if split and split != "all":
         listing = require_file(NAME, src / SPLIT_FILES[split], "split list")
-        pids = [line.strip() for line in listing.read_text().splitlines() if line.strip()]
+        pids = [line.strip() for line in read_text(NAME, listing, "split list").splitlines() if line.strip()]
         pids = [listed_path(NAME, src, listing, pid).relative_to(src).as_posix() for pid in pids]
     else:
         pids = sorted(p.name for p in src.iterdir() if (p / "blended_images").is_dir())

@@ -45,6 +45,7 @@ from datasets.base import (
     importer_format,
     layout_error,
     read_image,
+    read_text,
     require_file,
 )
 from datasets.tartanair import quat_to_matrix
@@ -205,7 +206,7 @@ def read_cameras(path: Path) -> dict[int, dict]:
     """COLMAP ``cameras.txt`` -> id -> {model, width, height, params}; a model this importer
     cannot undistort, or a wrong parameter count, is refused naming the model and the file."""
     cams = {}
-    for line in require_file(NAME, path, "cameras.txt").read_text().splitlines():
+    for line in read_text(NAME, path, "cameras.txt").splitlines():
         if not line.strip() or line.startswith("#"):
             continue
         p = line.split()
@@ -244,7 +245,7 @@ def read_cameras(path: Path) -> dict[int, dict]:
 
 def read_images(path: Path) -> dict[str, dict]:
     """COLMAP ``images.txt`` -> image name -> {camera_id, qvec (w, x, y, z), tvec}."""
-    text = require_file(NAME, path, "images.txt").read_text()
+    text = read_text(NAME, path, "images.txt")
     lines = [ln for ln in text.splitlines() if not ln.startswith("#")]
     out = {}
     for line in lines[::2]:  # every image line is followed by its 2D points line

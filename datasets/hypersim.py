@@ -40,6 +40,7 @@ a non-standard camera (:data:`NON_STANDARD_SCENES`) is refused; the others get t
 from __future__ import annotations
 
 import csv
+import io
 import math
 import re
 from pathlib import Path
@@ -55,6 +56,7 @@ from datasets.base import (
     ray_to_z,
     read_h5,
     read_image,
+    read_text,
 )
 from frameio.camera import intrinsics
 from frameio.errors import ConfigError
@@ -235,7 +237,7 @@ def read_camera_table(path: Path, scenes: set[str]) -> dict[str, dict]:
     """The rows of ``scenes`` in the camera table: scene -> ``{"M_cam_from_uv": 3x3 list,
     "width": px, "height": px}``. Every scene must have a row with numeric values; errors name the
     table, the scene and the column."""
-    with open(path, newline="") as f:
+    with io.StringIO(read_text(NAME, path, "camera table"), newline="") as f:
         reader = csv.DictReader(f)
         header = reader.fieldnames or []
         missing = [c for c in ("scene_name", *SIZE_COLUMNS, *M_COLUMNS) if c not in header]
@@ -291,7 +293,7 @@ def _split_table(src: Path, split: str) -> set[tuple[str, str, int]] | None:
     if path is None:
         raise layout_error(NAME, src / SPLIT_CSV, f"split file needed for --split {split}")
     keep = set()
-    with open(path, newline="") as f:
+    with io.StringIO(read_text(NAME, path, "split file"), newline="") as f:
         for row in csv.DictReader(f):
             try:
                 public = row["included_in_public_release"].strip().lower() == "true"

@@ -45,6 +45,7 @@ from datasets.base import (
     layout_error,
     read_image,
     read_png_u16,
+    read_text,
     require_file,
 )
 from frameio.camera import intrinsics
@@ -68,7 +69,7 @@ CALIB_LAYOUT = "one line fx,fy,cx,cy (four comma-separated numbers, principal po
 def read_calib(path: str | Path) -> np.ndarray:
     """``calib/<name>.txt`` (``fx,fy,cx,cy``, 1-based principal point) -> our 0-based 3x3 K."""
     path = require_file(NAME, path, "calib file")
-    text = path.read_text()
+    text = read_text(NAME, path, "calib file")
     fields = [f for f in re.split(r"[,\s]+", text.strip()) if f]
     try:
         values = [float(f) for f in fields]
@@ -93,7 +94,7 @@ def scan(src: Path, split: str | None, options: dict) -> list[SourceFrame]:
     found = [p for p in (root / "imagelist.txt", root.parent / "imagelist.txt") if p.is_file()]
     listing = found[0] if found else require_file(NAME, root / "imagelist.txt", "imagelist.txt")
     frames = []
-    for name in (ln.strip() for ln in listing.read_text().splitlines()):
+    for name in (ln.strip() for ln in read_text(NAME, listing, "imagelist.txt").splitlines()):
         if not name:
             continue
         name = Path(name).stem

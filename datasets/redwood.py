@@ -26,6 +26,7 @@ from datasets.base import (
     option_intrinsics,
     png_depth_m,
     read_rgb_and_depth,
+    read_text,
 )
 from frameio.camera import intrinsics
 
@@ -44,11 +45,23 @@ def pairs(src: Path) -> list[tuple[Path, Path]]:
     match = src / "rgbd.match"
     if match.is_file():
         out = []
-        for line in match.read_text().splitlines():
+        for n, line in enumerate(read_text(NAME, match, "rgbd.match").splitlines(), 1):
             p = line.split()
-            if len(p) < 2:
+            if not p:
                 continue
-            out.append((listed_path(NAME, src, match, p[0]), listed_path(NAME, src, match, p[1])))
+            if len(p) < 2:
+                raise layout_error(
+                    NAME,
+                    match,
+                    f"line {n}: expected '<depth file> <colour file>', found {line.strip()[:60]!r}",
+                )
+            pair = (listed_path(NAME, src, match, p[0]), listed_path(NAME, src, match, p[1]))
+            for role, path in zip(("depth", "colour"), pair):
+                if not path.is_file():  # named with the index line that lists it
+                    raise layout_error(NAME, match, f"line {n}: {role} file {path} not found")
+            out.append(pair)
+        if not out:
+            raise layout_error(NAME, match, "lists no '<depth file> <colour file>' pair")
         return out
     depth = sorted((src / "depth").glob("*.png"))
     colour_dir = next((src / d for d in ("color", "image", "rgb") if (src / d).is_dir()), None)

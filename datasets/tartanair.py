@@ -26,6 +26,7 @@ from datasets.base import (
     layout_error,
     read_image,
     read_npy,
+    read_number_rows,
 )
 from frameio.camera import intrinsics
 
@@ -62,7 +63,7 @@ def scan(src: Path, split: str | None, options: dict) -> list[SourceFrame]:
         poses = None
         pose_file = seq / "pose_left.txt"
         if pose_file.is_file():
-            poses = np.loadtxt(pose_file, ndmin=2)
+            poses = read_number_rows(NAME, pose_file, 7, "pose_left.txt")
             if poses.shape != (len(images), 7):
                 raise layout_error(
                     NAME, pose_file, f"expected {len(images)} lines of 7 numbers, got {poses.shape}"

@@ -42,7 +42,7 @@ from datasets.base import (
     option_intrinsics,
     png_depth_m,
     read_rgb_and_depth,
-    require_file,
+    read_text,
 )
 from datasets.export import exporter_format
 from frameio.camera import intrinsics
@@ -72,7 +72,7 @@ def decode_depth(raw: np.ndarray) -> np.ndarray:
 
 def read_list(path: Path) -> list[tuple[float, str]]:
     out = []
-    for line in require_file(NAME, path, path.name).read_text().splitlines():
+    for line in read_text(NAME, path, path.name).splitlines():
         if not line.strip() or line.lstrip().startswith("#"):
             continue
         p = line.split()
@@ -115,7 +115,7 @@ def sensor_K(name: str) -> np.ndarray:
 def read_groundtruth(path: Path) -> tuple[np.ndarray, np.ndarray]:
     """``groundtruth.txt``: timestamps (N,) and rows ``tx ty tz qx qy qz qw`` (N, 7), sorted by time."""
     rows = []
-    for line in path.read_text().splitlines():
+    for line in read_text(NAME, path, path.name).splitlines():
         if not line.strip() or line.lstrip().startswith("#"):
             continue
         try:

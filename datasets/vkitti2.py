@@ -24,6 +24,7 @@ from datasets.base import (
     layout_error,
     png_depth_m,
     read_rgb_and_depth,
+    read_text,
 )
 from frameio.camera import intrinsics
 
@@ -43,7 +44,7 @@ def _find(src: Path, rel: Path) -> Path | None:
 
 def _table(path: Path, n_values: int) -> dict[tuple[int, int], list[float]]:
     rows = {}
-    lines = path.read_text().splitlines()
+    lines = read_text(NAME, path, path.name).splitlines()
     for line in lines[1:]:
         parts = line.split()
         if not parts:

@@ -53,6 +53,7 @@ from datasets.base import (
     read_image,
     read_matrix_text,
     read_png_layers,
+    read_text,
     sparse_png_input,
 )
 from datasets.export import exporter_format
@@ -112,7 +113,10 @@ def scan(src: Path, split: str | None, options: dict) -> list[SourceFrame]:
             if key == "absolute_pose":
                 continue
             raise layout_error(NAME, path, "list file not found")
-        lists[key] = (path, [ln.strip() for ln in path.read_text().splitlines() if ln.strip()])
+        lists[key] = (
+            path,
+            [ln.strip() for ln in read_text(NAME, path, path.name).splitlines() if ln.strip()],
+        )
     n = len(lists["image"][1])
     for path, lines in lists.values():
         if len(lines) != n:
@@ -135,7 +139,7 @@ def load(src: SourceFrame) -> FrameData:
     pose = None
     if "absolute_pose" in src.files:
         path = Path(src.files["absolute_pose"])
-        n = len(path.read_text().split())
+        n = len(read_text(NAME, path, "absolute_pose").split())
         M = read_matrix_text(NAME, path, (4, 4) if n == 16 else (3, 4), "absolute_pose")
         pose = np.vstack([M[:3], [0.0, 0.0, 0.0, 1.0]])
     native = sparse_png_input(
