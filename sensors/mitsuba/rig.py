@@ -159,7 +159,7 @@ def build_rig(
 _DROP = {"sensor", "integrator", "emitter"}
 
 
-def _strip_xml(xml_text: str, where: str, drop=frozenset(_DROP)) -> str:
+def _strip_xml(xml_text: str | bytes, where: str, drop=frozenset(_DROP)) -> str:
     try:
         root = ET.fromstring(xml_text)
     except ET.ParseError as exc:
@@ -182,14 +182,19 @@ def _load_stripped(scene_xml: str | Path, drop) -> mi.Scene:
     path = Path(scene_xml)
     if not path.is_file():
         raise FrameError(f"{path}: Mitsuba scene file not found")
-    text = _strip_xml(path.read_text(), str(path), frozenset(drop))
+    text = _strip_xml(path.read_bytes(), str(path), frozenset(drop))  # bytes: the XML parser decodes
     resolver = mi.file_resolver()
     folder = str(path.parent.resolve())
     resolver.prepend(folder)
     try:
         scene = mi.load_string(text)
     except Exception as exc:  # Mitsuba raises RuntimeError with its own message
-        raise FrameError(f"{path}: Mitsuba could not load the scene: {exc}") from exc
+        # ... or UnicodeDecodeError when that message quotes bytes of a corrupt file it read (a PLY
+        # header of garbage): the message, naming the file, is the exception's undecodable object
+        message = str(exc)
+        if isinstance(exc, UnicodeDecodeError) and isinstance(exc.object, bytes):
+            message = exc.object.decode("utf-8", "backslashreplace")
+        raise FrameError(f"{path}: Mitsuba could not load the scene: {message}") from exc
     finally:
         try:
             resolver.remove(folder)

@@ -69,14 +69,22 @@ def preset_to_toml(preset: SensorPreset) -> str:
 def load_preset(path: str | Path) -> SensorPreset:
     """Load a preset from a .toml or .json file (see docs/sensors.md for the layout)."""
     path = Path(path)
+    kind = path.suffix[1:].upper()
     try:
-        text = path.read_text()
+        text = path.read_bytes().decode("utf-8")
     except OSError as exc:
         raise PresetError(f"{path}: cannot read preset file ({exc})") from None
+    except UnicodeDecodeError as exc:  # a ValueError, not ours: it would end in a traceback
+        raise PresetError(
+            f"{path}: not a {kind} text file (byte {exc.object[exc.start]:#04x} at offset {exc.start} "
+            "is not UTF-8)"
+        ) from None
     try:
-        data = tomllib.loads(text) if path.suffix.lower() == ".toml" else json.loads(text)
+        data = tomllib.loads(text) if kind == "TOML" else json.loads(text)
     except (tomllib.TOMLDecodeError, json.JSONDecodeError) as exc:
-        raise PresetError(f"{path}: not valid {path.suffix[1:].upper()} ({exc})") from None
+        raise PresetError(f"{path}: not valid {kind} ({exc})") from None
+    if not isinstance(data, dict):
+        raise PresetError(f"{path}: expected a table of preset fields, found a {type(data).__name__}")
     try:
         return preset_from_dict(data)
     except PresetError as exc:

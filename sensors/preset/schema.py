@@ -590,9 +590,19 @@ def from_plain_dict(cls, data: dict[str, Any], where: str = ""):
         except (TypeError, ValueError) as exc:
             raise PresetError(f"{label} = {value!r}: {exc}") from None
         kwargs[name] = value
+    missing = [
+        n
+        for n, f in fields.items()
+        if f.init and n not in kwargs and f.default is f.default_factory is dataclasses.MISSING
+    ]
+    if missing:  # named here: the dataclass's TypeError would speak of __init__ arguments
+        raise PresetError(
+            f"{where or 'preset'}: missing required field(s) {', '.join(missing)}"
+            + ("" if where else " (or a 'base' preset to start from)")
+        )
     try:
         return cls(**kwargs)
-    except TypeError as exc:  # a missing required field
+    except TypeError as exc:
         raise PresetError(f"{where or 'preset'}: {exc}") from None
 
 
