@@ -22,6 +22,7 @@ from __future__ import annotations
 import dataclasses
 import os
 import random
+import re
 from pathlib import Path
 
 import numpy as np
@@ -116,6 +117,22 @@ def export_weights(src: str | Path, dst: str | Path) -> Path:
     return save_checkpoint(dst, {k: payload[k] for k in WEIGHTS_KEYS if k in payload})
 
 
+def _load_failure(path: Path, exc: Exception) -> str:
+    """Why ``torch.load`` failed, in a clause: torch's own messages run to a paragraph of advice
+    (the miniz note, the ``weights_only`` history); the first sentence, or the unpickler's reason,
+    names the fault."""
+    if path.stat().st_size == 0:
+        return "empty file"
+    text = " ".join(str(exc).split())
+    _, sep, reason = text.partition("WeightsUnpickler error: ")
+    if sep:
+        text = reason.split(" Check the documentation")[0]
+    first = re.split(r"(?<=[.!?]) ", text, maxsplit=1)[0][:200]
+    if sep:
+        first = f"weights_only unpickling refused it: {first}"
+    return f"{type(exc).__name__}: {first}" if first else type(exc).__name__
+
+
 def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") -> dict:
     """Load a checkpoint with ``weights_only=True``; errors name the file and what is wrong."""
     path = Path(path)
@@ -125,7 +142,7 @@ def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") 
         payload = torch.load(path, map_location=map_location, weights_only=True)
     except Exception as exc:
         raise CheckpointError(
-            f"{path}: not a readable dtof-studio checkpoint ({type(exc).__name__}: {exc})"
+            f"{path}: not a readable dtof-studio checkpoint ({_load_failure(path, exc)})"
         ) from None
     if not isinstance(payload, dict) or payload.get("format") != FORMAT:
         raise CheckpointError(f"{path}: not a dtof-studio checkpoint (no format tag '{FORMAT}')")

@@ -66,8 +66,9 @@ def _check_resume_settings(ckpt_path: Path, stored: dict | None, config: TrainCo
         pass  # compare the raw dict: the differences are then named below
     differ = config_differences(stored, config.to_dict(), RESUME_FREE_KEYS)
     if differ:
+        shown = "; ".join(differ[:3]) + (f"; and {len(differ) - 3} more" if len(differ) > 3 else "")
         raise CheckpointError(
-            f"{ckpt_path}: cannot resume exactly with different settings ({'; '.join(differ)}); repeat "
+            f"{ckpt_path}: cannot resume exactly with different settings ({shown}); repeat "
             "the original command (only iterations and logging may change), or use another --out / --fresh"
         )
 
