@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import hashlib
 import io
+import json
 import os
 import re
 import tarfile
@@ -28,7 +29,7 @@ from frameio.atomic import atomic_write, ensure_dir, read_json, remove_stale_tem
 from frameio.camera import camera_from_dict
 from frameio.errors import ConfigError, FrameError
 from frameio.frame import Frame, frame_from_files
-from frameio.layout import CAMERA, SCENE_DIR, list_frames
+from frameio.layout import CAMERA, FIELDS, SCENE_DIR, SENSOR_DIR, list_frames
 
 INDEX = "index.json"
 SHARD_NAME = "shard-{:06d}.tar"
@@ -77,12 +78,53 @@ def _sha256(data: bytes) -> str:
     return hashlib.sha256(data).hexdigest()
 
 
+SAMPLE_FIELDS = ("rgb", "z_depth", "mask")
+"""The maps a training or evaluation sample is decoded with (:func:`frame_from_sample`)."""
+
+
+def _decode_json(data: bytes, path: Path) -> dict:
+    try:
+        value = json.loads(data)
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise FrameError(f"{path}: not valid JSON ({exc})") from None
+    if not isinstance(value, dict):
+        raise FrameError(f"{path}: expected a JSON object, got {type(value).__name__}")
+    return value
+
+
+def check_frame_files(folder: Path, files: dict[str, bytes]) -> None:
+    """Decode the files of a frame that ``dtof train`` and ``dtof eval`` read from its sample:
+    ``camera.json``, the maps of :data:`SAMPLE_FIELDS` (against the camera's size), the
+    measurements ``dtof/*.npz``, and parse its other JSON files; other maps (normals, albedo,
+    labels) and ``scene/`` are copied as bytes (decoding every EXR would triple the time of a
+    pack). ``files``: path relative to ``folder`` -> bytes. A corrupt file is a
+    :class:`FrameError` naming it, so that :func:`pack` refuses it instead of shipping it to a
+    training run."""
+    from frameio.measurement import decode_measurement
+
+    camera = camera_from_dict(_decode_json(files[CAMERA], folder / CAMERA), folder / CAMERA)
+    fields = [f for f in SAMPLE_FIELDS if FIELDS[f][0] in files]
+    frame_from_files(
+        folder, camera, files.__getitem__, fields, lambda n: str(folder / n), allow_distortion=True
+    )
+    for rel, data in files.items():
+        if rel.startswith(f"{SENSOR_DIR}/") and rel.endswith(".npz"):
+            decode_measurement(data, str(folder / rel), (camera.height, camera.width))
+        elif rel.endswith(".json") and rel != CAMERA and not rel.startswith(f"{SCENE_DIR}/"):
+            _decode_json(data, folder / rel)
+
+
 def _write_tar(tmp: str, samples: list[tuple[str, Path]], include_scene: bool) -> dict[str, str]:
     digests = {}
     with tarfile.open(tmp, "w", format=tarfile.USTAR_FORMAT) as tar:
         for key, folder in samples:
-            for suffix, path in frame_members(folder, include_scene):
-                data = path.read_bytes()
+            members = [
+                (suffix, path, path.read_bytes()) for suffix, path in frame_members(folder, include_scene)
+            ]
+            check_frame_files(
+                folder, {path.relative_to(folder).as_posix(): data for _, path, data in members}
+            )
+            for suffix, _path, data in members:
                 info = tarfile.TarInfo(f"{key}.{suffix}")
                 info.size, info.mtime, info.mode = len(data), 0, 0o644  # reproducible bytes
                 tar.addfile(info, io.BytesIO(data))
@@ -231,7 +273,7 @@ def _has_end_marker(path: Path, offset: int) -> bool:
 def frame_from_sample(
     key: str,
     files: dict[str, bytes],
-    fields: Iterable[str] = ("rgb", "z_depth", "mask"),
+    fields: Iterable[str] = SAMPLE_FIELDS,
     shard: str = "shard",
 ) -> Frame:
     """Decode a shard sample into a :class:`Frame` (``Frame.path`` is ``<shard>/<key>``).
