@@ -300,8 +300,37 @@ def scan_models(root: str | Path) -> tuple[tuple[str, str], ...]:
         rel = f.relative_to(root).as_posix()
         if f.stat().st_size == 0:
             raise AssetError(f"{f}: empty model file")
+        _check_model_header(f)
         out.append((category_of(rel), rel))
     return tuple(out)
+
+
+_MODEL_MAGIC = {
+    ".glb": (b"glTF",),
+    ".ply": (b"ply\n", b"ply\r\n"),
+    ".blend": (b"BLENDER", b"\x1f\x8b", b"\x28\xb5\x2f\xfd"),  # plain, gzip or zstd compressed
+}
+_BINARY = bytes(set(range(32)) - set(b"\t\n\r\f"))
+
+
+def _check_model_header(path: Path) -> None:
+    """A model file's header is its format's, as for images (Blender's importers skip what they
+    do not understand: a binary file named .obj imported as an empty or partial mesh and
+    rendered): the magic number of .glb, .ply, .blend; .obj and .gltf are text (.gltf JSON).
+    FBX has no fixed header (binary or ASCII) and is left to the import check in Blender."""
+    suffix = path.suffix.lower()
+    head = _head(path, 65536)
+    magic = _MODEL_MAGIC.get(suffix)
+    if magic and not any(head.startswith(m) for m in magic):
+        raise AssetError(f"{path}: not a {suffix[1:].upper()} model (wrong header)")
+    if suffix in (".obj", ".gltf"):
+        bad = next((i for i, b in enumerate(head) if b in _BINARY), None)
+        if bad is not None:
+            raise AssetError(
+                f"{path}: {suffix} model is not text (binary byte {head[bad]:#04x} at offset {bad})"
+            )
+        if suffix == ".gltf" and not head.lstrip(b"\xef\xbb\xbf \t\r\n").startswith(b"{"):
+            raise AssetError(f"{path}: not a glTF JSON file (does not start with '{{')")
 
 
 def scan_library(textures: str = "", hdris: str = "", models: str = "") -> AssetLibrary:

@@ -105,6 +105,11 @@ def _corrupt(root: Path, case: str) -> tuple[str, Path, str]:
         path = root / "models" / "toy" / "bad.obj"
         path.parent.mkdir(parents=True)
         path.write_bytes(b"\x01\x02 not an obj line\n" * 20)
+        words = ".obj model is not text (binary byte 0x01 at offset 0)"  # at recipe load, no Blender
+    elif case == "obj_no_mesh":  # text, but nothing Blender's importer makes a mesh of
+        path = root / "models" / "toy" / "empty.obj"
+        path.parent.mkdir(parents=True)
+        path.write_text("# exported without geometry\n" * 20)
         words = "contains no mesh"
     elif case == "obj_zero_size":
         path = root / "models" / "flat.obj"
@@ -119,7 +124,9 @@ def _corrupt(root: Path, case: str) -> tuple[str, Path, str]:
     return 'models = "models"\nmodel_material = "paint"', path, words
 
 
-@pytest.mark.parametrize("case", ["hdri_unreadable", "obj_garbage", "obj_zero_size", "glb_garbage"])
+@pytest.mark.parametrize(
+    "case", ["hdri_unreadable", "obj_garbage", "obj_no_mesh", "obj_zero_size", "glb_garbage"]
+)
 def test_bad_asset_stops_the_batch_before_any_frame(tmp_path, case):
     keys, path, words = _corrupt(tmp_path, case)
     write_cube(tmp_path / "models_ok" / "cube.obj")
