@@ -84,6 +84,18 @@ def dataset_args(
     ]
 
 
+def without_photo(recipe: str, folder: Path) -> Path:
+    """A copy of ``scenes/<recipe>.toml`` in ``folder`` without its ``[photo]`` table (the shipped
+    recipes end with it), for tests that compare a frame's rgb.png with a plain render of it."""
+    text, found, _ = (ROOT / "scenes" / f"{recipe}.toml").read_text().partition("\n[photo]\n")
+    if not found:
+        raise AssertionError(f"scenes/{recipe}.toml has no [photo] table to take off")
+    Path(folder).mkdir(parents=True, exist_ok=True)
+    path = Path(folder) / f"{recipe}_without_photo.toml"
+    path.write_text(text + "\n", encoding="utf-8")
+    return path
+
+
 def ensure_dataset(
     out: Path,
     recipe: str = "tabletop",
@@ -94,11 +106,23 @@ def ensure_dataset(
     samples: int = 2,
     blender_style: bool = False,
 ) -> Path:
-    """Render ``count`` frames of ``recipe`` into ``out`` unless they are all there; returns ``out``."""
+    """Render ``count`` frames of ``recipe`` (a shipped recipe's name, or a recipe file) into ``out``
+    unless they are all there; returns ``out``."""
     out = Path(out)
     if all(is_finished_frame(frame_dir(out, i)) for i in range(count)):
         return out
-    proc = run_render(dataset_args(out, recipe, count, seed, width, height, samples), blender_style)
+    args = dataset_args(
+        out,
+        Path(recipe).stem if str(recipe).endswith(".toml") else recipe,
+        count,
+        seed,
+        width,
+        height,
+        samples,
+    )
+    if str(recipe).endswith(".toml"):
+        args[1] = str(recipe)
+    proc = run_render(args, blender_style)
     if proc.returncode != 0:
         raise RuntimeError(
             f"rendering {recipe} into {out} failed ({proc.returncode}):\n{proc.stdout}\n{proc.stderr}"

@@ -38,12 +38,29 @@ def _frames(folder: Path) -> list[str]:
     return sorted(p.name for p in folder.iterdir() if is_finished_frame(p))
 
 
+def _assert_camera_equal(a: dict, b: dict, name: str) -> None:
+    """camera.json of two renders of one frame: equal, except that what the photo pipeline measured
+    on the render (metered luminance, the exposure it chose) may differ in the last digits between
+    processes (measured: 3.6e-10 relative), as Cycles' float render does; the 8-bit rgb.png is held
+    to one code value below."""
+    photo_a, photo_b = a.pop("photo", None), b.pop("photo", None)
+    assert a == b, name
+    assert (photo_a is None) == (photo_b is None), name
+    if photo_a is not None:
+        assert photo_a.keys() == photo_b.keys(), name
+        for key, value in photo_a.items():
+            if isinstance(value, float):
+                assert value == pytest.approx(photo_b[key], rel=1e-6, abs=1e-9), (name, key)
+            else:
+                assert value == photo_b[key], (name, key)
+
+
 def _assert_identical(ref: Path, out: Path, names: list[str]) -> None:
     for name in names:
         a, b = ref / name, out / name
         for f in ("spec.json", "scene/scene.xml", "scene/materials.json"):
             assert (a / f).read_bytes() == (b / f).read_bytes(), (name, f)
-        assert read_json(a / "camera.json") == read_json(b / "camera.json"), name
+        _assert_camera_equal(read_json(a / "camera.json"), read_json(b / "camera.json"), name)
         for f, atol in (
             ("z_depth.exr", GEOMETRY_ATOL_M),
             ("ray_distance.exr", GEOMETRY_ATOL_M),

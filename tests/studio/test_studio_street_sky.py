@@ -14,7 +14,7 @@ import sys
 import cv2
 import numpy as np
 import pytest
-from studio_runs import ROOT, ensure_dataset, run_python
+from studio_runs import ROOT, ensure_dataset, run_python, without_photo
 
 from frameio import list_frames, load_frame, read_exr
 from scenes.spec import rotation_matrix_deg, spec_from_json
@@ -24,7 +24,9 @@ from studio.mitsuba.scene_rgb import SKY_TO_WORLD
 @pytest.fixture(scope="module")
 def street(tmp_path_factory):
     root = tmp_path_factory.getbasetemp() / "studio_street_sky"
-    return ensure_dataset(root / "street", "street", count=1, seed=4, width=64, height=48, samples=4)
+    # plain rgb.png: the Mitsuba re-render below is compared with it before any photo effect
+    recipe = without_photo("street", root)
+    return ensure_dataset(root / "street", recipe, count=1, seed=4, width=64, height=48, samples=4)
 
 
 def _spec(folder):
