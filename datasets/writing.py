@@ -52,11 +52,13 @@ def write_frame(
             },
         )
         write_camera(tmp, camera)
-        root = Path(src_root) if src_root else None
+        root = Path(src_root).resolve() if src_root else None
 
         def rel(p: str) -> str:
+            """The source file relative to the dataset root, however SRC was given (absolute,
+            relative, through ``..``); a file outside the root keeps its path as given."""
             try:
-                return str(Path(p).relative_to(root)) if root else p
+                return str(Path(p).resolve().relative_to(root)) if root else p
             except ValueError:
                 return p
 

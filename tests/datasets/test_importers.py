@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 from pathlib import Path
 
 import cv2
@@ -506,6 +507,22 @@ def test_rgbd_open3d_real_samples(tmp_path):
     assert 0.5 < np.median(f.z_depth[f.mask]) < 10
     f = load_frame(by_id["sun_rgbd"], ("z_depth", "mask"))
     assert 0.3 < np.median(f.z_depth[f.mask]) < 8.0 and f.z_depth.max() <= 8.0
+    assert read_json(by_id["redwood/00000"] / "spec.json")["source"]["files"] == {
+        "rgb": "color/00000.jpg",
+        "depth": "depth/00000.png",
+    }
+
+
+@pytest.mark.skipif(not OPEN3D.is_dir(), reason="real samples not present")
+def test_spec_source_files_are_relative_to_the_dataset_however_src_is_given(tmp_path, monkeypatch):
+    # a relative SRC through '..' used to keep that spelling ('../x/real-samples/.../color/00000.jpg')
+    monkeypatch.chdir(tmp_path)
+    relative = os.path.relpath(OPEN3D, tmp_path)
+    assert relative.startswith("..")
+    import_dataset("rgbd_open3d", relative, tmp_path / "out", limit=2)
+    files = [read_json(f / "spec.json")["source"]["files"] for f in list_frames(tmp_path / "out")]
+    assert files[1] == {"rgb": "color/00000.jpg", "depth": "depth/00000.png"}
+    assert all(not v.startswith("..") for f in files for v in f.values())
 
 
 # --------------------------------------------------------------------------- machinery, bad input
