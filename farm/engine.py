@@ -17,7 +17,8 @@ bar counts frames over the whole run, with failures and retries.
 Engines: ``local`` runs at most ``workers`` worker processes at once (threads of this process
 wait on them; nothing heavy is imported here). ``ray`` submits each task as a Ray task (no
 Ray-side retries: the retry policy is the one above) that starts the same worker process; without
-an address a private local cluster of ``workers`` CPUs is started and shut down at the end.
+an address a private local cluster of this machine's CPUs is started (``workers`` tasks at once)
+and shut down at the end.
 
 Threads: workers do not oversubscribe the cores. Each local worker (and each task of a private Ray
 cluster) gets ``cores // workers`` threads (:func:`worker_threads`): the OpenMP/BLAS pools through
@@ -211,7 +212,7 @@ class _RayBackend:
         try:
             if address is None:
                 ray.init(
-                    num_cpus=workers or os.cpu_count() or 1,
+                    num_cpus=os.cpu_count() or 1,  # this machine; --workers limits the tasks at once
                     include_dashboard=False,
                     log_to_driver=False,
                     logging_level=logging.WARNING,
@@ -226,8 +227,9 @@ class _RayBackend:
             ) from None
         cpus = int(ray.cluster_resources().get("CPU", 1))
         self.workers = max(1, min(workers, cpus) if workers else cpus)
-        # A private cluster is this machine: its cores are shared out as locally. On a cluster of
-        # nodes a task is one CPU (Ray packs as many per node as the node has).
+        # A private cluster is this machine: its cores are shared out among the workers as locally
+        # (2 workers on 16 cores: 8 threads each). On a cluster of nodes a task is one CPU (Ray
+        # packs as many per node as the node has).
         self.threads = worker_threads(self.workers, cpus) if self._owns else 1
         self._remote = ray.remote(max_retries=0)(run_task)
 
