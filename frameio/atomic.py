@@ -91,19 +91,25 @@ def write_json(path: str | os.PathLike, obj, sort_keys: bool = False) -> Path:
     return atomic_write_text(path, text)
 
 
+def decode_json(data: bytes | str, source: str | os.PathLike = "JSON") -> dict:
+    """A JSON object from bytes or text; errors name ``source`` (the file the bytes came from)."""
+    try:
+        value = json.loads(data)
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise FrameError(f"{source}: not valid JSON ({exc})") from None
+    if not isinstance(value, dict):
+        raise FrameError(f"{source}: expected a JSON object, got {type(value).__name__}")
+    return value
+
+
 def read_json(path: str | os.PathLike) -> dict:
     """Read a JSON object; errors name the file."""
     path = Path(path)
     try:
-        with open(path, encoding="utf-8") as f:
-            data = json.load(f)
+        data = path.read_bytes()
     except FileNotFoundError:
         raise FrameError(f"{path}: file not found") from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise FrameError(f"{path}: not valid JSON ({exc})") from None
-    if not isinstance(data, dict):
-        raise FrameError(f"{path}: expected a JSON object, got {type(data).__name__}")
-    return data
+    return decode_json(data, path)
 
 
 def save_npz(path: str | os.PathLike, **arrays) -> Path:

@@ -25,7 +25,7 @@ import tarfile
 from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 
-from frameio.atomic import atomic_write, ensure_dir, read_json, remove_stale_temps, write_json
+from frameio.atomic import atomic_write, decode_json, ensure_dir, read_json, remove_stale_temps, write_json
 from frameio.camera import camera_from_dict
 from frameio.errors import ConfigError, FrameError
 from frameio.frame import Frame, frame_from_files
@@ -82,16 +82,6 @@ SAMPLE_FIELDS = ("rgb", "z_depth", "mask")
 """The maps a training or evaluation sample is decoded with (:func:`frame_from_sample`)."""
 
 
-def _decode_json(data: bytes, path: Path) -> dict:
-    try:
-        value = json.loads(data)
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise FrameError(f"{path}: not valid JSON ({exc})") from None
-    if not isinstance(value, dict):
-        raise FrameError(f"{path}: expected a JSON object, got {type(value).__name__}")
-    return value
-
-
 def check_frame_files(folder: Path, files: dict[str, bytes]) -> None:
     """Decode the files of a frame that ``dtof train`` and ``dtof eval`` read from its sample:
     ``camera.json``, the maps of :data:`SAMPLE_FIELDS` (against the camera's size), the
@@ -102,7 +92,7 @@ def check_frame_files(folder: Path, files: dict[str, bytes]) -> None:
     training run."""
     from frameio.measurement import decode_measurement
 
-    camera = camera_from_dict(_decode_json(files[CAMERA], folder / CAMERA), folder / CAMERA)
+    camera = camera_from_dict(decode_json(files[CAMERA], folder / CAMERA), folder / CAMERA)
     fields = [f for f in SAMPLE_FIELDS if FIELDS[f][0] in files]
     frame_from_files(
         folder, camera, files.__getitem__, fields, lambda n: str(folder / n), allow_distortion=True
@@ -111,7 +101,7 @@ def check_frame_files(folder: Path, files: dict[str, bytes]) -> None:
         if rel.startswith(f"{SENSOR_DIR}/") and rel.endswith(".npz"):
             decode_measurement(data, str(folder / rel), (camera.height, camera.width))
         elif rel.endswith(".json") and rel != CAMERA and not rel.startswith(f"{SCENE_DIR}/"):
-            _decode_json(data, folder / rel)
+            decode_json(data, folder / rel)
 
 
 def _write_tar(tmp: str, samples: list[tuple[str, Path]], include_scene: bool) -> dict[str, str]:
@@ -281,7 +271,6 @@ def frame_from_sample(
     A sample without ``camera.json`` or a requested field raises :class:`FrameError` naming the
     shard and the sample.
     """
-    import json
 
     where = f"{shard}:{key}"
     if CAMERA not in files:
