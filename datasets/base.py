@@ -54,6 +54,7 @@ from datasets.records import (  # noqa: F401
     SourceFrame,
     _check_frame,
     check_depth_array,
+    find_root,
     format_version,
     frame_files,
     importer_format,

@@ -21,8 +21,6 @@ import numpy as np
 from datasets.base import (
     FrameData,
     SourceFrame,
-    check_depth_array,
-    frame_files,
     importer_format,
     layout_error,
     listed_path,
@@ -71,13 +69,13 @@ def scan(src: Path, split: str | None, options: dict) -> list[SourceFrame]:
                 "depth": src / pid / "rendered_depth_maps" / f"{img.stem}.pfm",
                 "intrinsics": src / pid / "cams" / f"{img.stem}_cam.txt",
             }
-            frames.append(SourceFrame(f"{pid}/{img.stem}", frame_files(NAME, files, f"for {pid}/{img.name}")))
+            frames.append(SourceFrame.found(NAME, f"{pid}/{img.stem}", files, of=f"for {pid}/{img.name}"))
     return frames
 
 
 def load(src: SourceFrame) -> FrameData:
     rgb = read_image(NAME, src.files["rgb"], "blended image")
-    z = check_depth_array(NAME, src.files["depth"], read_pfm(NAME, src.files["depth"]), rgb.shape[:2])
+    z = read_pfm(NAME, src.files["depth"], hw=rgb.shape[:2])
     K, cam_from_world = read_cam(src.files["intrinsics"])
     return FrameData(
         rgb=rgb,

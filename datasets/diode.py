@@ -37,10 +37,8 @@ from datasets.base import (
     DepthRange,
     FrameData,
     SourceFrame,
-    check_depth_array,
-    frame_files,
+    find_root,
     importer_format,
-    layout_error,
     option_choice,
     option_intrinsics,
     read_image,
@@ -71,13 +69,6 @@ VALID_RANGE = DepthRange()
 """No depth cap, as the devkit's ``metrics.py`` scores."""
 
 
-def _root(src: Path) -> Path:
-    for cand in (src, src / "val"):
-        if any((cand / d).is_dir() for d in ("indoors", "outdoor")):
-            return cand
-    raise layout_error(NAME, src, "no indoors/ or outdoor/ folder")
-
-
 def scan(src: Path, split: str | None, options: dict) -> list[SourceFrame]:
     camera = option_choice(NAME, options, "camera", tuple(CAMERAS), "devkit")
     K, origin = option_intrinsics(options, CAMERAS[camera])
@@ -86,7 +77,7 @@ def scan(src: Path, split: str | None, options: dict) -> list[SourceFrame]:
         "K_origin": f"camera={camera}" if origin == "default" else "--intrinsics",
         "depth_range_m": VALID_RANGE.from_options(NAME, options),
     }
-    root = _root(src)
+    root = find_root(NAME, src, ("", "val"), ("indoors", "outdoor"))
     frames = []
     for domain in DOMAINS[split or "all"]:
         for img in sorted((root / domain).glob("scene_*/scan_*/*.png")):
@@ -97,33 +88,25 @@ def scan(src: Path, split: str | None, options: dict) -> list[SourceFrame]:
             }
             rel = img.relative_to(root).with_suffix("")
             frame_meta = {"domain": domain, **meta}
-            frames.append(SourceFrame(str(rel), frame_files(NAME, files, f"for {img.name}"), frame_meta))
+            frames.append(SourceFrame.found(NAME, str(rel), files, frame_meta, f"for {img.name}"))
     return frames
 
 
 def load(src: SourceFrame) -> FrameData:
     rgb = read_image(NAME, src.files["rgb"], "RGB image")
     hw = rgb.shape[:2]
-    depth = check_depth_array(NAME, src.files["depth"], read_npy(NAME, src.files["depth"], "depth"), hw)
-    mask = check_depth_array(
-        NAME,
-        src.files["mask"],
-        read_npy(NAME, src.files["mask"], "depth mask"),
-        hw,
-        "depth mask",
-        (np.floating, np.integer, np.bool_),
-    )
-    depth_range = VALID_RANGE.of_frame(src.meta)
+    depth = read_npy(NAME, src.files["depth"], "depth", hw)
+    mask = read_npy(NAME, src.files["mask"], "depth mask", hw, (np.floating, np.integer, np.bool_))
     return FrameData(
         rgb=rgb,
         z_depth=depth.astype(np.float32),
-        valid=(mask > 0.5) & depth_range.mask(depth),
+        valid=mask > 0.5,
+        depth_range=VALID_RANGE.of_frame(src.meta),
         K=np.array(src.meta.get("K", K_DIODE)),
         extra={
             "domain": src.meta["domain"],
             "depth_encoding": "float32 npy, metres",
             "intrinsics_from": src.meta.get("K_origin", "camera=devkit"),
-            "valid_depth_range_m": depth_range.as_list(),
         },
     )
 

@@ -40,11 +40,9 @@ from datasets.base import (
     DepthRange,
     FrameData,
     SourceFrame,
-    frame_files,
     importer_format,
     layout_error,
-    read_image,
-    read_png_u16,
+    read_rgb_and_depth,
     read_text,
     require_file,
 )
@@ -99,9 +97,7 @@ def scan(src: Path, split: str | None, options: dict) -> list[SourceFrame]:
             continue
         name = Path(name).stem
         files = {role: root / d / f"{name}{ext}" for role, (d, ext) in FOLDERS.items()}
-        frames.append(
-            SourceFrame(name, frame_files(NAME, files, f"of {name}"), {"depth_range_m": depth_range})
-        )
+        frames.append(SourceFrame.found(NAME, name, files, {"depth_range_m": depth_range}, f"of {name}"))
     return frames
 
 
@@ -115,25 +111,23 @@ def _mask(path: str) -> np.ndarray:
 
 
 def load(src: SourceFrame) -> FrameData:
-    rgb = read_image(NAME, src.files["rgb"], "RGB image")
-    raw = read_png_u16(NAME, src.files["depth"], "depth PNG")
+    rgb, raw = read_rgb_and_depth(NAME, src)
     hw = rgb.shape[:2]
     m_inv, m_tr = _mask(src.files["mask_invalid"]), _mask(src.files["mask_transp"])
-    for role, a in (("depth", raw), ("mask_invalid", m_inv), ("mask_transp", m_tr)):
+    for role, a in (("mask_invalid", m_inv), ("mask_transp", m_tr)):
         if a.shape != hw:
             raise layout_error(NAME, src.files[role], f"{role} is {a.shape}, the image {hw}")
     K = read_calib(src.files["intrinsics"])
     z = (raw.astype(np.float64) * DEPTH_SCALE).astype(np.float32)
-    depth_range = VALID_RANGE.of_frame(src.meta)
     return FrameData(
         rgb=rgb,
         z_depth=z,
-        valid=(raw > 0) & m_inv & m_tr & depth_range.mask(z),
+        valid=m_inv & m_tr,
+        depth_range=VALID_RANGE.of_frame(src.meta),
         K=K,
         extra={
             "depth_encoding": "uint16 PNG, metres = value / 65535 * 50",
             "intrinsics_from": "calib/<name>.txt fx,fy,cx,cy; principal point - 1 (1-based in the toolbox)",
-            "valid_depth_range_m": depth_range.as_list(),
         },
     )
 

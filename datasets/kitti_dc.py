@@ -29,7 +29,7 @@ from datasets.base import (
     DepthRange,
     FrameData,
     SourceFrame,
-    frame_files,
+    find_root,
     importer_format,
     layout_error,
     png_depth_m,
@@ -46,18 +46,13 @@ DEPTH_SCALE = 1.0 / 256.0
 VALID_RANGE = DepthRange()
 """No depth cap: the devkit scores every pixel whose ground truth is valid."""
 OPTIONS = dict(DepthRange.OPTIONS)
-
-
-def _root(src: Path) -> Path:
-    for cand in (src, src / "val_selection_cropped", src / "depth_selection" / "val_selection_cropped"):
-        if (cand / "image").is_dir():
-            return cand
-    raise layout_error(NAME, src / "image", "folder not found")
+ROOT_WRAPPERS = ("", "val_selection_cropped", "depth_selection/val_selection_cropped")
+"""Where ``val_selection_cropped`` may sit below SRC (as given, or the folders of the zip)."""
 
 
 def scan(src: Path, split: str | None, options: dict) -> list[SourceFrame]:
     depth_range = VALID_RANGE.from_options(NAME, options)
-    root = _root(src)
+    root = find_root(NAME, src, ROOT_WRAPPERS, ("image",))
     frames = []
     for img in sorted((root / "image").glob("*.png")):
         if "_sync_image_" not in img.name:
@@ -73,7 +68,7 @@ def scan(src: Path, split: str | None, options: dict) -> list[SourceFrame]:
             "intrinsics": root / "intrinsics" / (img.stem + ".txt"),
         }
         frame_meta = {"depth_range_m": depth_range}
-        frames.append(SourceFrame(img.stem, frame_files(NAME, files, f"for {img.name}"), frame_meta))
+        frames.append(SourceFrame.found(NAME, img.stem, files, frame_meta, f"for {img.name}"))
     return frames
 
 
@@ -83,17 +78,15 @@ def load(src: SourceFrame) -> FrameData:
     gt, sparse = read_png_layers(NAME, src, rgb.shape[:2], layers)
     K = read_matrix_text(NAME, src.files["intrinsics"], (3, 3), "intrinsics")
     z = png_depth_m(gt, DEPTH_SCALE)
-    depth_range = VALID_RANGE.of_frame(src.meta)
     return FrameData(
         rgb=rgb,
         z_depth=z,
-        valid=(gt > 0) & depth_range.mask(z),
+        depth_range=VALID_RANGE.of_frame(src.meta),
         K=K,
         native=sparse_png_input(sparse, DEPTH_SCALE, "Velodyne HDL-64E"),
         extra={
             "depth_encoding": "uint16 PNG, metres = value / 256",
             "ground_truth": "groundtruth_depth",
-            "valid_depth_range_m": depth_range.as_list(),
         },
     )
 

@@ -99,16 +99,14 @@ def load(src: SourceFrame) -> FrameData:
             "640x480; pass --intrinsics fx,fy,cx,cy",
         )
     z = depth.astype(np.float32)
-    depth_range = VALID_RANGE.of_frame(src.meta)
     return FrameData(
         rgb=np.ascontiguousarray(rgb.transpose(1, 2, 0)),
         z_depth=z,
-        valid=depth_range.mask(z),
+        depth_range=VALID_RANGE.of_frame(src.meta),
         K=np.array(src.meta["K"]),
         extra={
             "depth_encoding": "HDF5 'depth' float metres",
             "intrinsics_from": src.meta["K_origin"],
-            "valid_depth_range_m": depth_range.as_list(),
         },
     )
 

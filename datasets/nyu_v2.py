@@ -124,22 +124,20 @@ def load(src: SourceFrame) -> FrameData:
         )
     rgb = np.ascontiguousarray(img.transpose(2, 1, 0))
     z = np.ascontiguousarray(depth.T).astype(np.float32)
-    depth_range = VALID_RANGE.of_frame(src.meta)
-    valid = depth_range.mask(z)
+    valid = None
     if src.meta.get("eigen_crop", True):
         r0, r1, c0, c1 = EIGEN_CROP
-        box = np.zeros_like(valid)
-        box[r0:r1, c0:c1] = True
-        valid &= box
+        valid = np.zeros(z.shape, bool)
+        valid[r0:r1, c0:c1] = True
     return FrameData(
         rgb=rgb,
         z_depth=z,
         valid=valid,
+        depth_range=VALID_RANGE.of_frame(src.meta),
         K=K_NYU,
         extra={
             "depth_encoding": f"MATLAB v7.3 '{key}', metres; >= 10 m (the toolbox's clamp) invalid",
             "ground_truth": key,
-            "valid_depth_range_m": depth_range.as_list(),
             "eigen_crop": bool(src.meta.get("eigen_crop", True)),
             "mat_index_1based": src.meta["index"],
         },

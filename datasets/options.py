@@ -145,8 +145,9 @@ class DepthRange:
     A benchmark format declares the range of its published evaluation once (its ``VALID_RANGE``;
     the module docstring names the source); ``scan`` reads this import's range with
     :meth:`from_options` (``--option min_depth=M`` / ``max_depth=M``, the :attr:`OPTIONS`) into
-    each frame's ``meta["depth_range_m"]``, and ``load`` takes it back with :meth:`of_frame`, masks
-    with :meth:`mask` and records :meth:`as_list` as ``spec.json``'s ``valid_depth_range_m``."""
+    each frame's ``meta["depth_range_m"]``, and ``load`` hands it back with :meth:`of_frame` as
+    ``FrameData.depth_range``, which masks the ground truth with :meth:`mask` and records
+    :meth:`as_list` as ``spec.json``'s ``valid_depth_range_m``."""
 
     min_m: float = 0.0
     max_m: float | None = None

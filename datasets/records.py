@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from datasets.options import DepthRange
 from frameio import (
     FrameError,
     as_rgb,
@@ -45,6 +46,19 @@ class SourceFrame:
     meta: dict = dataclasses.field(default_factory=dict)
     """Whatever else ``load`` needs (JSON-able: an index into a container file, a K, a split)."""
 
+    @classmethod
+    def found(
+        cls,
+        fmt: str,
+        source_id: str,
+        files: dict[str, str | os.PathLike],
+        meta: dict | None = None,
+        of: str = "",
+    ) -> SourceFrame:
+        """The record of a frame whose ``files`` a ``scan`` built, each checked to exist first
+        (:func:`frame_files`: the first missing one is a :class:`LayoutError` naming it)."""
+        return cls(source_id, frame_files(fmt, files, of), dict(meta or {}))
+
 
 @dataclasses.dataclass
 class FrameData:
@@ -66,14 +80,27 @@ class FrameData:
     resolution) plus the sensor's native records (written to ``dtof/native.npz``)."""
     extra: dict = dataclasses.field(default_factory=dict)
     """JSON-able facts for ``spec.json`` (depth encoding, scale, which conversions were made)."""
+    depth_range: DepthRange | None = None
+    """A benchmark's valid ground-truth range for this frame (``VALID_RANGE.of_frame(meta)``):
+    :meth:`valid_mask` keeps only ``min_m < z < max_m`` and ``spec.json`` records it as
+    ``valid_depth_range_m``. None: no range (every z > 0 counts)."""
 
     def valid_mask(self) -> np.ndarray:
         """HxW bool: where the ground truth is usable: only where ``z_depth`` holds a finite value
-        > 0, and there where ``valid`` says so (everywhere when ``valid`` is None). Read this, not
-        ``valid``, which may be None."""
+        > 0, there where ``valid`` says so (everywhere when ``valid`` is None) and inside
+        ``depth_range`` when one is given. Read this, not ``valid``, which may be None."""
         z = np.asarray(self.z_depth)
         mask = np.isfinite(z) & (z > 0)
+        if self.depth_range is not None:
+            mask &= self.depth_range.mask(z)
         return mask if self.valid is None else mask & np.asarray(self.valid, dtype=bool)
+
+    def spec_facts(self) -> dict:
+        """The JSON-able facts ``spec.json`` records for this frame: ``extra``, plus
+        ``valid_depth_range_m`` (``[min_m, max_m]``, max None = no cap) when a range is given."""
+        if self.depth_range is None:
+            return dict(self.extra)
+        return {**self.extra, "valid_depth_range_m": self.depth_range.as_list()}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -220,6 +247,19 @@ def require_dir(fmt: str, path: str | os.PathLike, what: str) -> Path:
     return path
 
 
+def find_root(fmt: str, src: Path, wrappers: Sequence[str], markers: Sequence[str]) -> Path:
+    """The dataset root below ``src``: the first of ``src / w`` for ``w`` in ``wrappers`` (``""``
+    = ``src`` itself, e.g. the folder an archive unpacks into) that holds one of the folders
+    ``markers``. None does: a :class:`LayoutError` naming the first marker folder and where it looked."""
+    for wrapper in wrappers:
+        cand = src / wrapper if wrapper else src
+        if any((cand / m).is_dir() for m in markers):
+            return cand
+    looked = ", ".join(f"{w}/" if w else "." for w in wrappers)
+    want = " or ".join(f"{m}/" for m in markers)
+    raise layout_error(fmt, src / markers[0], f"folder not found: no {want} in {looked}")
+
+
 def frame_files(fmt: str, files: dict[str, str | os.PathLike], of: str = "") -> dict[str, str]:
     """A :class:`SourceFrame`'s ``files`` (role -> path as str) from the paths a ``scan`` built,
     each checked in order to be a file: the first missing one is a :class:`LayoutError` naming it,
@@ -291,13 +331,21 @@ def read_png_layers(
     return arrays
 
 
-def read_npy(fmt: str, path: str | os.PathLike, what: str) -> np.ndarray:
-    """A ``.npy`` array (no pickles); errors name the file."""
+def read_npy(
+    fmt: str,
+    path: str | os.PathLike,
+    what: str,
+    hw: tuple[int, int] | None = None,
+    dtypes: tuple = (np.floating,),
+) -> np.ndarray:
+    """A ``.npy`` array (no pickles); errors name the file. With ``hw``, an image layer of that
+    size: a trailing channel of 1 squeezed, dtype of one of ``dtypes`` (:func:`check_depth_array`)."""
     path = require_file(fmt, path, what)
     try:
-        return np.load(path, allow_pickle=False)
+        array = np.load(path, allow_pickle=False)
     except Exception as exc:
         raise layout_error(fmt, path, f"{what} is not a readable .npy file ({exc})") from None
+    return array if hw is None else check_depth_array(fmt, path, array, hw, what, dtypes)
 
 
 def read_h5(fmt: str, path: str | os.PathLike, keys: Sequence[str], optional: Sequence[str] = ()) -> dict:
@@ -323,8 +371,11 @@ def read_h5(fmt: str, path: str | os.PathLike, keys: Sequence[str], optional: Se
         return out
 
 
-def read_pfm(fmt: str, path: str | os.PathLike, what: str = "PFM depth") -> np.ndarray:
-    """A greyscale PFM (``Pf``) as HxW float32, top row first (PFM stores bottom row first)."""
+def read_pfm(
+    fmt: str, path: str | os.PathLike, what: str = "PFM depth", hw: tuple[int, int] | None = None
+) -> np.ndarray:
+    """A greyscale PFM (``Pf``) as HxW float32, top row first (PFM stores bottom row first); with
+    ``hw``, one of that size (else a :class:`LayoutError` naming the file)."""
     path = require_file(fmt, path, what)
     with open(path, "rb") as f:
         header = f.readline().strip()
@@ -341,7 +392,8 @@ def read_pfm(fmt: str, path: str | os.PathLike, what: str = "PFM depth") -> np.n
     if data.size != width * height * channels:
         raise layout_error(fmt, path, f"{what}: {data.size} floats for a {width}x{height}x{channels} PFM")
     data = data.reshape(height, width, channels)[::-1]
-    return np.ascontiguousarray(data[:, :, 0], dtype=np.float32)
+    depth = np.ascontiguousarray(data[:, :, 0], dtype=np.float32)
+    return depth if hw is None else check_depth_array(fmt, path, depth, hw, what)
 
 
 def read_matrix_text(fmt: str, path: str | os.PathLike, shape: tuple[int, int], what: str) -> np.ndarray:

@@ -21,7 +21,6 @@ import numpy as np
 from datasets.base import (
     FrameData,
     SourceFrame,
-    check_depth_array,
     importer_format,
     layout_error,
     read_image,
@@ -81,8 +80,7 @@ def scan(src: Path, split: str | None, options: dict) -> list[SourceFrame]:
 
 def load(src: SourceFrame) -> FrameData:
     rgb = read_image(NAME, src.files["rgb"], "image_left PNG")
-    raw = read_npy(NAME, src.files["depth"], "depth_left")
-    z = check_depth_array(NAME, src.files["depth"], raw, rgb.shape[:2])
+    z = read_npy(NAME, src.files["depth"], "depth_left", rgb.shape[:2])
     pose = None
     if "pose" in src.meta:
         tx, ty, tz, qx, qy, qz, qw = src.meta["pose"]

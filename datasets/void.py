@@ -135,7 +135,6 @@ def load(src: SourceFrame) -> FrameData:
     gt, sparse, validity = read_png_layers(NAME, src, rgb.shape[:2], layers, label="")
     K = read_matrix_text(NAME, src.files["intrinsics"], (3, 3), "K.txt")
     z = png_depth_m(gt, DEPTH_SCALE)
-    depth_range = VALID_RANGE.of_frame(src.meta)
     pose = None
     if "absolute_pose" in src.files:
         path = Path(src.files["absolute_pose"])
@@ -148,14 +147,13 @@ def load(src: SourceFrame) -> FrameData:
     return FrameData(
         rgb=rgb,
         z_depth=z,
-        valid=(gt > 0) & depth_range.mask(z),
+        depth_range=VALID_RANGE.of_frame(src.meta),
         K=K,
         world_from_camera=pose,
         native=native,
         extra={
             "depth_encoding": "uint16 PNG, metres = value / 256",
             "ground_truth": "ground_truth",
-            "valid_depth_range_m": depth_range.as_list(),
         },
     )
 

@@ -72,7 +72,7 @@ def write_frame(
             "index": index,
             "importer_version": format_version(fmt),
             "has_native": data.native is not None,
-            **data.extra,
+            **data.spec_facts(),
         }
         write_json(tmp / "spec.json", spec)
         if data.native is not None:

@@ -93,7 +93,6 @@ def load(src: SourceFrame) -> FrameData:
         raise layout_error(NAME, path, f"key 'rgb' must be HxWx3 uint8, got {rgb.dtype} {rgb.shape}")
     hw = rgb.shape[:2]
     depth = check_depth_array(NAME, path, d["depth"], hw, "key 'depth'")
-    depth_range = VALID_RANGE.of_frame(src.meta)
     hist, fr, zmask = np.asarray(d["hist_data"]), np.asarray(d["fr"]), np.asarray(d["mask"]).reshape(-1)
     n = zmask.size
     if hist.shape != (n, 2) or fr.shape != (n, 4):
@@ -119,13 +118,12 @@ def load(src: SourceFrame) -> FrameData:
     return FrameData(
         rgb=rgb.copy(),
         z_depth=depth.astype(np.float32),
-        valid=depth_range.mask(depth),
+        depth_range=VALID_RANGE.of_frame(src.meta),
         K=np.array(src.meta.get("K", K_ZJUL5)),
         native=native,
         extra={
             "depth_encoding": "HDF5 float metres",
             "zones": int(n),
-            "valid_depth_range_m": depth_range.as_list(),
         },
     )
 

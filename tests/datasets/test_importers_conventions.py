@@ -231,3 +231,50 @@ def test_every_bumped_format_says_what_changed():
         assert fmt.version >= 1 and len(fmt.changes) == fmt.version - 1, name
     bumped = {n for n in format_names() if get_format(n).version > 1}
     assert {"hypersim", "eth3d", "nyu_raw", "nyu_v2", "sun_rgbd", "rgbd_open3d", "zjul5", "ibims1"} <= bumped
+
+
+# --------------------------------------------------------------------------- shared format helpers
+
+
+def test_a_frames_depth_range_masks_the_ground_truth_and_is_recorded():
+    """``FrameData.depth_range`` is the one place a benchmark range applies: the mask keeps only
+    min < z < max (strict, as the devkits compare) and spec.json records the range."""
+    from datasets.base import DepthRange, FrameData
+
+    z = np.array([[0.0, 0.001, 0.0011, 5.0], [9.9999, 10.0, np.inf, np.nan]], np.float32)
+    data = FrameData(
+        rgb=np.zeros((2, 4, 3), np.uint8),
+        z_depth=z,
+        K=np.eye(3),
+        valid=np.array([[1, 1, 1, 0], [1, 1, 1, 1]], bool),
+        depth_range=DepthRange(0.001, 10.0),
+        extra={"depth_encoding": "test"},
+    )
+    expected = np.array([[0, 0, 1, 0], [1, 0, 0, 0]], bool)
+    np.testing.assert_array_equal(data.valid_mask(), expected)
+    assert data.spec_facts() == {"depth_encoding": "test", "valid_depth_range_m": [0.001, 10.0]}
+    assert "valid_depth_range_m" not in FrameData(rgb=data.rgb, z_depth=z, K=np.eye(3)).spec_facts()
+
+
+def test_dataset_roots_source_frames_and_sized_npy_layers_name_what_is_missing(tmp_path):
+    from datasets.base import LayoutError, SourceFrame, find_root, read_npy
+
+    (tmp_path / "depth_selection" / "val_selection_cropped" / "image").mkdir(parents=True)
+    wrappers = ("", "val_selection_cropped", "depth_selection/val_selection_cropped")
+    assert find_root("kitti_dc", tmp_path, wrappers, ("image",)) == tmp_path / wrappers[2]
+    with pytest.raises(LayoutError, match=r"indoors.*folder not found: no indoors/ or outdoor/ in \., val/"):
+        find_root("diode", tmp_path, ("", "val"), ("indoors", "outdoor"))
+
+    (tmp_path / "a.png").write_bytes(b"x")
+    frame = SourceFrame.found("kitti_dc", "a", {"rgb": tmp_path / "a.png"}, {"k": 1})
+    assert frame == SourceFrame("a", {"rgb": str(tmp_path / "a.png")}, {"k": 1})
+    with pytest.raises(LayoutError, match=r"b\.png.*depth file for a\.png not found"):
+        files = {"rgb": tmp_path / "a.png", "depth": tmp_path / "b.png"}
+        SourceFrame.found("kitti_dc", "a", files, of="for a.png")
+
+    np.save(tmp_path / "d.npy", np.ones((4, 6, 1), np.float32))
+    assert read_npy("diode", tmp_path / "d.npy", "depth", (4, 6)).shape == (4, 6)
+    with pytest.raises(LayoutError, match=r"d\.npy.*depth has shape \(4, 6\), expected 6x4"):
+        read_npy("diode", tmp_path / "d.npy", "depth", (6, 4))
+    with pytest.raises(LayoutError, match=r"d\.npy.*mask has dtype float32, expected bool_"):
+        read_npy("diode", tmp_path / "d.npy", "mask", (4, 6), (np.bool_,))
