@@ -199,32 +199,23 @@ def _setup(config: TrainConfig, resume: bool) -> _Run:
     from trainer.preprocess import depth_options
 
     collate_fn = functools.partial(collate_prepared, **depth_options(model_config))
+    # what both data paths draw: batch ``step`` of this rank is a pure function of these
+    steps = dict(
+        config=config.data,
+        batch_size=config.batch_size,
+        total_steps=config.iterations,
+        seed=config.seed,
+        warmup_steps=config.warmup_steps,
+        rank=dist_info.rank,
+        world_size=dist_info.world_size,
+        start_step=start_step,
+    )
     if streaming:
-        dataset = StreamingFrames(
-            config.data,
-            config.batch_size,
-            config.iterations,
-            config.seed,
-            config.warmup_steps,
-            rank=dist_info.rank,
-            world_size=dist_info.world_size,
-            start_step=start_step,
-            collate_fn=collate_fn,
-        )
+        dataset = StreamingFrames(**steps, collate_fn=collate_fn)
         sampler = _StreamState(start_step, config.seed, dist_info.rank, dist_info.world_size)
     else:
-        sampler = StepBatchSampler(
-            len(dataset),
-            config.batch_size,
-            config.iterations,
-            config.data,
-            config.seed,
-            warmup_steps=config.warmup_steps,
-            rank=dist_info.rank,
-            world_size=dist_info.world_size,
-            start_step=start_step,
-            dataset_sizes=dataset.dataset_sizes if config.data.data_weights is not None else None,
-        )
+        sizes = dataset.dataset_sizes if config.data.data_weights is not None else None
+        sampler = StepBatchSampler(len(dataset), **steps, dataset_sizes=sizes)
         if payload is not None:
             sampler.load_state_dict(payload["sampler"] | {"start_step": start_step})
     net = model

@@ -168,6 +168,25 @@ def sample_range(rng: np.random.Generator, bounds: tuple[float, float]) -> float
     return lo if hi <= lo else float(rng.uniform(lo, hi))
 
 
+def drawn_range(default: tuple[float, float], lo: float | None = None, hi: float | None = None):
+    """A step's field holding a (min, max) range it draws a value from per call (:func:`sample_range`),
+    whose ends must lie in [lo, hi] (None = unbounded); :meth:`Step.__post_init__` checks it with
+    :func:`check_bounds`, naming ``<Step>.<field>``."""
+    return dataclasses.field(default=default, metadata={"bounds": (lo, hi)})
+
+
+def check_drawn_ranges(config) -> None:
+    """Check every :func:`drawn_range` field of a dataclass instance against its bounds (a
+    :class:`ConfigError` naming ``<Class>.<field>`` and the value)."""
+    for field in dataclasses.fields(config):
+        if "bounds" in field.metadata:
+            check_bounds(
+                f"{type(config).__name__}.{field.name}",
+                getattr(config, field.name),
+                *field.metadata["bounds"],
+            )
+
+
 def check_bounds(name: str, bounds: tuple[float, float], lo: float | None = None, hi: float | None = None):
     """Validate a (min, max) range field; raises naming the field and value."""
     if len(bounds) != 2 or not all(np.isfinite(b) for b in bounds) or bounds[0] > bounds[1]:

@@ -9,9 +9,9 @@ import numpy as np
 
 from frameio.errors import ConfigError
 from sensors.imagespace._common import (
-    check_bounds,
     depth_edges,
     distance_to_mask_px,
+    drawn_range,
     image_diagonal_px,
     sample_range,
 )
@@ -99,14 +99,10 @@ def _remove(sparse: np.ndarray, mask: np.ndarray) -> np.ndarray:
 class SquareHoles(Step):
     """Remove random squares covering a drawn fraction of the image."""
 
-    coverage: tuple[float, float] = (0.05, 0.25)
+    coverage: tuple[float, float] = drawn_range((0.05, 0.25), lo=0.0, hi=1.0)
     """Range of the masked fraction of the image, 0..1."""
-    side_frac: tuple[float, float] = (0.05, 0.25)
+    side_frac: tuple[float, float] = drawn_range((0.05, 0.25), lo=1e-6, hi=1.0)
     """Range of square sides as a fraction of min(H, W)."""
-
-    def __post_init__(self):
-        check_bounds("SquareHoles.coverage", self.coverage, lo=0.0, hi=1.0)
-        check_bounds("SquareHoles.side_frac", self.side_frac, lo=1e-6, hi=1.0)
 
     def mask(self, shape, rng):
         return square_mask(shape, sample_range(rng, self.coverage), rng, self.side_frac)
@@ -119,14 +115,10 @@ class SquareHoles(Step):
 class PerlinHoles(Step):
     """Remove irregular Perlin-noise blobs covering a drawn fraction of the image."""
 
-    coverage: tuple[float, float] = (0.05, 0.3)
+    coverage: tuple[float, float] = drawn_range((0.05, 0.3), lo=0.0, hi=1.0)
     """Range of the masked fraction of the image, 0..1."""
-    cell_frac: tuple[float, float] = (0.1, 0.3)
+    cell_frac: tuple[float, float] = drawn_range((0.1, 0.3), lo=1e-4)
     """Range of the blob scale (Perlin lattice spacing) as a fraction of max(H, W)."""
-
-    def __post_init__(self):
-        check_bounds("PerlinHoles.coverage", self.coverage, lo=0.0, hi=1.0)
-        check_bounds("PerlinHoles.cell_frac", self.cell_frac, lo=1e-4)
 
     def mask(self, shape, rng):
         return perlin_mask(shape, sample_range(rng, self.coverage), rng, sample_range(rng, self.cell_frac))
@@ -139,11 +131,8 @@ class PerlinHoles(Step):
 class EdgeHoles(Step):
     """Remove regions aligned with the ground truth's depth edges."""
 
-    max_width_frac_diag: tuple[float, float] = (0.005, 0.02)
+    max_width_frac_diag: tuple[float, float] = drawn_range((0.005, 0.02), lo=0.0, hi=1.0)
     """Range of the largest band width as a fraction of the image diagonal."""
-
-    def __post_init__(self):
-        check_bounds("EdgeHoles.max_width_frac_diag", self.max_width_frac_diag, lo=0.0, hi=1.0)
 
     def apply(self, sparse, gt, rng):
         width = sample_range(rng, self.max_width_frac_diag) * image_diagonal_px(sparse.shape)

@@ -10,7 +10,7 @@ import cv2
 import numpy as np
 
 from frameio.errors import ConfigError
-from sensors.imagespace._common import check_bounds, image_diagonal_px, measured_indices, sample_range
+from sensors.imagespace._common import drawn_range, image_diagonal_px, measured_indices, sample_range
 from sensors.imagespace.perlin import perlin_noise
 from sensors.imagespace.steps import Step
 
@@ -19,11 +19,8 @@ from sensors.imagespace.steps import Step
 class GaussianNoise(Step):
     """Multiplicative Gaussian depth noise: z' = z (1 + sigma n), n ~ N(0, 1) per measurement."""
 
-    sigma_rel: tuple[float, float] = (0.0, 0.02)
+    sigma_rel: tuple[float, float] = drawn_range((0.0, 0.02), lo=0.0, hi=1.0)
     """Range of sigma (fraction of the depth) drawn per sample."""
-
-    def __post_init__(self):
-        check_bounds("GaussianNoise.sigma_rel", self.sigma_rel, lo=0.0, hi=1.0)
 
     def apply(self, sparse, gt, rng):
         sigma = sample_range(rng, self.sigma_rel)
@@ -112,14 +109,14 @@ class SpatialJitter(Step):
     to a bound drawn per sample as a fraction of the image diagonal (see :func:`jitter_points`;
     dense maps get :func:`warp_smooth`)."""
 
-    max_radius_frac_diag: tuple[float, float] = (0.0, 0.005)
+    max_radius_frac_diag: tuple[float, float] = drawn_range((0.0, 0.005), lo=0.0, hi=1.0)
     """Range of the jitter bound as a fraction of the image diagonal (0.005 = 4 px at 640x480)."""
     dense_fraction: float = 0.05
     """Maps with more measurements than this fraction of the pixels (sub-VGA, dense sensor maps)
     are warped by a smooth random displacement field instead, so they stay dense."""
 
     def __post_init__(self):
-        check_bounds("SpatialJitter.max_radius_frac_diag", self.max_radius_frac_diag, lo=0.0, hi=1.0)
+        super().__post_init__()
         if not 0.0 <= self.dense_fraction <= 1.0:
             raise ConfigError(f"SpatialJitter.dense_fraction must be in [0, 1], got {self.dense_fraction}")
 
@@ -173,11 +170,8 @@ class Outliers(Step):
     """Outliers (multipath, specular and transparent surfaces): a fraction of the measurements
     get a depth uniform between the ground truth's near and far planes."""
 
-    fraction: tuple[float, float] = (0.002, 0.01)
+    fraction: tuple[float, float] = drawn_range((0.002, 0.01), lo=0.0, hi=1.0)
     """Range of the outlier fraction of the measurements (paper: 0.2-1.0%)."""
-
-    def __post_init__(self):
-        check_bounds("Outliers.fraction", self.fraction, lo=0.0, hi=1.0)
 
     def apply(self, sparse, gt, rng):
         near, far = gt.near_far_m

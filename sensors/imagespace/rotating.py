@@ -25,7 +25,8 @@ import numpy as np
 
 from frameio.errors import ConfigError, FrameError
 from sensors.imagespace._common import (
-    check_bounds,
+    check_drawn_ranges,
+    drawn_range,
     normalised_rays,
     sample_range,
     scatter_min,
@@ -37,15 +38,15 @@ from sensors.imagespace.steps import Step
 class RotatingConfig:
     """Ranges the stochastic scan parameters are drawn from (each uniform in [min, max])."""
 
-    azimuth_step_deg: tuple[float, float] = (0.33, 2.0)
+    azimuth_step_deg: tuple[float, float] = drawn_range((0.33, 2.0), lo=1e-3, hi=90.0)
     """Horizontal angular resolution (deg between firings on a ring). Paper: 0.33-2."""
-    elevation_step_deg: tuple[float, float] = (0.1, 0.4)
+    elevation_step_deg: tuple[float, float] = drawn_range((0.1, 0.4), lo=1e-3, hi=90.0)
     """Vertical angular resolution (deg between rings). Paper: 0.1-0.4."""
-    fov_lower_deg: tuple[float, float] = (-30.0, -10.0)
+    fov_lower_deg: tuple[float, float] = drawn_range((-30.0, -10.0), lo=-89.0, hi=89.0)
     """Lowest ring elevation (deg, sensor frame, up positive). Paper: FoV within -30..30."""
-    fov_upper_deg: tuple[float, float] = (10.0, 30.0)
+    fov_upper_deg: tuple[float, float] = drawn_range((10.0, 30.0), lo=-89.0, hi=89.0)
     """Highest ring elevation (deg)."""
-    range_noise_rel: tuple[float, float] = (0.0, 0.001)
+    range_noise_rel: tuple[float, float] = drawn_range((0.0, 0.001), lo=0.0)
     """Standard deviation of Gaussian range noise as a fraction of the range. Paper: up to 0.001."""
     offset_m: tuple[float, float, float] = (0.1, 0.2, 0.2)
     """Largest |offset| of the sensor from the camera centre along camera x, y, z (metres)."""
@@ -58,11 +59,7 @@ class RotatingConfig:
     """Returns beyond this range are dropped (VLP-16: 100 m, VLP-32C: 200 m)."""
 
     def __post_init__(self):
-        check_bounds("azimuth_step_deg", self.azimuth_step_deg, lo=1e-3, hi=90.0)
-        check_bounds("elevation_step_deg", self.elevation_step_deg, lo=1e-3, hi=90.0)
-        check_bounds("fov_lower_deg", self.fov_lower_deg, lo=-89.0, hi=89.0)
-        check_bounds("fov_upper_deg", self.fov_upper_deg, lo=-89.0, hi=89.0)
-        check_bounds("range_noise_rel", self.range_noise_rel, lo=0.0)
+        check_drawn_ranges(self)
         if self.fov_lower_deg[1] > self.fov_upper_deg[0]:
             raise ConfigError(
                 f"fov_lower_deg {self.fov_lower_deg} overlaps fov_upper_deg {self.fov_upper_deg}"

@@ -12,7 +12,7 @@ import dataclasses
 import numpy as np
 
 from frameio.errors import ConfigError
-from sensors.imagespace._common import GroundTruth, resample_nearest
+from sensors.imagespace._common import GroundTruth, check_drawn_ranges, resample_nearest
 
 
 def _check_rng(rng) -> np.random.Generator:
@@ -23,6 +23,11 @@ def _check_rng(rng) -> np.random.Generator:
 
 class Step:
     """Base of every simulator step and of :class:`Pipeline`."""
+
+    def __post_init__(self):
+        """Check every :func:`drawn_range` field against its bounds (a :class:`ConfigError`
+        naming ``<Step>.<field>`` and the value); a step with more checks calls this first."""
+        check_drawn_ranges(self)
 
     def apply(self, sparse: np.ndarray, gt: GroundTruth, rng: np.random.Generator) -> np.ndarray:
         """Transform ``sparse`` (float32 metres, 0 = none; may be modified in place and returned);

@@ -14,7 +14,7 @@ import dataclasses
 
 import numpy as np
 
-from sensors.imagespace._common import check_bounds, depth_edges, resample_nearest, sample_range
+from sensors.imagespace._common import depth_edges, drawn_range, resample_nearest, sample_range
 from sensors.imagespace.morphology import morph_boundaries
 from sensors.imagespace.perlin import perlin_noise
 from sensors.imagespace.steps import Step
@@ -35,21 +35,16 @@ def upsample_nearest(low: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
 class SubVGA(Step):
     """Sub-VGA flash sensor (ARKit-like 256x192, 320x240, 160x120 ... SPAD arrays)."""
 
-    width_px: tuple[int, int] = (80, 320)
+    width_px: tuple[int, int] = drawn_range((80, 320), lo=1)
     """Range of the sensor's width in pixels (height follows the input aspect ratio); the width
     is never more than the input's."""
-    max_radius_px: tuple[int, int] = (1, 3)
+    max_radius_px: tuple[int, int] = drawn_range((1, 3), lo=0)
     """Range of the largest erosion/dilation radius, in sensor (low-res) pixels."""
-    cell_frac: tuple[float, float] = (0.15, 0.5)
+    cell_frac: tuple[float, float] = drawn_range((0.15, 0.5), lo=1e-3)
     """Range of the Perlin lattice spacing as a fraction of the sensor width (feature size of
     the radius field)."""
     octaves: int = 2
     """Perlin octaves of the radius field."""
-
-    def __post_init__(self):
-        check_bounds("SubVGA.width_px", self.width_px, lo=1)
-        check_bounds("SubVGA.max_radius_px", self.max_radius_px, lo=0)
-        check_bounds("SubVGA.cell_frac", self.cell_frac, lo=1e-3)
 
     def sensor_shape(self, shape: tuple[int, int], rng: np.random.Generator) -> tuple[int, int]:
         """Sample the low-res (h, w) for an input of ``shape``."""

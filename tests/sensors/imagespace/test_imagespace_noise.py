@@ -206,3 +206,44 @@ def test_noise_preset_on_a_simulated_sensor_map_only_degrades_its_measurements()
         assert vals.size == 0 or (vals.min() >= near * 0.9 and vals.max() <= far * 1.1)
         changed += int(not np.array_equal(out, sensor))
     assert changed > 20
+
+
+def _ranged_classes():
+    """Every image-space step (and config) with drawn-range fields, with those fields' bounds."""
+    import dataclasses
+    import importlib
+
+    found = {}
+    for mod in ("masks", "noise", "rotating", "subvga"):
+        module = importlib.import_module(f"sensors.imagespace.{mod}")
+        for obj in vars(module).values():
+            if isinstance(obj, type) and dataclasses.is_dataclass(obj) and obj.__module__ == module.__name__:
+                ranged = {f.name: f.metadata["bounds"] for f in dataclasses.fields(obj) if "bounds" in f.metadata}
+                if ranged:
+                    found[obj.__name__] = (obj, ranged)
+    return found
+
+
+RANGED = _ranged_classes()
+
+
+def test_the_steps_declare_their_drawn_ranges():
+    assert {"SquareHoles", "PerlinHoles", "EdgeHoles", "GaussianNoise", "SpatialJitter", "Outliers"} <= set(RANGED)
+    assert {"SubVGA", "RotatingConfig"} <= set(RANGED)
+
+
+@pytest.mark.parametrize("name", sorted(RANGED))
+def test_a_drawn_range_outside_its_bounds_or_reversed_is_refused_by_name(name):
+    from frameio.errors import ConfigError
+
+    cls, ranged = RANGED[name]
+    cls()  # the defaults are inside their bounds
+    for field, (lo, hi) in ranged.items():
+        bad = [(1.0, 0.5)]  # reversed
+        if lo is not None:
+            bad.append((lo - 1.0, lo))
+        if hi is not None:
+            bad.append((hi, hi + 1.0))
+        for value in bad:
+            with pytest.raises(ConfigError, match=rf"^{name}\.{field} must be"):
+                cls(**{field: value})
