@@ -218,7 +218,8 @@ def _ranged_classes():
         module = importlib.import_module(f"sensors.imagespace.{mod}")
         for obj in vars(module).values():
             if isinstance(obj, type) and dataclasses.is_dataclass(obj) and obj.__module__ == module.__name__:
-                ranged = {f.name: f.metadata["bounds"] for f in dataclasses.fields(obj) if "bounds" in f.metadata}
+                fields = dataclasses.fields(obj)
+                ranged = {f.name: f.metadata["bounds"] for f in fields if "bounds" in f.metadata}
                 if ranged:
                     found[obj.__name__] = (obj, ranged)
     return found
@@ -228,7 +229,8 @@ RANGED = _ranged_classes()
 
 
 def test_the_steps_declare_their_drawn_ranges():
-    assert {"SquareHoles", "PerlinHoles", "EdgeHoles", "GaussianNoise", "SpatialJitter", "Outliers"} <= set(RANGED)
+    assert {"SquareHoles", "PerlinHoles", "EdgeHoles", "GaussianNoise", "SpatialJitter"} <= set(RANGED)
+    assert {"Outliers"} <= set(RANGED)
     assert {"SubVGA", "RotatingConfig"} <= set(RANGED)
 
 
