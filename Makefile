@@ -3,7 +3,7 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 export MPLBACKEND ?= Agg
 
-.PHONY: setup demo test bench lint train-small clean-venv
+.PHONY: setup demo test bench lint train-small transfer-study clean-venv
 
 setup:
 	@bash tools/bootstrap.sh
@@ -18,6 +18,11 @@ test: setup
 
 train-small: setup
 	$(PY) -m trainer.recipes small-cpu
+
+# Issue 26's transfer study: one dataset per look (camera-pipeline features off in turn), the
+# small-cpu model trained on each, scored on the real RGB-D dev set (hours on 2 cores; resumable).
+transfer-study: setup
+	$(PY) -m trainer.transfer_study --docs docs/studies
 
 bench: setup
 	$(PY) -m bench.run_all

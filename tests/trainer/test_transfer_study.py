@@ -1,0 +1,121 @@
+"""The transfer study of issue 26 (trainer/transfer_study.py): the variants' recipes switch off
+what they say and nothing else, and a toy study renders, trains and scores each variant with the
+same scenes."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from frameio.errors import ConfigError
+from scenes.recipe import load_recipe
+from trainer.real_eval import REAL_ROOT
+from trainer.transfer_study import (
+    RECIPES,
+    REPO,
+    VARIANTS,
+    Budget,
+    markdown_table,
+    set_photo_keys,
+    write_variant_recipes,
+)
+
+pytestmark = pytest.mark.trainer
+
+
+def _photo(path) -> dict:
+    photo = load_recipe(path).sections["photo"]
+    out = {}
+    for key, value in photo.items():
+        out[key] = value.sample(np.random.default_rng(0)) if hasattr(value, "sample") else value
+    return out
+
+
+@pytest.mark.parametrize("variant", [v for v in VARIANTS if v != "default"])
+def test_each_variant_switches_off_its_feature_and_keeps_the_rest(tmp_path, variant):
+    default = {
+        r: _photo(p) for r, p in zip(RECIPES, write_variant_recipes("default", RECIPES, tmp_path / "d"))
+    }
+    paths = write_variant_recipes(variant, RECIPES, tmp_path / variant)
+    for recipe, path in zip(RECIPES, paths):
+        assert default[recipe]["auto_exposure"] and default[recipe]["jpeg"], recipe  # the shipped look
+        photo = _photo(path)
+        changed = {k for k in photo if photo[k] != default[recipe][k]}
+        expected = {
+            "no_photo": {
+                "auto_exposure",
+                "exposure_target",
+                "exposure_compensation_ev",
+                "white_balance_kelvin",
+            }
+            | {"noise_shot", "noise_read", "jpeg", "jpeg_quality"},
+            "no_exposure": {"auto_exposure", "exposure_compensation_ev"},
+            "no_white_balance": {"white_balance_kelvin"},
+            "no_noise": {"noise_shot", "noise_read"},
+            "no_jpeg": {"jpeg"},
+        }[variant]
+        assert changed <= expected and changed, (recipe, changed)
+        off = {"auto_exposure": False, "jpeg": False, "noise_shot": 0.0, "noise_read": 0.0}
+        for key in changed & set(off):
+            assert photo[key] == off[key], (recipe, key)
+        if "white_balance_kelvin" in changed:
+            assert photo["white_balance_kelvin"] == 6504.0
+        # everything before [photo] is the shipped text
+        shipped = (REPO / "scenes" / f"{recipe}.toml").read_text(encoding="utf-8")
+        before = path.read_text(encoding="utf-8").partition("\n[photo]\n")[0]
+        assert before.rstrip("\n") == shipped.partition("\n[photo]\n")[0].rstrip("\n")
+
+
+def test_an_edit_of_a_key_the_recipe_lacks_names_it():
+    with pytest.raises(ConfigError, match="no key 'exposure_fancy'"):
+        set_photo_keys(exposure_fancy="1")("[recipe]\nname = 'x'\n\n[photo]\njpeg = true\n")
+    with pytest.raises(ConfigError, match=r"\[photo\]"):
+        set_photo_keys(jpeg="false")("[recipe]\nname = 'x'\n")
+    with pytest.raises(ConfigError, match="unknown variant 'sepia'"):
+        write_variant_recipes("sepia", RECIPES, None)
+
+
+@pytest.mark.skipif(not REAL_ROOT.is_dir(), reason="real samples not present")
+def test_a_toy_study_trains_and_scores_each_variant_on_the_same_scenes(tmp_path):
+    from frameio import read_exr, read_image, read_json
+    from trainer.transfer_study import plot, run_transfer_study
+
+    budget = Budget(frames=2, steps=2, width=64, height=48, samples=2, seeds=(0, 1))
+    summary = run_transfer_study(
+        tmp_path,
+        ["default", "no_photo"],
+        ["tabletop"],
+        budget,
+        real_frames=1,
+        train_changes={"batch_size": 2, "num_workers": 0, "checkpoint_every": 10**6, "image_every": 10**6},
+        data_changes={"crop_pixels": (1500, 2500)},
+        progress=False,
+    )
+    assert read_json(tmp_path / "transfer.json") == summary
+    assert list(summary["variants"]) == ["default", "no_photo"]
+    for name, v in summary["variants"].items():
+        assert set(v["per_seed"]) == {"0", "1"} and 0 < v["rel"]["mean"] < 1, name
+        assert v["rel"]["min"] <= v["rel"]["mean"] <= v["rel"]["max"]
+    assert 0 < summary["linear"]["rel"]["mean"] < 0.2
+    # same scenes and poses, another look: equal depth, different colours
+    a, b = (tmp_path / v / "renders" / "tabletop" / "000000" for v in ("default", "no_photo"))
+    np.testing.assert_array_equal(read_exr(a / "z_depth.exr"), read_exr(b / "z_depth.exr"))
+    assert np.abs(read_image(a / "rgb.png").astype(int) - read_image(b / "rgb.png").astype(int)).mean() > 1.0
+    table = markdown_table(summary, "python -m trainer.transfer_study --frames 2")
+    assert table.count("\n| ") == 4 and "| no_photo | previous look" in table
+    assert plot(summary, tmp_path / "plot.png").stat().st_size > 10_000
+    # finished work is reused: nothing rendered or trained again, the scores kept
+    kept = [a / "rgb.png", tmp_path / "default" / "run" / "checkpoint.pt", tmp_path / "default" / "real.json"]
+    stamps = [p.stat().st_mtime_ns for p in kept]
+    again = run_transfer_study(
+        tmp_path,
+        ["default"],
+        ["tabletop"],
+        budget,
+        real_frames=1,
+        train_changes={"batch_size": 2, "num_workers": 0, "checkpoint_every": 10**6, "image_every": 10**6},
+        data_changes={"crop_pixels": (1500, 2500)},
+        progress=False,
+    )
+    assert again["variants"]["default"]["per_seed"] == summary["variants"]["default"]["per_seed"]
+    assert [p.stat().st_mtime_ns for p in kept] == stamps

@@ -1,0 +1,419 @@
+"""Which look of the synthetic frames transfers to real images: the transfer study of issue 26
+(``python -m trainer.transfer_study``, ``make transfer-study``).
+
+For one fixed budget (frames, resolution, training steps) it renders one dataset per *variant* of
+the shipped recipes (the default, the default with one feature of the camera pipeline switched
+off in turn, and the previous look without any), trains the ``small-cpu`` recipe's model
+(:mod:`trainer.recipes`) on each from the same initialisation and seed, and scores each on the real
+RGB-D frames of :mod:`trainer.real_eval` (500 random points of the sensor's own depth per frame,
+seeds 0-4, scored on the other valid pixels, the model at its 160 px working size) beside linear
+interpolation of the same points. Every variant renders the same scenes and camera poses (the
+frame seeds are the same; the camera pipeline draws from its own stream), so the look is the only
+difference.
+
+Outputs, under ``--out`` (default ``runs/transfer``): ``<variant>/recipes/*.toml`` (the edited
+recipes), ``<variant>/renders/<recipe>/`` (frames), ``<variant>/run/`` (checkpoint, TensorBoard,
+``model.pt``), ``<variant>/real.json`` (per seed and frame); ``transfer.json`` (the summary); and
+with ``--docs DIR`` the table ``DIR/transfer-results.md`` and the plot ``DIR/transfer-results.png``.
+Every stage skips finished work (renders present are reused, training resumes, a variant's
+scores are kept when its training and the budget have not changed), so an interrupted study continues.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import os
+import platform
+import re
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from frameio.errors import ConfigError
+
+REPO = Path(__file__).resolve().parent.parent
+RECIPES = ("indoor_room", "office", "kitchen", "tabletop", "street")
+"""The shipped scene recipes (``scenes/<name>.toml``), all in the study's datasets by default."""
+
+
+def cut_photo(text: str) -> str:
+    """The recipe without its ``[photo]`` table (every shipped recipe ends with it)."""
+    head, found, _ = text.partition("\n[photo]\n")
+    if not found:
+        raise ConfigError("recipe has no [photo] table")
+    return head + "\n"
+
+
+def set_photo_keys(**values) -> Callable[[str], str]:
+    """An edit setting keys of the recipe's ``[photo]`` table (each must be there) to TOML values
+    given as text, e.g. ``jpeg="false"``."""
+
+    def edit(text: str) -> str:
+        head, found, photo = text.partition("\n[photo]\n")
+        if not found:
+            raise ConfigError("recipe has no [photo] table")
+        for key, value in values.items():
+            photo, n = re.subn(rf"(?m)^{re.escape(key)}\s*=.*$", f"{key} = {value}", photo, count=1)
+            if n != 1:
+                raise ConfigError(f"recipe's [photo] table has no key {key!r}")
+        return head + found + photo
+
+    return edit
+
+
+@dataclass(frozen=True)
+class Variant:
+    """One look of the datasets."""
+
+    title: str
+    """What is different, for the table."""
+    edit: Callable[[str], str] | None
+    """Recipe text -> the variant's recipe text; None = the shipped recipe."""
+
+
+VARIANTS: dict[str, Variant] = {
+    "default": Variant("shipped defaults (camera pipeline on)", None),
+    "no_photo": Variant("previous look: no camera pipeline (linear render to sRGB)", cut_photo),
+    "no_exposure": Variant(
+        "no auto exposure or metering error",
+        set_photo_keys(auto_exposure="false", exposure_compensation_ev="0.0"),
+    ),
+    "no_white_balance": Variant(
+        "neutral white balance (6504 K)", set_photo_keys(white_balance_kelvin="6504.0")
+    ),
+    "no_noise": Variant("no shot or read noise", set_photo_keys(noise_shot="0.0", noise_read="0.0")),
+    "no_jpeg": Variant("no JPEG round trip", set_photo_keys(jpeg="false")),
+}
+"""The study's variants; ``default`` first. Each ``no_*`` switches one feature of the default off."""
+
+
+@dataclass(frozen=True)
+class Budget:
+    """What every variant gets."""
+
+    frames: int = 200
+    """Rendered frames per variant, split evenly over the recipes."""
+    steps: int = 1000
+    """Training steps (batch 6, the ``small-cpu`` schedule)."""
+    width: int = 160
+    """Render width, pixels."""
+    height: int = 120
+    """Render height, pixels."""
+    samples: int = 16
+    """Cycles samples per pixel."""
+    seeds: tuple[int, ...] = (0, 1, 2, 3, 4)
+    """Seeds of the real frames' random points."""
+    points: int = 500
+    """Random sensor points per real frame."""
+
+
+def write_variant_recipes(variant: str, recipes: Sequence[str], folder: Path) -> list[Path]:
+    """``folder/<recipe>.toml`` for each recipe, edited for ``variant``; returns the paths."""
+    if variant not in VARIANTS:
+        raise ConfigError(f"unknown variant {variant!r}; known: {', '.join(VARIANTS)}")
+    from frameio import atomic_write_text
+
+    edit = VARIANTS[variant].edit
+    folder.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for recipe in recipes:
+        source = REPO / "scenes" / f"{recipe}.toml"
+        if not source.is_file():
+            raise ConfigError(f"{source}: no such recipe")
+        text = source.read_text(encoding="utf-8")
+        try:
+            text = edit(text) if edit else text
+        except ConfigError as exc:
+            raise ConfigError(f"{source}: {exc}") from None
+        path = folder / f"{recipe}.toml"
+        if not path.is_file() or path.read_text(encoding="utf-8") != text:
+            atomic_write_text(path, text)
+        paths.append(path)
+    return paths
+
+
+def _frames_done(folder: Path) -> int:
+    return sum(1 for p in folder.glob("[0-9]" * 6) if (p / "camera.json").is_file()) if folder.is_dir() else 0
+
+
+def render_variant(variant: str, recipes: Sequence[str], budget: Budget, out: Path) -> list[Path]:
+    """Render the variant's datasets (frames split over ``recipes``, frame seeds from 0, no Mitsuba
+    export) in a fresh process each; reuses finished frames. Returns the dataset folders."""
+    from trainer.fresh_process import render_dataset
+
+    per_recipe = max(1, budget.frames // len(recipes))
+    dirs = []
+    for path in write_variant_recipes(variant, recipes, out / variant / "recipes"):
+        data = out / variant / "renders" / path.stem
+        dirs.append(data)
+        if _frames_done(data) >= per_recipe:
+            continue
+        print(
+            f"transfer study {variant}: rendering {per_recipe} frames of {path.stem} into {data}", flush=True
+        )
+        t0 = time.perf_counter()
+        counts = render_dataset(
+            recipe=str(path),
+            count=per_recipe,
+            seed=0,
+            out=str(data),
+            width=budget.width,
+            height=budget.height,
+            samples=budget.samples,
+            no_mitsuba=True,
+        )
+        if counts["failed"] or _frames_done(data) < per_recipe:
+            raise ConfigError(f"transfer study {variant}: rendering {data} failed ({counts})")
+        print(f"transfer study {variant}: {path.stem} in {time.perf_counter() - t0:.0f} s", flush=True)
+    return dirs
+
+
+def score_real(model_path: Path | None, frames, budget: Budget, max_side: int) -> dict:
+    """Per seed: the mean over ``frames`` of Rel and delta<1.025 of the model (``model_path``;
+    None = linear interpolation of the points), and the per-frame values."""
+    from trainer import real_eval
+    from trainer.baselines import BASELINES
+
+    if model_path is None:
+        method = BASELINES["linear"]
+    else:
+        from trainer.infer import DepthCompleter
+
+        method = real_eval.DownscaledCompleter(DepthCompleter.from_checkpoint(model_path), max_side)
+    per_seed = {}
+    for seed in budget.seeds:
+        result = real_eval.evaluate_real({"m": method}, frames, budget.points, seed)["methods"]["m"]
+        per_seed[str(seed)] = {"mean": result["mean"], "per_frame": result["per_frame"]}
+    return per_seed
+
+
+def _stats(per_seed: dict, key: str) -> dict:
+    values = np.array([s["mean"][key] for s in per_seed.values()], np.float64)
+    return {"mean": float(values.mean()), "min": float(values.min()), "max": float(values.max())}
+
+
+def run_transfer_study(
+    out: str | Path = REPO / "runs" / "transfer",
+    variants: Sequence[str] = tuple(VARIANTS),
+    recipes: Sequence[str] = RECIPES,
+    budget: Budget = Budget(),
+    real_root=None,
+    real_frames: int | None = None,
+    train_changes: dict | None = None,
+    data_changes: dict | None = None,
+    progress: bool = True,
+) -> dict:
+    """Render, train and score each variant (in order, resuming finished work); returns the
+    summary written to ``out/transfer.json``. ``train_changes``: ``TrainConfig`` fields over the
+    recipe's (smoke tests shrink the batch), ``data_changes`` its ``DataConfig`` fields (the crop
+    size); ``real_frames``: only the first N real frames."""
+    from frameio import read_json, write_json
+    from trainer import real_eval
+    from trainer.checkpoint import export_weights
+    from trainer.recipes import RECIPES as TRAIN_RECIPES
+    from trainer.recipes import train_config
+    from trainer.train import train
+
+    unknown = [v for v in variants if v not in VARIANTS]
+    if unknown:
+        raise ConfigError(f"unknown variant(s) {', '.join(unknown)}; known: {', '.join(VARIANTS)}")
+    out = Path(out)
+    recipe = TRAIN_RECIPES["small-cpu"]
+    recipe = dataclasses.replace(
+        recipe,
+        held_out=0,
+        train={**recipe.train, **(train_changes or {})},
+        data={**recipe.data, **(data_changes or {})},
+    )
+    frames = real_eval.load_rgbd_open3d(real_root or real_eval.REAL_ROOT)[:real_frames]
+    summary = {
+        "budget": {**dataclasses.asdict(budget), "seeds": list(budget.seeds)},  # as JSON reads it back
+        "recipes": list(recipes),
+        "real_frames": [f.name for f in frames],
+        "train": {k: recipe.train[k] for k in ("batch_size", "lr_encoder", "lr_decoder", "seed")},
+        "model": recipe.model,
+        "machine": f"{platform.machine()}, {os.cpu_count()} CPUs",
+        "linear": {},
+        "variants": {},
+    }
+    summary["linear"]["per_seed"] = score_real(None, frames, budget, recipe.real_max_side)
+    for key in ("rel", "delta_1025"):
+        summary["linear"][key] = _stats(summary["linear"]["per_seed"], key)
+    for variant in variants:
+        t0 = time.perf_counter()
+        dirs = render_variant(variant, recipes, budget, out)
+        render_s = time.perf_counter() - t0
+        run = out / variant / "run"
+        cfg = train_config(recipe, dirs, run, budget.steps)
+        result = train(cfg, progress=progress)
+        weights = export_weights(result.checkpoint, run / "model.pt")
+        scores_path = out / variant / "real.json"
+        stamp = {"steps": result.steps, "budget": summary["budget"], "frames": summary["real_frames"]}
+        kept = read_json(scores_path) if scores_path.is_file() else None
+        if kept is None or kept.get("stamp") != stamp:
+            kept = {"stamp": stamp, "per_seed": score_real(weights, frames, budget, recipe.real_max_side)}
+            write_json(scores_path, kept)
+        entry = {
+            "title": VARIANTS[variant].title,
+            "per_seed": kept["per_seed"],
+            "train_seconds": round(result.seconds, 1),
+            "render_seconds_this_run": round(render_s, 1),
+        }
+        for key in ("rel", "delta_1025"):
+            entry[key] = _stats(kept["per_seed"], key)
+        summary["variants"][variant] = entry
+        write_json(out / "transfer.json", summary)
+        lin = summary["linear"]
+        print(
+            f"transfer study {variant}: Rel {100 * entry['rel']['mean']:.2f} %, "
+            f"delta<1.025 {100 * entry['delta_1025']['mean']:.2f} % (linear interpolation "
+            f"{100 * lin['rel']['mean']:.2f} % / {100 * lin['delta_1025']['mean']:.2f} %)",
+            flush=True,
+        )
+    return summary
+
+
+def markdown_table(summary: dict, command: str = "") -> str:
+    """The study's table: per variant, Rel and delta<1.025 (mean over seeds, with the range over
+    seeds) and the ratio of its Rel to linear interpolation's."""
+    b = summary["budget"]
+    lin = summary["linear"]
+    lines = [
+        "# Transfer study: results",
+        "",
+        f"Budget per variant: {b['frames']} frames at {b['width']}x{b['height']} ({b['samples']} spp) over "
+        f"{', '.join(summary['recipes'])}; {b['steps']} training steps of `{summary['model']}` "
+        f"(the `small-cpu` recipe, batch {summary['train']['batch_size']}, "
+        f"seed {summary['train']['seed']}). Scored on "
+        f"{len(summary['real_frames'])} real RGB-D frames ({', '.join(summary['real_frames'])}), "
+        f"{b['points']} random points, seeds {', '.join(map(str, b['seeds']))}; the other valid pixels. "
+        f"Machine: {summary['machine']}.",
+    ]
+    if command:
+        lines += ["", f"Command: `{command}`"]
+    lines += [
+        "",
+        "| variant | what differs | Rel % (seed range) | δ<1.025 % (seed range) | Rel / linear |",
+        "|---|---|---|---|---|",
+    ]
+
+    def cell(s: dict) -> str:
+        return f"{100 * s['mean']:.2f} ({100 * s['min']:.2f}-{100 * s['max']:.2f})"
+
+    for name, v in summary["variants"].items():
+        ratio = v["rel"]["mean"] / lin["rel"]["mean"]
+        lines.append(f"| {name} | {v['title']} | {cell(v['rel'])} | {cell(v['delta_1025'])} | {ratio:.3f} |")
+    lines.append(
+        f"| linear interpolation | the same points, no model | {cell(lin['rel'])} "
+        f"| {cell(lin['delta_1025'])} | 1.000 |"
+    )
+    return "\n".join(lines) + "\n"
+
+
+def plot(summary: dict, path: Path) -> Path:
+    """Rel and delta<1.025 per variant: bars at the mean over seeds, a dot per seed, linear
+    interpolation as a dashed line."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = list(summary["variants"])
+    fig, axes = plt.subplots(1, 2, figsize=(4 + 1.1 * len(names), 3.6))
+    for ax, key, label in zip(
+        axes, ("rel", "delta_1025"), ("Rel % (lower is better)", "δ<1.025 % (higher is better)")
+    ):
+        for i, name in enumerate(names):
+            v = summary["variants"][name]
+            ax.bar(i, 100 * v[key]["mean"], color="tab:blue" if name == "default" else "tab:grey", alpha=0.8)
+            seeds = [100 * s["mean"][key] for s in v["per_seed"].values()]
+            ax.plot([i] * len(seeds), seeds, "k.", ms=4)
+        ax.axhline(
+            100 * summary["linear"][key]["mean"], color="tab:red", ls="--", label="linear interpolation"
+        )
+        ax.set_xticks(range(len(names)), names, rotation=30, ha="right")
+        ax.set_ylabel(label)
+        lo = min(
+            100 * min(summary["variants"][n][key]["min"] for n in names), 100 * summary["linear"][key]["min"]
+        )
+        hi = max(
+            100 * max(summary["variants"][n][key]["max"] for n in names), 100 * summary["linear"][key]["max"]
+        )
+        ax.set_ylim(lo - 0.15 * (hi - lo + 1e-3), hi + 0.15 * (hi - lo + 1e-3))
+    axes[0].legend(fontsize=8)
+    fig.suptitle("Transfer to real RGB-D frames, per variant of the synthetic look", fontsize=10)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def main(argv: list[str] | None = None) -> int:
+    d = Budget()
+    p = argparse.ArgumentParser(
+        description="transfer study: render variants of the look, train, score on real frames"
+    )
+    p.add_argument(
+        "--out", default=str(REPO / "runs" / "transfer"), help="study folder (default runs/transfer)"
+    )
+    p.add_argument(
+        "--variants",
+        nargs="+",
+        default=list(VARIANTS),
+        choices=list(VARIANTS),
+        metavar="NAME",
+        help=f"variants, in order (default all: {', '.join(VARIANTS)})",
+    )
+    p.add_argument(
+        "--recipes", nargs="+", default=list(RECIPES), metavar="NAME", help="scene recipes (default all five)"
+    )
+    p.add_argument("--frames", type=int, default=d.frames, help=f"frames per variant (default {d.frames})")
+    p.add_argument(
+        "--steps", type=int, default=d.steps, help=f"training steps per variant (default {d.steps})"
+    )
+    p.add_argument(
+        "--seeds", type=int, nargs="+", default=list(d.seeds), help="seeds of the real frames' points"
+    )
+    p.add_argument("--docs", metavar="DIR", help="also write DIR/transfer-results.md and .png")
+    args = p.parse_args(argv)
+    for flag, value in (("--frames", args.frames), ("--steps", args.steps)):
+        if value < 1:
+            p.error(f"{flag} {value}: must be >= 1")
+    budget = dataclasses.replace(d, frames=args.frames, steps=args.steps, seeds=tuple(args.seeds))
+    summary = run_transfer_study(args.out, args.variants, args.recipes, budget)
+    command = "python -m trainer.transfer_study " + " ".join(argv if argv is not None else sys.argv[1:])
+    table = markdown_table(summary, command.strip())
+    print(table)
+    if args.docs:
+        from frameio import atomic_write_text
+
+        docs = Path(args.docs)
+        docs.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(
+            docs / "transfer-results.md", table + "\n![Rel and δ<1.025 per variant](transfer-results.png)\n"
+        )
+        plot(summary, docs / "transfer-results.png")
+        print(f"wrote {docs / 'transfer-results.md'} and {docs / 'transfer-results.png'}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
+
+
+__all__ = [
+    "Budget",
+    "RECIPES",
+    "VARIANTS",
+    "Variant",
+    "markdown_table",
+    "plot",
+    "run_transfer_study",
+    "write_variant_recipes",
+]
