@@ -10,13 +10,26 @@ and no command line is parsed: the function and its arguments are the library's.
 
 from __future__ import annotations
 
+import re
+import sys
 import traceback
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+_BLENDER_SCRIPTS = re.compile(r"[/\\]bpy[/\\][0-9][0-9.]*[/\\]scripts([/\\]|$)")
+"""The folders ``import bpy`` adds to ``sys.path`` (``<site-packages>/bpy/<version>/scripts/...``)."""
 
-def _child(conn, fn, args, kwargs) -> None:
+
+def child_sys_path(paths: list[str]) -> list[str]:
+    """``paths`` (a ``sys.path``) without the folders ``import bpy`` added: a spawned interpreter
+    inherits its parent's ``sys.path``, and there ``scripts/modules`` would put Blender's inner
+    ``bpy`` package ahead of the pip module, so ``import bpy`` would fail (no ``_bpy``)."""
+    return [p for p in paths if not _BLENDER_SCRIPTS.search(str(p))]
+
+
+def _child(conn, sys_path, fn, args, kwargs) -> None:
+    sys.path[:] = sys_path
     try:
         result = (True, fn(*args, **kwargs))
     except BaseException as exc:  # noqa: BLE001 - every outcome goes back to the parent
@@ -36,14 +49,17 @@ def _child(conn, fn, args, kwargs) -> None:
 def call_in_fresh_process(fn: Callable[..., Any], /, *args, **kwargs) -> Any:
     """``fn(*args, **kwargs)`` in a new interpreter (``fn`` and its arguments must pickle: a
     module-level function). Returns its result; an exception it raised is raised here, and a child
-    that dies without an answer (a crash of the renderer) is a ``ChildProcessError``. When this
+    that dies without an answer (a crash of the renderer) is a ``ChildProcessError``. The child
+    gets this process's ``sys.path`` less what ``import bpy`` added (:func:`child_sys_path`), so a
+    caller that has used bpy itself can still render in a fresh process. When this
     process is interrupted (Ctrl-C, SIGTERM) while it waits, the child gets 5 s to stop by itself
     (a Ctrl-C reaches it too), then SIGTERM (its graceful stop discards the work in flight)."""
     import multiprocessing
 
     ctx = multiprocessing.get_context("spawn")
     recv, send = ctx.Pipe(duplex=False)
-    proc = ctx.Process(target=_child, args=(send, fn, args, kwargs), name=getattr(fn, "__qualname__", None))
+    child_args = (send, child_sys_path(sys.path), fn, args, kwargs)
+    proc = ctx.Process(target=_child, args=child_args, name=getattr(fn, "__qualname__", None))
     proc.start()
     send.close()
     try:

@@ -4,6 +4,8 @@ modules is there."""
 
 from __future__ import annotations
 
+import sys
+
 import pytest
 
 from frameio.errors import ConfigError
@@ -41,3 +43,24 @@ def test_exceptions_are_raised_here_with_their_types():
     with pytest.raises(Stopped) as info:
         call_in_fresh_process(_raise, Stopped(15))
     assert info.value.signum == 15
+
+
+def _sys_path():
+    import sys
+
+    return list(sys.path)
+
+
+def test_the_child_does_not_inherit_the_folders_import_bpy_added(monkeypatch, tmp_path):
+    """``import bpy`` puts ``bpy/<version>/scripts/modules`` on sys.path; a child that inherited it
+    would find Blender's inner bpy package first and fail (``No module named '_bpy'``)."""
+    from trainer.fresh_process import child_sys_path
+
+    added = [
+        str(tmp_path / "site-packages" / "bpy" / "5.0" / "scripts" / sub) for sub in ("modules", "startup")
+    ]
+    kept = [str(tmp_path / "site-packages"), str(tmp_path / "my_bpy_scripts"), str(tmp_path / "bpy" / "docs")]
+    assert child_sys_path(added + kept) == kept
+    monkeypatch.setattr(sys, "path", [*added, *sys.path])
+    child = call_in_fresh_process(_sys_path)
+    assert not set(added) & set(child)
