@@ -185,6 +185,16 @@ COMMON: dict[str, dict[str, Field]] = {
         ),
         "jpeg": Field("bool", default=False, doc="JPEG-compress rgb.png (the file stays a PNG)"),
         "jpeg_quality": I(1, 100, 90, "JPEG quality (IJG scale) when jpeg = true"),
+        "vignetting": F(
+            0.0, 1.0, 0.0, "share of the cos^4 falloff left after lens-shading correction (0 = none)"
+        ),
+        "defocus_sigma_frac": F(
+            0.0, 0.02, 0.0, "defocus: std of a Gaussian point spread, fraction of the image width"
+        ),
+        "motion_blur_frac": F(
+            0.0, 0.1, 0.0, "camera shake: length of a straight motion streak, fraction of the image width"
+        ),
+        "motion_blur_angle_deg": F(0.0, 180.0, 0.0, "direction of the streak, degrees from +u towards +v"),
     },
 }
 

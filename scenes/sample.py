@@ -98,6 +98,14 @@ def _sample_lens_photo(recipe: Recipe, camera: CameraSpec, rng: np.random.Genera
     )
     if photo.noise_shot > 0 or photo.noise_read > 0:
         photo = dataclasses.replace(photo, noise_seed=int(rng.integers(0, 2**31 - 1)))
+    # drawn last, so that recipes without them keep every earlier draw (and their frames)
+    photo = dataclasses.replace(
+        photo,
+        vignetting=r9(ph["vignetting"].sample(rng)),
+        defocus_sigma_frac=r9(ph["defocus_sigma_frac"].sample(rng)),
+        motion_blur_frac=r9(ph["motion_blur_frac"].sample(rng)),
+        motion_blur_angle_deg=r9(ph["motion_blur_angle_deg"].sample(rng)),
+    )
     return camera, photo
 
 

@@ -269,6 +269,19 @@ class PhotoSpec:
     a lower value tints rgb.png blue, a higher one orange. 2000..20000."""
     jpeg_quality: int = 0
     """JPEG quality (IJG scale) of the compression round trip of rgb.png, 1..100; 0 = none."""
+    vignetting: float = 0.0
+    """Share of the natural cos^4 falloff left after the camera's lens-shading correction, 0..1
+    (0 = none; each pixel gets ``1 - vignetting (1 - cos^4 theta)`` of its light, theta its ray's
+    angle to the optical axis)."""
+    defocus_sigma_frac: float = 0.0
+    """Defocus: std of a Gaussian point spread as a fraction of the image width, 0..0.02 (0 =
+    sharp; 0.001 = 0.64 px at 640 px). A fraction, like the blur circle on the sensor, so that a
+    recipe blurs alike at every render resolution."""
+    motion_blur_frac: float = 0.0
+    """Camera shake during the exposure: length of a straight streak as a fraction of the image
+    width, 0..0.1 (0 = none; 0.005 = 3.2 px at 640 px)."""
+    motion_blur_angle_deg: float = 0.0
+    """Direction of the streak in the image, degrees from +u towards +v, 0..180."""
 
     @property
     def active(self) -> bool:
@@ -280,6 +293,9 @@ class PhotoSpec:
             or self.noise_read > 0
             or self.white_balance_kelvin != 6504.0
             or self.jpeg_quality > 0
+            or self.vignetting > 0
+            or self.defocus_sigma_frac > 0
+            or self.motion_blur_frac > 0
         )
 
 
@@ -312,7 +328,7 @@ class SceneSpec:
     lights: tuple[LightSpec, ...]
     """All lights."""
     photo: PhotoSpec = PhotoSpec()
-    """The camera's photo pipeline on rgb.png (exposure, noise, white balance, JPEG)."""
+    """The camera's photo pipeline on rgb.png (optics, exposure, noise, white balance, JPEG)."""
     assets: tuple[AssetSpec, ...] = ()
     """User asset files the frame uses (textures, environment map, models), sorted by path."""
 
@@ -400,6 +416,10 @@ _RANGES: dict[tuple[str, str], tuple[float, float]] = {
     ("PhotoSpec", "noise_seed"): (0, 2**31 - 1),
     ("PhotoSpec", "white_balance_kelvin"): (2000.0, 20000.0),
     ("PhotoSpec", "jpeg_quality"): (0, 100),
+    ("PhotoSpec", "vignetting"): (0.0, 1.0),
+    ("PhotoSpec", "defocus_sigma_frac"): (0.0, 0.02),
+    ("PhotoSpec", "motion_blur_frac"): (0.0, 0.1),
+    ("PhotoSpec", "motion_blur_angle_deg"): (0.0, 180.0),
     ("WorldSpec", "sky_color"): (0.0, 1.0),
     ("WorldSpec", "sky_strength"): (0.0, 1e3),
     ("WorldSpec", "nir_sky_radiance"): (0.0, 1e6),

@@ -209,17 +209,18 @@ def _render_rgb(scene, spec, folder: Path, cfg: BatchConfig, lens) -> dict | Non
     exr.unlink()
     if lens is not None:
         rgb = warp_bilinear(rgb, lens[0], lens[1])
-    return finish_rgb(scene, rgb, spec.photo, png)
+    return finish_rgb(scene, rgb, spec.photo, png, spec.camera)
 
 
-def finish_rgb(scene, rgb_linear, photo, png: Path) -> dict | None:
+def finish_rgb(scene, rgb_linear, photo, png: Path, camera=None) -> dict | None:
     """rgb.png from a linear Rec.709 render (HxWx3, either renderer's): with [photo] effects on,
-    exposure, noise and white balance (:func:`studio.imaging.develop`) first and the JPEG round
-    trip last; in between Blender's view transform of ``scene``. Returns the photo record for
+    optics, exposure, noise and white balance (:func:`studio.imaging.develop`; ``camera`` is the
+    frame's ``CameraSpec``, for vignetting) first and the JPEG round trip last; in between
+    Blender's view transform of ``scene``. Returns the photo record for
     camera.json (None without photo effects)."""
     record = None
     if photo.active:
-        rgb_linear, record = develop(rgb_linear, photo)
+        rgb_linear, record = develop(rgb_linear, photo, camera)
     save_view_transformed(scene, rgb_linear, png)
     if photo.jpeg_quality:
         write_rgb(png, jpeg_roundtrip(read_rgb(png), photo.jpeg_quality))
@@ -306,7 +307,7 @@ def _render_frame_mitsuba(
             rgb = warp_bilinear(rgb, lens[0], lens[1])
             maps = {field: getattr(wide, field) for field in _WARPED_FIELDS}  # mask: bool, warped as is
             write_fields(folder, warp_ground_truth(maps, *lens))
-        record = finish_rgb(scene, rgb, spec.photo, folder / "rgb.png")
+        record = finish_rgb(scene, rgb, spec.photo, folder / "rgb.png", spec.camera)
         linear_path.unlink()
         if record is not None:  # without photo effects camera.json is already the frame's
             write_camera(folder, frame_camera(spec, versions, record))

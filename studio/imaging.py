@@ -13,9 +13,11 @@ resampled at the undistorted position of each distorted pixel centre (:func:`len
   pixel, so no depth is ever blended across an edge. Ids and masks are always nearest.
   ``ray_distance = z_depth * |(x, y, 1)|`` with the pixel's undistorted ray (x, y).
 
-Photo pipeline (``PhotoSpec``, :func:`develop`), on linear Rec.709 radiance in this order: auto
-exposure (metered on the linear, distorted image), shot + read noise (seeded), white-balance error
-(per-channel gains), then Blender's view transform (done by the caller), then an optional JPEG
+Photo pipeline (``PhotoSpec``, :func:`develop`), on linear Rec.709 radiance in this order: the
+optics (:func:`optics`: residual vignetting, defocus and motion blur, all linear in the light),
+auto exposure (metered on the linear, distorted image the sensor sees), shot + read noise
+(seeded), white-balance error (per-channel gains), then Blender's view transform (done by the
+caller), then an optional JPEG
 round trip (:func:`jpeg_roundtrip`, a baseline JPEG codec in numpy: YCbCr 4:2:0, 8x8 DCT, IJG
 quality-scaled Annex K tables). The ground truth is never touched by the photo pipeline.
 """
@@ -275,11 +277,96 @@ def white_balance_gains(kelvin: float) -> np.ndarray:
     return g / float(g @ LUMA)
 
 
-def develop(rgb_linear: np.ndarray, photo) -> tuple[np.ndarray, dict]:
-    """Exposure, noise and white balance of ``photo`` (a ``scenes.spec.PhotoSpec``) on the linear
-    image (H x W x 3); returns the linear result and the record written to camera.json ``photo``."""
-    scale, record = exposure_scale(rgb_linear, photo)
-    out = np.asarray(rgb_linear, np.float64)[..., :3] * scale
+def vignetting_gain(K: np.ndarray, width: int, height: int, distortion, strength: float) -> np.ndarray:
+    """HxW gain of residual vignetting: ``1 - strength * (1 - cos^4 theta)``, theta the angle of
+    each pixel's (undistorted) ray to the optical axis. ``cos^4`` is the natural falloff of a
+    thin lens; phone and webcam pipelines correct most of it (lens-shading correction), and
+    ``strength`` (0..1) is the share left: 0 = none, 1 = the full cos^4 law (at a 70 degree
+    diagonal field of view the corners then get 0.45 of the centre's light)."""
+    x, y = pixel_rays(np.asarray(K, np.float64), int(width), int(height), as_coeffs(distortion))
+    cos2 = 1.0 / (1.0 + x * x + y * y)
+    return 1.0 - float(strength) * (1.0 - cos2 * cos2)
+
+
+def _blur_axis(image: np.ndarray, kernel: np.ndarray, axis: int) -> np.ndarray:
+    """``image`` convolved with the odd, normalised 1-D ``kernel`` along ``axis`` (edge pixels
+    repeated beyond the border, so a flat image stays flat)."""
+    r = kernel.size // 2
+    pad = [(0, 0)] * image.ndim
+    pad[axis] = (r, r)
+    padded = np.pad(image, pad, mode="edge")
+    n = image.shape[axis]
+    out = np.zeros_like(image)
+    for i, k in enumerate(kernel):
+        out += k * np.take(padded, np.arange(i, i + n), axis=axis)
+    return out
+
+
+def gaussian_blur(image: np.ndarray, sigma_px: float) -> np.ndarray:
+    """Separable Gaussian blur of H x W (x C) ``image`` with std ``sigma_px`` pixels (0 = none),
+    truncated at 3 sigma; a defocus point spread of a few pixels' width."""
+    if sigma_px <= 0:
+        return image
+    r = max(1, int(math.ceil(3.0 * sigma_px)))
+    t = np.arange(-r, r + 1, dtype=np.float64)
+    kernel = np.exp(-0.5 * (t / sigma_px) ** 2)
+    kernel /= kernel.sum()
+    return _blur_axis(_blur_axis(np.asarray(image, np.float64), kernel, 0), kernel, 1)
+
+
+def motion_blur(image: np.ndarray, length_px: float, angle_deg: float) -> np.ndarray:
+    """A straight motion streak: the mean of ``image`` (H x W (x C)) shifted along the direction
+    ``angle_deg`` (0 = +u, 90 = +v) over ``length_px`` pixels centred on each pixel (samples at
+    most half a pixel apart, bilinear, clamped at the border); 0 = none."""
+    if length_px <= 0:
+        return image
+    img = np.asarray(image, np.float64)
+    h, w = img.shape[:2]
+    n = max(2, int(math.ceil(2.0 * length_px)) + 1)
+    du, dv = math.cos(math.radians(angle_deg)), math.sin(math.radians(angle_deg))
+    u, v = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
+    out = np.zeros_like(img)
+    for t in np.linspace(-0.5 * length_px, 0.5 * length_px, n):
+        out += warp_bilinear(img, u + t * du, v + t * dv)
+    return out / n
+
+
+def optics(rgb_linear: np.ndarray, photo, camera=None) -> tuple[np.ndarray, dict]:
+    """What the lens does before the sensor: residual vignetting (needs ``camera``, a
+    ``scenes.spec.CameraSpec``, for the ray angles), then defocus, then motion blur, on the linear
+    image; returns it and the record for camera.json (empty when none of them is on)."""
+    out = np.asarray(rgb_linear, np.float64)[..., :3]
+    h, w = out.shape[:2]
+    record: dict = {}
+    if photo.vignetting > 0:
+        if camera is None:
+            raise ConfigError("photo.vignetting needs the frame's camera (its intrinsics)")
+        out = out * vignetting_gain(camera.K(), w, h, camera.distortion, photo.vignetting)[..., None]
+        record["vignetting"] = photo.vignetting
+    if photo.defocus_sigma_frac > 0:
+        sigma_px = photo.defocus_sigma_frac * w
+        out = gaussian_blur(out, sigma_px)
+        record.update(defocus_sigma_frac=photo.defocus_sigma_frac, defocus_sigma_px=sigma_px)
+    if photo.motion_blur_frac > 0:
+        length_px = photo.motion_blur_frac * w
+        out = motion_blur(out, length_px, photo.motion_blur_angle_deg)
+        record.update(
+            motion_blur_frac=photo.motion_blur_frac,
+            motion_blur_px=length_px,
+            motion_blur_angle_deg=photo.motion_blur_angle_deg,
+        )
+    return out, record
+
+
+def develop(rgb_linear: np.ndarray, photo, camera=None) -> tuple[np.ndarray, dict]:
+    """Optics (:func:`optics`), exposure, noise and white balance of ``photo`` (a
+    ``scenes.spec.PhotoSpec``) on the linear image (H x W x 3) of ``camera`` (the frame's
+    ``CameraSpec``, needed for vignetting); returns the linear result and the record written to
+    camera.json ``photo``."""
+    out, lens_record = optics(rgb_linear, photo, camera)
+    scale, record = exposure_scale(out, photo)
+    record.update(lens_record)
+    out = out * scale
     out = add_noise(out, photo.noise_shot, photo.noise_read, photo.noise_seed)
     gains = white_balance_gains(photo.white_balance_kelvin)
     out = out * gains

@@ -88,6 +88,10 @@ VARIANTS: dict[str, Variant] = {
     ),
     "no_noise": Variant("no shot or read noise", set_photo_keys(noise_shot="0.0", noise_read="0.0")),
     "no_jpeg": Variant("no JPEG round trip", set_photo_keys(jpeg="false")),
+    "no_vignetting": Variant("no vignetting", set_photo_keys(vignetting="0.0")),
+    "no_blur": Variant(
+        "no defocus or motion blur", set_photo_keys(defocus_sigma_frac="0.0", motion_blur_frac="0.0")
+    ),
 }
 """The study's variants; ``default`` first. Each ``no_*`` switches one feature of the default off."""
 
@@ -141,14 +145,15 @@ def _frames_done(folder: Path) -> int:
     return sum(1 for p in folder.glob("[0-9]" * 6) if (p / "camera.json").is_file()) if folder.is_dir() else 0
 
 
-def render_variant(variant: str, recipes: Sequence[str], budget: Budget, out: Path) -> list[Path]:
-    """Render the variant's datasets (frames split over ``recipes``, frame seeds from 0, no Mitsuba
-    export) in a fresh process each; reuses finished frames. Returns the dataset folders."""
+def render_variant(variant: str, recipes: Sequence[Path], budget: Budget, out: Path) -> list[Path]:
+    """Render the variant's datasets from its recipe files (frames split over them, frame seeds
+    from 0, no Mitsuba export) in a fresh process each; reuses finished frames. Returns the
+    dataset folders."""
     from trainer.fresh_process import render_dataset
 
     per_recipe = max(1, budget.frames // len(recipes))
     dirs = []
-    for path in write_variant_recipes(variant, recipes, out / variant / "recipes"):
+    for path in recipes:
         data = out / variant / "renders" / path.stem
         dirs.append(data)
         if _frames_done(data) >= per_recipe:
@@ -244,9 +249,11 @@ def run_transfer_study(
     summary["linear"]["per_seed"] = score_real(None, frames, budget, recipe.real_max_side)
     for key in ("rel", "delta_1025"):
         summary["linear"][key] = _stats(summary["linear"]["per_seed"], key)
+    # every variant's recipes now, so that an edit of scenes/ during a long study reaches none of them
+    recipe_files = {v: write_variant_recipes(v, recipes, out / v / "recipes") for v in variants}
     for variant in variants:
         t0 = time.perf_counter()
-        dirs = render_variant(variant, recipes, budget, out)
+        dirs = render_variant(variant, recipe_files[variant], budget, out)
         render_s = time.perf_counter() - t0
         run = out / variant / "run"
         cfg = train_config(recipe, dirs, run, budget.steps)

@@ -38,6 +38,8 @@ def test_the_shipped_recipes_develop_their_frames_like_a_camera():
             assert p.active and p.auto_exposure and p.noise_shot > 0 and p.noise_read > 0, path.name
             assert 75 <= p.jpeg_quality <= 95 and 5500 <= p.white_balance_kelvin <= 7800, path.name
             assert 0.09 <= p.exposure_target <= 0.18, path.name
+            assert 0 <= p.vignetting <= 0.5 and 0 <= p.defocus_sigma_frac <= 0.0012, path.name
+            assert 0.0002 <= p.motion_blur_frac <= 0.005, path.name
         assert len({p.noise_seed for p in photos}) == 4 and len({p.jpeg_quality for p in photos}) > 1
 
 
@@ -111,3 +113,26 @@ def test_old_spec_json_without_lens_or_photo_still_reads(tmp_path):
     del data["photo"]
     del data["camera"]["distortion"]
     assert spec_from_json(json.dumps(data)) == spec
+
+
+OPTICS = (
+    "vignetting = {uniform = [0.1, 0.5]}\ndefocus_sigma_frac = {uniform = [0.0002, 0.0012]}\n"
+    "motion_blur_frac = {loguniform = [0.0002, 0.005]}\nmotion_blur_angle_deg = {uniform = [0.0, 180.0]}\n"
+)
+
+
+def test_the_optics_are_drawn_last_so_recipes_without_them_keep_their_frames(tmp_path):
+    before = sample(_recipe(tmp_path, LENS, PHOTO, name="a.toml"), 4, 3)
+    after = sample(_recipe(tmp_path, LENS, PHOTO + OPTICS, name="b.toml"), 4, 3)
+    p = after.photo
+    assert 0.1 <= p.vignetting <= 0.5 and 0.0002 <= p.defocus_sigma_frac <= 0.0012
+    assert 0.0002 <= p.motion_blur_frac <= 0.005 and 0.0 <= p.motion_blur_angle_deg <= 180.0
+    # every earlier draw, the noise seed included, is the one the recipe without them made
+    keep = dict(vignetting=0.0, defocus_sigma_frac=0.0, motion_blur_frac=0.0, motion_blur_angle_deg=0.0)
+    assert dataclasses.replace(p, **keep) == before.photo
+    assert after.camera == before.camera and after.objects == before.objects
+    assert spec_from_json(spec_to_json(after)) == after
+    with pytest.raises(RecipeError, match=r"b2\.toml: photo\.vignetting.*out of range"):
+        load_recipe(_recipe(tmp_path, "", "\n[photo]\nvignetting = 1.5\n", name="b2.toml"))
+    with pytest.raises(ValueError, match="spec.photo.motion_blur_frac"):
+        validate_spec(dataclasses.replace(after, photo=dataclasses.replace(p, motion_blur_frac=-1.0)))

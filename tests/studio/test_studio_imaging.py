@@ -5,6 +5,7 @@ import dataclasses
 import numpy as np
 import pytest
 
+from frameio.errors import ConfigError
 from scenes.spec import CameraSpec, PhotoSpec
 from studio.imaging import (
     add_noise,
@@ -191,3 +192,74 @@ def test_develop_leaves_a_default_photo_unchanged():
     assert record["exposure_scale"] == 1.0 and record["jpeg_quality"] == 0
     noisy = dataclasses.replace(PhotoSpec(), noise_shot=0.01, noise_seed=3)
     assert np.array_equal(develop(img, noisy)[0], develop(img, noisy)[0])
+
+
+# --------------------------------------------------------------------------- optics
+
+
+def test_vignetting_follows_the_cos4_law_of_each_rays_angle():
+    from studio.imaging import vignetting_gain
+
+    cam = _camera(w=65, h=49, hfov=70.0)
+    K = np.asarray(cam.K())
+    full = vignetting_gain(K, 65, 49, cam.distortion, 1.0)
+    # the centre pixel is on the axis; a corner's ray angle from its pinhole coordinates
+    assert full[24, 32] == pytest.approx(1.0)
+    x, y = (0 - K[0, 2]) / K[0, 0], (0 - K[1, 2]) / K[1, 1]
+    theta = np.arctan(np.hypot(x, y))
+    assert full[0, 0] == pytest.approx(np.cos(theta) ** 4, rel=1e-9)
+    assert 0.32 < full[0, 0] < 0.34  # 70 degrees across a 4:3 image: the corner ray is 41 degrees off axis
+    half = vignetting_gain(K, 65, 49, cam.distortion, 0.3)
+    np.testing.assert_allclose(half, 1.0 - 0.3 * (1.0 - full), rtol=1e-12)
+    np.testing.assert_array_equal(vignetting_gain(K, 65, 49, cam.distortion, 0.0), np.ones((49, 65)))
+    np.testing.assert_allclose(full, full[::-1, ::-1], rtol=1e-12)  # symmetric about the principal point
+    # with barrel distortion a corner pixel looks further off axis than its pinhole position
+    barrel = vignetting_gain(K, 65, 49, (-0.2, 0.0, 0.0, 0.0, 0.0), 1.0)
+    assert barrel[0, 0] < full[0, 0]
+
+
+def test_defocus_is_a_normalised_gaussian_of_the_asked_width():
+    from studio.imaging import gaussian_blur
+
+    impulse = np.zeros((41, 41, 3))
+    impulse[20, 20] = 1.0
+    psf = gaussian_blur(impulse, 1.5)[..., 0]
+    assert psf.sum() == pytest.approx(1.0, abs=1e-9)
+    v, u = np.mgrid[0:41, 0:41] - 20
+    assert np.sqrt((psf * u**2).sum()) == pytest.approx(1.5, rel=0.02)
+    assert np.sqrt((psf * v**2).sum()) == pytest.approx(1.5, rel=0.02)
+    flat = np.full((9, 12, 3), 0.3)
+    np.testing.assert_allclose(gaussian_blur(flat, 2.0), flat, rtol=1e-12)  # the border too
+    assert gaussian_blur(impulse, 0.0) is impulse
+
+
+@pytest.mark.parametrize("angle, axis", [(0.0, "row"), (90.0, "column")])
+def test_motion_blur_streaks_along_its_direction_over_its_length(angle, axis):
+    from studio.imaging import motion_blur
+
+    impulse = np.zeros((31, 31, 3))
+    impulse[15, 15] = 1.0
+    streak = motion_blur(impulse, 6.0, angle)[..., 0]
+    assert streak.sum() == pytest.approx(1.0, abs=1e-9)
+    line = streak[15, :] if axis == "row" else streak[:, 15]
+    assert line.sum() == pytest.approx(1.0, abs=1e-9)  # all of it on the streak's line
+    support = np.flatnonzero(line > 1e-12)
+    assert support[0] == 15 - 3 and support[-1] == 15 + 3
+    flat = np.full((8, 8, 3), 0.5)
+    np.testing.assert_allclose(motion_blur(flat, 4.0, 33.0), flat, rtol=1e-12)
+
+
+def test_develop_applies_the_optics_before_metering_and_records_them():
+    img = np.full((48, 64, 3), 0.2)
+    cam = _camera()
+    plain, plain_record = develop(img, PhotoSpec(auto_exposure=True), cam)
+    photo = PhotoSpec(auto_exposure=True, vignetting=0.8, defocus_sigma_frac=0.01, motion_blur_frac=0.03)
+    out, record = develop(img, photo, cam)
+    # the metering sees the darker corners, so the exposure lifts the image: the centre is brighter
+    assert record["exposure_scale"] > plain_record["exposure_scale"]
+    assert out[24, 32, 0] > plain[24, 32, 0] and out[0, 0, 0] < out[24, 32, 0]
+    assert record["vignetting"] == 0.8 and record["defocus_sigma_px"] == pytest.approx(0.64)
+    assert record["motion_blur_px"] == pytest.approx(1.92) and record["motion_blur_angle_deg"] == 0.0
+    with pytest.raises(ConfigError, match="vignetting needs the frame's camera"):
+        develop(img, photo)
+    assert PhotoSpec(motion_blur_frac=0.01).active and not PhotoSpec(motion_blur_angle_deg=30.0).active

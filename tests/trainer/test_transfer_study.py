@@ -48,14 +48,18 @@ def test_each_variant_switches_off_its_feature_and_keeps_the_rest(tmp_path, vari
                 "exposure_compensation_ev",
                 "white_balance_kelvin",
             }
-            | {"noise_shot", "noise_read", "jpeg", "jpeg_quality"},
+            | {"noise_shot", "noise_read", "jpeg", "jpeg_quality", "vignetting"}
+            | {"defocus_sigma_frac", "motion_blur_frac", "motion_blur_angle_deg"},
             "no_exposure": {"auto_exposure", "exposure_compensation_ev"},
             "no_white_balance": {"white_balance_kelvin"},
             "no_noise": {"noise_shot", "noise_read"},
             "no_jpeg": {"jpeg"},
+            "no_vignetting": {"vignetting"},
+            "no_blur": {"defocus_sigma_frac", "motion_blur_frac"},
         }[variant]
         assert changed <= expected and changed, (recipe, changed)
-        off = {"auto_exposure": False, "jpeg": False, "noise_shot": 0.0, "noise_read": 0.0}
+        off = {"auto_exposure": False, "jpeg": False, "noise_shot": 0.0, "noise_read": 0.0, "vignetting": 0.0}
+        off.update(defocus_sigma_frac=0.0, motion_blur_frac=0.0)
         for key in changed & set(off):
             assert photo[key] == off[key], (recipe, key)
         if "white_balance_kelvin" in changed:
