@@ -547,7 +547,9 @@ def pattern_sockets(nt, uv, m: MaterialSpec):
         paper_nir = n.mix(float(m.nir_reflectance), 0.92 * m.nir_reflectance, block)
         nir = n.mix(paper_nir, float(m.secondary_nir), mask)
     color = n.rgb_scale(color, n.add(1.0, var))
-    nir = n.clamp01(n.mul(nir, n.add(1.0, n.mul(var, 0.5))))
+    # Stains, wear and the per-cell tone change how much of the substance is there, which darkens
+    # or brightens both bands alike: the NIR reflectance takes the colour's relative variation.
+    nir = n.clamp01(n.mul(nir, n.add(1.0, var)))
     rough = n.clamp01(n.add(n.mix(float(m.roughness), float(m.secondary_roughness), mask), n.mul(var, 0.3)))
     return color, rough, nir, n.clamp01(height)
 

@@ -18,7 +18,8 @@ Per image (grey = OpenCV's BT.601 luma of the 8-bit sRGB image, 0..255):
   ``largest_surface_share``, the share of the image covered by its largest instance, and
   ``one_surface`` (1 when that is above 0.6, a close-up of one wall, floor or piece of furniture);
   ``nir_cv``, the median coefficient of variation (std / mean) of ``nir_reflectance`` inside the
-  instances that cover at least 2 % of the image (NIR that follows the texture).
+  instances that cover at least 2 % of the image (NIR that follows the texture); with
+  ``--by-pattern``, that CV per material pattern family (from each frame's spec.json).
 
 Frames are the folders under each dataset with an ``rgb.png``. Figures are means over images
 (with the per-image spread). This script lives in tools/ because it uses OpenCV, which studio/
@@ -85,22 +86,35 @@ LARGE_INSTANCE_SHARE = 0.02
 """Instances covering at least this share of the image count for ``nir_cv``."""
 
 
-def surfaces(instance: np.ndarray, nir: np.ndarray | None) -> dict:
-    """``largest_surface_share``, ``one_surface`` and (with ``nir``) ``nir_cv`` of a rendered frame."""
+def surfaces(instance: np.ndarray, nir: np.ndarray | None, patterns: dict[int, str] | None = None) -> dict:
+    """``largest_surface_share``, ``one_surface`` and (with ``nir``) ``nir_cv`` of a rendered frame;
+    ``_nir_by_pattern`` lists ``(pattern family, CV)`` of each large instance (``patterns``: instance
+    id -> its material's pattern, from spec.json; "?" when unknown)."""
     ids, counts = np.unique(instance[instance > 0], return_counts=True)
     if ids.size == 0:
         return {}
     share = counts / instance.size
     out = {"largest_surface_share": float(share.max()), "one_surface": float(share.max() > ONE_SURFACE_SHARE)}
     if nir is not None:
-        cvs = []
+        cvs, by_pattern = [], []
         for i in ids[share >= LARGE_INSTANCE_SHARE]:
             values = nir[instance == i].astype(np.float64)
             if values.mean() > 1e-6:
                 cvs.append(values.std() / values.mean())
+                by_pattern.append(((patterns or {}).get(int(i), "?"), cvs[-1]))
         if cvs:
             out["nir_cv"] = float(np.median(cvs))
+            out["_nir_by_pattern"] = by_pattern
     return out
+
+
+def instance_patterns(spec_path: Path) -> dict[int, str]:
+    """Instance id -> the pattern family of its material, from a frame's spec.json ({} without one)."""
+    if not spec_path.is_file():
+        return {}
+    spec = json.loads(spec_path.read_text(encoding="utf-8"))
+    pattern = {m["material_id"]: m.get("pattern", "none") for m in spec.get("materials", [])}
+    return {o["instance_id"]: pattern.get(o.get("material_id"), "?") for o in spec.get("objects", [])}
 
 
 def measure(bgr: np.ndarray, depth: np.ndarray | None, extra: dict | None = None) -> dict:
@@ -125,7 +139,8 @@ def rendered_images(dataset: Path):
         z, inst, nir = folder / "z_depth.exr", folder / "instance.png", folder / "nir_reflectance.exr"
         extra = {}
         if inst.is_file():
-            extra = surfaces(read_image(inst), read_exr(nir) if nir.is_file() else None)
+            nir_map = read_exr(nir) if nir.is_file() else None
+            extra = surfaces(read_image(inst), nir_map, instance_patterns(folder / "spec.json"))
         yield rgb, cv2.imread(str(rgb), cv2.IMREAD_COLOR), read_exr(z) if z.is_file() else None, extra
 
 
@@ -137,7 +152,7 @@ def real_images(color_dir: Path):
 
 
 def summarise(rows: list[dict]) -> dict:
-    keys = sorted({k for r in rows for k in r if k != "image"})
+    keys = sorted({k for r in rows for k in r if k != "image" and not k.startswith("_")})
     out = {"images": len(rows)}
     for k in keys:
         vals = np.array([r[k] for r in rows if k in r])
@@ -155,7 +170,13 @@ def main(argv=None) -> int:
     ap.add_argument("datasets", nargs="*", type=Path, help="rendered dataset folders")
     ap.add_argument("--real", type=Path, action="append", default=[], help="folder of real colour JPEGs")
     ap.add_argument("--json", type=Path, help="write the summary here")
+    ap.add_argument(
+        "--by-pattern",
+        action="store_true",
+        help="also print the median NIR CV per material pattern family over every dataset's large instances",
+    )
     args = ap.parse_args(argv)
+    by_pattern: dict[str, list[float]] = {}
     result = {"settings": {"block": BLOCK, "flat_std": FLAT_STD, "canny": CANNY, "depth_step": DEPTH_STEP}}
     sources = [(str(d), rendered_images(d)) for d in args.datasets]
     sources += [(str(r), real_images(r)) for r in args.real]
@@ -165,6 +186,8 @@ def main(argv=None) -> int:
             if bgr is None:
                 raise SystemExit(f"{path}: not a readable image")
             rows.append({"image": str(path), **measure(bgr, depth, extra)})
+            for pattern, cv in extra.get("_nir_by_pattern", []):
+                by_pattern.setdefault(pattern, []).append(cv)
         if not rows:
             raise SystemExit(f"{name}: no images found")
         result[name] = summarise(rows)
@@ -180,6 +203,15 @@ def main(argv=None) -> int:
         if "nir_cv" in s:
             line += f", NIR CV {s['nir_cv']['median']:.3f}"
         print(line)
+    if args.by_pattern and by_pattern:
+        result["nir_cv_by_pattern"] = {}
+        print("NIR CV of large instances by material pattern (median, instances):")
+        for pattern, cvs in sorted(by_pattern.items(), key=lambda kv: -len(kv[1])):
+            result["nir_cv_by_pattern"][pattern] = {
+                "median": round(float(np.median(cvs)), 4),
+                "instances": len(cvs),
+            }
+            print(f"  {pattern:14s} {np.median(cvs):.3f} ({len(cvs)})")
     if args.json:
         args.json.write_text(json.dumps(result, indent=1) + "\n")
     return 0

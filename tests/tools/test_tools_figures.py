@@ -3,6 +3,7 @@ hand-made frame folders (numpy + OpenCV, no renderer)."""
 
 from __future__ import annotations
 
+import json
 import sys
 
 import numpy as np
@@ -98,5 +99,18 @@ def test_flatness_tool_measures_luminance_contrast_surfaces_and_nir_variation():
     s = measure_flatness.surfaces(instance, nir)
     assert s["largest_surface_share"] == pytest.approx(0.8) and s["one_surface"] == 1.0
     assert s["nir_cv"] == pytest.approx(np.median([0.05 / 0.55, 0.0]), rel=1e-6)
+    by = dict(measure_flatness.surfaces(instance, nir, {1: "plaster", 2: "wood"})["_nir_by_pattern"])
+    assert by == pytest.approx({"plaster": 0.05 / 0.55, "wood": 0.0})
     instance[:, 20:] = 3  # now 40 / 60 %: not a one-surface frame
     assert measure_flatness.surfaces(instance, None)["one_surface"] == 0.0
+
+
+@pytest.mark.core
+def test_instance_patterns_come_from_the_frames_spec(tmp_path):
+    spec = {
+        "materials": [{"material_id": 1, "pattern": "wood"}, {"material_id": 2, "pattern": "plaster"}],
+        "objects": [{"instance_id": 5, "material_id": 2}, {"instance_id": 6, "material_id": 1}],
+    }
+    (tmp_path / "spec.json").write_text(json.dumps(spec))
+    assert measure_flatness.instance_patterns(tmp_path / "spec.json") == {5: "plaster", 6: "wood"}
+    assert measure_flatness.instance_patterns(tmp_path / "missing.json") == {}
