@@ -79,18 +79,18 @@ class Variant:
 VARIANTS: dict[str, Variant] = {
     "default": Variant("shipped defaults (camera pipeline on)", None),
     "no_photo": Variant("previous look: no camera pipeline (linear render to sRGB)", cut_photo),
+    "no_blur": Variant(
+        "no defocus or motion blur", set_photo_keys(defocus_sigma_frac="0.0", motion_blur_frac="0.0")
+    ),
+    "no_noise": Variant("no shot or read noise", set_photo_keys(noise_shot="0.0", noise_read="0.0")),
+    "no_jpeg": Variant("no JPEG round trip", set_photo_keys(jpeg="false")),
+    "no_vignetting": Variant("no vignetting", set_photo_keys(vignetting="0.0")),
     "no_exposure": Variant(
         "no auto exposure or metering error",
         set_photo_keys(auto_exposure="false", exposure_compensation_ev="0.0"),
     ),
     "no_white_balance": Variant(
         "neutral white balance (6504 K)", set_photo_keys(white_balance_kelvin="6504.0")
-    ),
-    "no_noise": Variant("no shot or read noise", set_photo_keys(noise_shot="0.0", noise_read="0.0")),
-    "no_jpeg": Variant("no JPEG round trip", set_photo_keys(jpeg="false")),
-    "no_vignetting": Variant("no vignetting", set_photo_keys(vignetting="0.0")),
-    "no_blur": Variant(
-        "no defocus or motion blur", set_photo_keys(defocus_sigma_frac="0.0", motion_blur_frac="0.0")
     ),
 }
 """The study's variants; ``default`` first. Each ``no_*`` switches one feature of the default off."""
