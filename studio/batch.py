@@ -209,18 +209,19 @@ def _render_rgb(scene, spec, folder: Path, cfg: BatchConfig, lens) -> dict | Non
     exr.unlink()
     if lens is not None:
         rgb = warp_bilinear(rgb, lens[0], lens[1])
-    return finish_rgb(scene, rgb, spec.photo, png, spec.camera)
+    return finish_rgb(scene, rgb, spec.photo, png, spec.camera, lens[2:] if lens is not None else None)
 
 
-def finish_rgb(scene, rgb_linear, photo, png: Path, camera=None) -> dict | None:
+def finish_rgb(scene, rgb_linear, photo, png: Path, camera=None, rays=None) -> dict | None:
     """rgb.png from a linear Rec.709 render (HxWx3, either renderer's): with [photo] effects on,
     optics, exposure, noise and white balance (:func:`studio.imaging.develop`; ``camera`` is the
-    frame's ``CameraSpec``, for vignetting) first and the JPEG round trip last; in between
+    frame's ``CameraSpec``, for vignetting; ``rays`` its pixels' undistorted ``(x, y)`` when the
+    lens map has them) first and the JPEG round trip last; in between
     Blender's view transform of ``scene``. Returns the photo record for
     camera.json (None without photo effects)."""
     record = None
     if photo.active:
-        rgb_linear, record = develop(rgb_linear, photo, camera)
+        rgb_linear, record = develop(rgb_linear, photo, camera, rays)
     save_view_transformed(scene, rgb_linear, png)
     if photo.jpeg_quality:
         write_rgb(png, jpeg_roundtrip(read_rgb(png), photo.jpeg_quality))
@@ -307,7 +308,8 @@ def _render_frame_mitsuba(
             rgb = warp_bilinear(rgb, lens[0], lens[1])
             maps = {field: getattr(wide, field) for field in _WARPED_FIELDS}  # mask: bool, warped as is
             write_fields(folder, warp_ground_truth(maps, *lens))
-        record = finish_rgb(scene, rgb, spec.photo, folder / "rgb.png", spec.camera)
+        rays = lens[2:] if geometry is not None else None
+        record = finish_rgb(scene, rgb, spec.photo, folder / "rgb.png", spec.camera, rays)
         linear_path.unlink()
         if record is not None:  # without photo effects camera.json is already the frame's
             write_camera(folder, frame_camera(spec, versions, record))

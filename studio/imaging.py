@@ -277,13 +277,18 @@ def white_balance_gains(kelvin: float) -> np.ndarray:
     return g / float(g @ LUMA)
 
 
-def vignetting_gain(K: np.ndarray, width: int, height: int, distortion, strength: float) -> np.ndarray:
+def vignetting_gain(
+    K: np.ndarray, width: int, height: int, distortion, strength: float, rays=None
+) -> np.ndarray:
     """HxW gain of residual vignetting: ``1 - strength * (1 - cos^4 theta)``, theta the angle of
     each pixel's (undistorted) ray to the optical axis. ``cos^4`` is the natural falloff of a
     thin lens; phone and webcam pipelines correct most of it (lens-shading correction), and
     ``strength`` (0..1) is the share left: 0 = none, 1 = the full cos^4 law (at a 70 degree
-    diagonal field of view the corners then get 0.45 of the centre's light)."""
-    x, y = pixel_rays(np.asarray(K, np.float64), int(width), int(height), as_coeffs(distortion))
+    diagonal field of view the corners then get 0.45 of the centre's light). ``rays``: the
+    pixels' ``(x, y)`` when the caller has them (:func:`lens_map`), else computed from K."""
+    if rays is None:
+        rays = pixel_rays(np.asarray(K, np.float64), int(width), int(height), as_coeffs(distortion))
+    x, y = rays
     cos2 = 1.0 / (1.0 + x * x + y * y)
     return 1.0 - float(strength) * (1.0 - cos2 * cos2)
 
@@ -317,31 +322,48 @@ def gaussian_blur(image: np.ndarray, sigma_px: float) -> np.ndarray:
 def motion_blur(image: np.ndarray, length_px: float, angle_deg: float) -> np.ndarray:
     """A straight motion streak: the mean of ``image`` (H x W (x C)) shifted along the direction
     ``angle_deg`` (0 = +u, 90 = +v) over ``length_px`` pixels centred on each pixel (samples at
-    most half a pixel apart, bilinear, clamped at the border); 0 = none."""
+    most one pixel apart, bilinear, clamped at the border); 0 = none."""
     if length_px <= 0:
         return image
     img = np.asarray(image, np.float64)
-    h, w = img.shape[:2]
-    n = max(2, int(math.ceil(2.0 * length_px)) + 1)
+    n = max(2, int(math.ceil(length_px)) + 1)
     du, dv = math.cos(math.radians(angle_deg)), math.sin(math.radians(angle_deg))
-    u, v = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
     out = np.zeros_like(img)
     for t in np.linspace(-0.5 * length_px, 0.5 * length_px, n):
-        out += warp_bilinear(img, u + t * du, v + t * dv)
+        out += shift_bilinear(img, t * du, t * dv)
     return out / n
 
 
-def optics(rgb_linear: np.ndarray, photo, camera=None) -> tuple[np.ndarray, dict]:
+def shift_bilinear(image: np.ndarray, du: float, dv: float) -> np.ndarray:
+    """``image`` sampled at ``(u + du, v + dv)`` for every pixel: the same bilinear weights
+    everywhere (a constant shift), so two integer shifts per axis with clamped indices; what
+    :func:`warp_bilinear` gives for that shift, faster."""
+    h, w = image.shape[:2]
+    iu, iv = math.floor(du), math.floor(dv)
+    fu, fv = du - iu, dv - iv
+    cols = [np.clip(np.arange(w) + iu + k, 0, w - 1) for k in (0, 1)]
+    rows = [np.clip(np.arange(h) + iv + k, 0, h - 1) for k in (0, 1)]
+    top, bottom = image[rows[0]], image[rows[1]]
+    top = top[:, cols[0]] * (1 - fu) + top[:, cols[1]] * fu
+    bottom = bottom[:, cols[0]] * (1 - fu) + bottom[:, cols[1]] * fu
+    return top * (1 - fv) + bottom * fv
+
+
+def optics(rgb_linear: np.ndarray, photo, camera=None, rays=None) -> tuple[np.ndarray, dict]:
     """What the lens does before the sensor: residual vignetting (needs ``camera``, a
-    ``scenes.spec.CameraSpec``, for the ray angles), then defocus, then motion blur, on the linear
-    image; returns it and the record for camera.json (empty when none of them is on)."""
+    ``scenes.spec.CameraSpec`` of the image's size, for the ray angles; ``rays``, the pixels'
+    undistorted ``(x, y)``, when the caller has them), then defocus, then motion blur, on the
+    linear image; returns it and the record for camera.json (empty when none of them is on)."""
     out = np.asarray(rgb_linear, np.float64)[..., :3]
     h, w = out.shape[:2]
     record: dict = {}
     if photo.vignetting > 0:
         if camera is None:
             raise ConfigError("photo.vignetting needs the frame's camera (its intrinsics)")
-        out = out * vignetting_gain(camera.K(), w, h, camera.distortion, photo.vignetting)[..., None]
+        if (camera.width, camera.height) != (w, h):
+            raise ConfigError(f"photo: a {w}x{h} image for a {camera.width}x{camera.height} camera")
+        gain = vignetting_gain(camera.K(), w, h, camera.distortion, photo.vignetting, rays)
+        out = out * gain[..., None]
         record["vignetting"] = photo.vignetting
     if photo.defocus_sigma_frac > 0:
         sigma_px = photo.defocus_sigma_frac * w
@@ -358,12 +380,12 @@ def optics(rgb_linear: np.ndarray, photo, camera=None) -> tuple[np.ndarray, dict
     return out, record
 
 
-def develop(rgb_linear: np.ndarray, photo, camera=None) -> tuple[np.ndarray, dict]:
+def develop(rgb_linear: np.ndarray, photo, camera=None, rays=None) -> tuple[np.ndarray, dict]:
     """Optics (:func:`optics`), exposure, noise and white balance of ``photo`` (a
     ``scenes.spec.PhotoSpec``) on the linear image (H x W x 3) of ``camera`` (the frame's
-    ``CameraSpec``, needed for vignetting); returns the linear result and the record written to
-    camera.json ``photo``."""
-    out, lens_record = optics(rgb_linear, photo, camera)
+    ``CameraSpec``, needed for vignetting; ``rays`` its pixels' ``(x, y)`` if known); returns the
+    linear result and the record written to camera.json ``photo``."""
+    out, lens_record = optics(rgb_linear, photo, camera, rays)
     scale, record = exposure_scale(out, photo)
     record.update(lens_record)
     out = out * scale

@@ -1,7 +1,8 @@
 """Lens distortion and the photo pipeline through Blender (tiny 64x48 renders in two subprocesses).
 
-One hand-written scene (a tilted plane and spheres) is replayed as five specs: pinhole, distorted
-(barrel + tangential), auto exposure, auto exposure + noise, auto exposure + JPEG; a second
+One hand-written scene (a tilted plane and spheres) is replayed as six specs: pinhole, distorted
+(barrel + tangential), auto exposure, auto exposure + noise, auto exposure + JPEG, distorted with
+vignetting, defocus and motion blur; a second
 process renders the noisy spec again for determinism.
 """
 
@@ -37,6 +38,7 @@ DISTORTION = (-0.12, 0.02, 0.002, -0.003, 0.0)
 AUTO = PhotoSpec(auto_exposure=True, exposure_target=0.18)
 NOISY = dataclasses.replace(AUTO, noise_shot=0.03, noise_read=0.01, noise_seed=1234)
 JPEG = dataclasses.replace(AUTO, jpeg_quality=15)
+LENS = PhotoSpec(vignetting=0.8, defocus_sigma_frac=0.01, motion_blur_frac=0.02, motion_blur_angle_deg=30.0)
 
 
 def _spec(index: int, distortion=(0.0,) * 5, photo: PhotoSpec | None = None) -> SceneSpec:
@@ -78,6 +80,7 @@ SPECS = {
     2: _spec(2, photo=AUTO),
     3: _spec(3, photo=NOISY),
     4: _spec(4, photo=JPEG),
+    5: _spec(5, DISTORTION, photo=LENS),
 }
 ARGS = ["--samples", "8", "--no-denoise", "--threads", "2", "--view-transform", "Standard", "--no-mitsuba"]
 
@@ -277,3 +280,26 @@ def test_recipe_with_lens_and_photo_same_seed_same_frame(tmp_path):
     spec = spec_from_json((x / "spec.json").read_text())
     assert spec.camera.distortion[0] == -0.1 and spec.photo.jpeg_quality == 70 and spec.photo.noise_seed > 0
     assert read_camera(x).distortion[0] == -0.1
+
+
+def test_the_lens_darkens_the_corners_by_the_cos4_law_and_softens_the_image(frames):
+    """Spec 5 is spec 1 (the distorted frame) through vignetting 0.8, defocus and motion blur."""
+    from studio.imaging import vignetting_gain
+
+    plain, lens = frames / "a" / "000001", frames / "a" / "000005"
+    photo = read_json(lens / "camera.json")["photo"]
+    assert photo["vignetting"] == 0.8 and photo["defocus_sigma_px"] == pytest.approx(0.64)
+    assert photo["motion_blur_px"] == pytest.approx(1.28) and photo["motion_blur_angle_deg"] == 30.0
+    a, b = _srgb_to_linear(read_rgb(plain / "rgb.png")), _srgb_to_linear(read_rgb(lens / "rgb.png"))
+    cam = read_camera(lens)
+    gain = vignetting_gain(cam.K, W, H, cam.distortion, 0.8)
+    # blurred sums over 8x8 blocks keep the vignetting's ratio (the blur moves light by a pixel or two)
+    block = lambda x: x.reshape(H // 8, 8, W // 8, 8, 3).sum(axis=(1, 3))  # noqa: E731
+    ratio = block(b) / np.maximum(block(a), 1e-9)
+    expected = gain.reshape(H // 8, 8, W // 8, 8).mean(axis=(1, 3))[..., None]
+    bright = block(a) > 0.5
+    assert np.median(np.abs(ratio - expected)[bright]) < 0.05
+    assert ratio[0, 0].mean() < 0.7 * ratio[H // 16, W // 16].mean()  # corners darker than the centre
+    # and softer: less local contrast than the sharp frame, after the vignetting is divided out
+    grad = lambda x: np.abs(np.diff(x.mean(axis=2), axis=1)).mean()  # noqa: E731
+    assert grad(b / gain[..., None]) < 0.8 * grad(a)

@@ -263,3 +263,25 @@ def test_develop_applies_the_optics_before_metering_and_records_them():
     with pytest.raises(ConfigError, match="vignetting needs the frame's camera"):
         develop(img, photo)
     assert PhotoSpec(motion_blur_frac=0.01).active and not PhotoSpec(motion_blur_angle_deg=30.0).active
+
+
+@pytest.mark.parametrize("du, dv", [(0.3, -0.7), (-2.25, 1.5), (0.0, 0.0), (40.0, -3.1)])
+def test_a_constant_shift_is_the_bilinear_warp_of_that_shift(du, dv):
+    from studio.imaging import shift_bilinear, warp_bilinear
+
+    img = _smooth_image(17, 23) + RNG.random((17, 23, 3))
+    v, u = np.mgrid[0:17, 0:23].astype(np.float64)
+    np.testing.assert_allclose(shift_bilinear(img, du, dv), warp_bilinear(img, u + du, v + dv), rtol=1e-12)
+
+
+def test_vignetting_takes_the_lens_maps_rays_when_given():
+    from studio.imaging import lens_map, render_geometry, vignetting_gain
+
+    cam = _camera((-0.1, 0.01, 0.0, 0.0, 0.0))
+    u, v, x, y = lens_map(cam, render_geometry(cam))
+    computed = vignetting_gain(cam.K(), cam.width, cam.height, cam.distortion, 0.4)
+    np.testing.assert_allclose(vignetting_gain(None, 64, 48, None, 0.4, (x, y)), computed, rtol=1e-12)
+    on_axis = (np.zeros_like(x), np.zeros_like(y))  # rays given are the rays used
+    np.testing.assert_array_equal(vignetting_gain(None, 64, 48, None, 0.4, on_axis), np.ones((48, 64)))
+    with pytest.raises(ConfigError, match="a 32x24 image for a 64x48 camera"):
+        develop(np.ones((24, 32, 3)), PhotoSpec(vignetting=0.2), cam)
