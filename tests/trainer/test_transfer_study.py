@@ -84,17 +84,15 @@ def test_a_toy_study_trains_and_scores_each_variant_on_the_same_scenes(tmp_path)
     from frameio import read_exr, read_image, read_json
     from trainer.transfer_study import plot, run_transfer_study
 
-    budget = Budget(frames=2, steps=2, width=64, height=48, samples=2, seeds=(0, 1))
-    summary = run_transfer_study(
-        tmp_path,
-        ["default", "no_photo"],
-        ["tabletop"],
-        budget,
+    toy = dict(
+        recipes=["tabletop"],
+        budget=Budget(frames=2, steps=2, width=64, height=48, samples=2, seeds=(0, 1)),
         real_frames=1,
         train_changes={"batch_size": 2, "num_workers": 0, "checkpoint_every": 10**6, "image_every": 10**6},
         data_changes={"crop_pixels": (1500, 2500)},
         progress=False,
     )
+    summary = run_transfer_study(tmp_path, ["default", "no_photo"], **toy)
     assert read_json(tmp_path / "transfer.json") == summary
     assert list(summary["variants"]) == ["default", "no_photo"]
     for name, v in summary["variants"].items():
@@ -111,15 +109,6 @@ def test_a_toy_study_trains_and_scores_each_variant_on_the_same_scenes(tmp_path)
     # finished work is reused: nothing rendered or trained again, the scores kept
     kept = [a / "rgb.png", tmp_path / "default" / "run" / "checkpoint.pt", tmp_path / "default" / "real.json"]
     stamps = [p.stat().st_mtime_ns for p in kept]
-    again = run_transfer_study(
-        tmp_path,
-        ["default"],
-        ["tabletop"],
-        budget,
-        real_frames=1,
-        train_changes={"batch_size": 2, "num_workers": 0, "checkpoint_every": 10**6, "image_every": 10**6},
-        data_changes={"crop_pixels": (1500, 2500)},
-        progress=False,
-    )
+    again = run_transfer_study(tmp_path, ["default"], **toy)
     assert again["variants"]["default"]["per_seed"] == summary["variants"]["default"]["per_seed"]
     assert [p.stat().st_mtime_ns for p in kept] == stamps
