@@ -287,7 +287,8 @@ def run_transfer_study(
 
 def markdown_table(summary: dict, command: str = "") -> str:
     """The study's table: per variant, Rel and delta<1.025 (mean over seeds, with the range over
-    seeds) and the ratio of its Rel to linear interpolation's."""
+    seeds), the ratio of its Rel to linear interpolation's and, paired seed by seed against
+    ``default`` (the same points), the mean change of Rel and in how many seeds it was worse."""
     b = summary["budget"]
     lin = summary["linear"]
     lines = [
@@ -305,20 +306,29 @@ def markdown_table(summary: dict, command: str = "") -> str:
         lines += ["", f"Command: `{command}`"]
     lines += [
         "",
-        "| variant | what differs | Rel % (seed range) | δ<1.025 % (seed range) | Rel / linear |",
-        "|---|---|---|---|---|",
+        "| variant | what differs | Rel % (seed range) | δ<1.025 % (seed range) | Rel / linear "
+        "| Rel − default's, points (seeds worse) |",
+        "|---|---|---|---|---|---|",
     ]
+    base = summary["variants"].get("default")
 
     def cell(s: dict) -> str:
         return f"{100 * s['mean']:.2f} ({100 * s['min']:.2f}-{100 * s['max']:.2f})"
 
-    for name, v in summary["variants"].items():
+    def paired(v: dict) -> str:
+        if base is None or v is base:
+            return ""
+        seeds = [k for k in v["per_seed"] if k in base["per_seed"]]
+        diff = [v["per_seed"][k]["mean"]["rel"] - base["per_seed"][k]["mean"]["rel"] for k in seeds]
+        worse = sum(d > 0 for d in diff)
+        return f"{100 * float(np.mean(diff)):+.3f} ({worse}/{len(diff)})" if diff else ""
+
+    for name, v in list(summary["variants"].items()) + [("linear interpolation", lin)]:
+        title = v.get("title", "the same points, no model")
         ratio = v["rel"]["mean"] / lin["rel"]["mean"]
-        lines.append(f"| {name} | {v['title']} | {cell(v['rel'])} | {cell(v['delta_1025'])} | {ratio:.3f} |")
-    lines.append(
-        f"| linear interpolation | the same points, no model | {cell(lin['rel'])} "
-        f"| {cell(lin['delta_1025'])} | 1.000 |"
-    )
+        lines.append(
+            f"| {name} | {title} | {cell(v['rel'])} | {cell(v['delta_1025'])} | {ratio:.3f} | {paired(v)} |"
+        )
     return "\n".join(lines) + "\n"
 
 

@@ -105,6 +105,16 @@ def test_a_toy_study_trains_and_scores_each_variant_on_the_same_scenes(tmp_path)
     assert np.abs(read_image(a / "rgb.png").astype(int) - read_image(b / "rgb.png").astype(int)).mean() > 1.0
     table = markdown_table(summary, "python -m trainer.transfer_study --frames 2")
     assert table.count("\n| ") == 4 and "| no_photo | previous look" in table
+    # paired with the default seed by seed: the mean change of Rel and how many seeds were worse
+    diff = np.mean(
+        [
+            summary["variants"]["no_photo"]["per_seed"][k]["mean"]["rel"] - v
+            for k, v in (
+                (k, summary["variants"]["default"]["per_seed"][k]["mean"]["rel"]) for k in ("0", "1")
+            )
+        ]
+    )
+    assert f"| {100 * diff:+.3f} (" in table.split("| no_photo |")[1].splitlines()[0]
     assert plot(summary, tmp_path / "plot.png").stat().st_size > 10_000
     # finished work is reused: nothing rendered or trained again, the scores kept
     kept = [a / "rgb.png", tmp_path / "default" / "run" / "checkpoint.pt", tmp_path / "default" / "real.json"]
