@@ -149,7 +149,8 @@ def preset_config(name: str, data_dirs, out_dir: str | Path, model_overrides: di
     )
 
 
-def _frames_done(folder: Path) -> int:
+def frames_done(folder: Path) -> int:
+    """Finished frames of a rendered dataset folder (``NNNNNN/`` with its camera.json); 0 if none."""
     if not folder.is_dir():
         return 0
     return sum(1 for p in folder.glob("[0-9]" * 6) if (p / "camera.json").is_file())
@@ -165,7 +166,7 @@ def render_stage(recipe: Recipe) -> list[Path]:
     for spec in recipe.renders:
         out = REPO / recipe.root / spec.recipe
         dirs.append(out)
-        if _frames_done(out) >= spec.count:
+        if frames_done(out) >= spec.count:
             print(f"recipe {recipe.name}: {out} has its {spec.count} frames, reused", flush=True)
             continue
         print(f"recipe {recipe.name}: rendering {spec.count} frames of {spec.recipe} into {out}", flush=True)

@@ -141,22 +141,19 @@ def write_variant_recipes(variant: str, recipes: Sequence[str], folder: Path) ->
     return paths
 
 
-def _frames_done(folder: Path) -> int:
-    return sum(1 for p in folder.glob("[0-9]" * 6) if (p / "camera.json").is_file()) if folder.is_dir() else 0
-
-
 def render_variant(variant: str, recipes: Sequence[Path], budget: Budget, out: Path) -> list[Path]:
     """Render the variant's datasets from its recipe files (frames split over them, frame seeds
     from 0, no Mitsuba export) in a fresh process each; reuses finished frames. Returns the
     dataset folders."""
     from trainer.fresh_process import render_dataset
+    from trainer.recipes import frames_done
 
     per_recipe = max(1, budget.frames // len(recipes))
     dirs = []
     for path in recipes:
         data = out / variant / "renders" / path.stem
         dirs.append(data)
-        if _frames_done(data) >= per_recipe:
+        if frames_done(data) >= per_recipe:
             continue
         print(
             f"transfer study {variant}: rendering {per_recipe} frames of {path.stem} into {data}", flush=True
@@ -172,7 +169,7 @@ def render_variant(variant: str, recipes: Sequence[Path], budget: Budget, out: P
             samples=budget.samples,
             no_mitsuba=True,
         )
-        if counts["failed"] or _frames_done(data) < per_recipe:
+        if counts["failed"] or frames_done(data) < per_recipe:
             raise ConfigError(f"transfer study {variant}: rendering {data} failed ({counts})")
         print(f"transfer study {variant}: {path.stem} in {time.perf_counter() - t0:.0f} s", flush=True)
     return dirs
