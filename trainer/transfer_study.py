@@ -13,7 +13,8 @@ difference.
 
 Outputs, under ``--out`` (default ``runs/transfer``): ``<variant>/recipes/*.toml`` (the edited
 recipes), ``<variant>/renders/<recipe>/`` (frames), ``<variant>/run/`` (checkpoint, TensorBoard,
-``model.pt``), ``<variant>/real.json`` (per seed and frame); ``transfer.json`` (the summary); and
+``model.pt``), ``<variant>/real.json`` (per seed and frame); ``linear.json`` (linear
+interpolation's scores, once per budget); ``transfer.json`` (the summary); and
 with ``--docs DIR`` the table ``DIR/transfer-results.md`` and the plot ``DIR/transfer-results.png``.
 Every stage skips finished work (renders present are reused, training resumes, a variant's
 scores are kept when its training and the budget have not changed), so an interrupted study continues.
@@ -243,7 +244,16 @@ def run_transfer_study(
         "linear": {},
         "variants": {},
     }
-    summary["linear"]["per_seed"] = score_real(None, frames, budget, recipe.real_max_side)
+    # linear interpolation depends only on the real frames and the points: scored once per budget
+    linear_path, linear_stamp = (
+        out / "linear.json",
+        {"budget": summary["budget"], "frames": summary["real_frames"]},
+    )
+    linear = read_json(linear_path) if linear_path.is_file() else None
+    if linear is None or linear.get("stamp") != linear_stamp:
+        linear = {"stamp": linear_stamp, "per_seed": score_real(None, frames, budget, recipe.real_max_side)}
+        write_json(linear_path, linear)
+    summary["linear"]["per_seed"] = linear["per_seed"]
     for key in ("rel", "delta_1025"):
         summary["linear"][key] = _stats(summary["linear"]["per_seed"], key)
     # every variant's recipes now, so that an edit of scenes/ during a long study reaches none of them

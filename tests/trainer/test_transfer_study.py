@@ -118,6 +118,7 @@ def test_a_toy_study_trains_and_scores_each_variant_on_the_same_scenes(tmp_path)
     assert plot(summary, tmp_path / "plot.png").stat().st_size > 10_000
     # finished work is reused: nothing rendered or trained again, the scores kept
     kept = [a / "rgb.png", tmp_path / "default" / "run" / "checkpoint.pt", tmp_path / "default" / "real.json"]
+    kept.append(tmp_path / "linear.json")
     stamps = [p.stat().st_mtime_ns for p in kept]
     again = run_transfer_study(tmp_path, ["default"], **toy)
     assert again["variants"]["default"]["per_seed"] == summary["variants"]["default"]["per_seed"]
