@@ -18,8 +18,8 @@ optics (:func:`optics`: residual vignetting, defocus and motion blur, all linear
 auto exposure (metered on the linear, distorted image the sensor sees), shot + read noise
 (seeded), white-balance error (per-channel gains), then Blender's view transform (done by the
 caller), then an optional JPEG
-round trip (:func:`jpeg_roundtrip`, a baseline JPEG codec in numpy: YCbCr 4:2:0, 8x8 DCT, IJG
-quality-scaled Annex K tables). The ground truth is never touched by the photo pipeline.
+round trip (:func:`jpeg_roundtrip`: libjpeg through OpenCV, YCbCr 4:2:0, IJG quality-scaled
+Annex K tables). The ground truth is never touched by the photo pipeline.
 """
 
 from __future__ import annotations
@@ -27,6 +27,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
+import cv2
 import numpy as np
 
 from frameio.errors import ConfigError
@@ -293,60 +294,59 @@ def vignetting_gain(
     return 1.0 - float(strength) * (1.0 - cos2 * cos2)
 
 
-def _blur_axis(image: np.ndarray, kernel: np.ndarray, axis: int) -> np.ndarray:
-    """``image`` convolved with the odd, normalised 1-D ``kernel`` along ``axis`` (edge pixels
-    repeated beyond the border, so a flat image stays flat)."""
-    r = kernel.size // 2
-    pad = [(0, 0)] * image.ndim
-    pad[axis] = (r, r)
-    padded = np.pad(image, pad, mode="edge")
-    n = image.shape[axis]
-    out = np.zeros_like(image)
-    for i, k in enumerate(kernel):
-        out += k * np.take(padded, np.arange(i, i + n), axis=axis)
-    return out
+def _correlate(image: np.ndarray, kernel: np.ndarray, anchor: tuple[int, int]) -> np.ndarray:
+    """``sum_k kernel[k] image[p + k - anchor]`` for every pixel ``p`` of H x W (x C) ``image``
+    (float64; ``kernel`` rows along v, columns along u; ``anchor`` its (u, v) origin), edge pixels
+    repeated beyond the border (so a flat image stays flat): OpenCV's ``filter2D``."""
+    img = np.ascontiguousarray(image, np.float64)
+    return cv2.filter2D(img, cv2.CV_64F, kernel, anchor=anchor, borderType=cv2.BORDER_REPLICATE)
 
 
 def gaussian_blur(image: np.ndarray, sigma_px: float) -> np.ndarray:
     """Separable Gaussian blur of H x W (x C) ``image`` with std ``sigma_px`` pixels (0 = none),
-    truncated at 3 sigma; a defocus point spread of a few pixels' width."""
+    truncated at 3 sigma, edge pixels repeated beyond the border; a defocus point spread of a few
+    pixels' width (OpenCV's ``sepFilter2D``)."""
     if sigma_px <= 0:
         return image
     r = max(1, int(math.ceil(3.0 * sigma_px)))
     t = np.arange(-r, r + 1, dtype=np.float64)
     kernel = np.exp(-0.5 * (t / sigma_px) ** 2)
     kernel /= kernel.sum()
-    return _blur_axis(_blur_axis(np.asarray(image, np.float64), kernel, 0), kernel, 1)
+    img = np.ascontiguousarray(image, np.float64)
+    return cv2.sepFilter2D(img, cv2.CV_64F, kernel, kernel, borderType=cv2.BORDER_REPLICATE)
+
+
+def motion_kernel(length_px: float, angle_deg: float) -> tuple[np.ndarray, tuple[int, int]]:
+    """The point spread of a straight motion streak and its anchor (u, v): the mean of
+    ``n = ceil(length_px) + 1`` (at least 2) bilinear samples evenly spaced over ``length_px``
+    pixels along ``angle_deg`` (0 = +u, 90 = +v), centred on the pixel; so samples are at most one
+    pixel apart and the kernel sums to 1."""
+    n = max(2, int(math.ceil(length_px)) + 1)
+    t = np.linspace(-0.5 * length_px, 0.5 * length_px, n)
+    su = t * math.cos(math.radians(angle_deg))
+    sv = t * math.sin(math.radians(angle_deg))
+    iu, iv = np.floor(su).astype(int), np.floor(sv).astype(int)
+    fu, fv = su - iu, sv - iv
+    u0, v0 = int(iu.min()), int(iv.min())
+    kernel = np.zeros((int(iv.max()) - v0 + 2, int(iu.max()) - u0 + 2))
+    for du, dv, weight in (
+        (0, 0, (1 - fu) * (1 - fv)),
+        (1, 0, fu * (1 - fv)),
+        (0, 1, (1 - fu) * fv),
+        (1, 1, fu * fv),
+    ):
+        np.add.at(kernel, (iv - v0 + dv, iu - u0 + du), weight / n)
+    return kernel, (-u0, -v0)
 
 
 def motion_blur(image: np.ndarray, length_px: float, angle_deg: float) -> np.ndarray:
     """A straight motion streak: the mean of ``image`` (H x W (x C)) shifted along the direction
     ``angle_deg`` (0 = +u, 90 = +v) over ``length_px`` pixels centred on each pixel (samples at
-    most one pixel apart, bilinear, clamped at the border); 0 = none."""
+    most one pixel apart, bilinear, clamped at the border; :func:`motion_kernel`); 0 = none."""
     if length_px <= 0:
         return image
-    img = np.asarray(image, np.float64)
-    n = max(2, int(math.ceil(length_px)) + 1)
-    du, dv = math.cos(math.radians(angle_deg)), math.sin(math.radians(angle_deg))
-    out = np.zeros_like(img)
-    for t in np.linspace(-0.5 * length_px, 0.5 * length_px, n):
-        out += shift_bilinear(img, t * du, t * dv)
-    return out / n
-
-
-def shift_bilinear(image: np.ndarray, du: float, dv: float) -> np.ndarray:
-    """``image`` sampled at ``(u + du, v + dv)`` for every pixel: the same bilinear weights
-    everywhere (a constant shift), so two integer shifts per axis with clamped indices; what
-    :func:`warp_bilinear` gives for that shift, faster."""
-    h, w = image.shape[:2]
-    iu, iv = math.floor(du), math.floor(dv)
-    fu, fv = du - iu, dv - iv
-    cols = [np.clip(np.arange(w) + iu + k, 0, w - 1) for k in (0, 1)]
-    rows = [np.clip(np.arange(h) + iv + k, 0, h - 1) for k in (0, 1)]
-    top, bottom = image[rows[0]], image[rows[1]]
-    top = top[:, cols[0]] * (1 - fu) + top[:, cols[1]] * fu
-    bottom = bottom[:, cols[0]] * (1 - fu) + bottom[:, cols[1]] * fu
-    return top * (1 - fv) + bottom * fv
+    kernel, anchor = motion_kernel(length_px, angle_deg)
+    return _correlate(image, kernel, anchor)
 
 
 def optics(rgb_linear: np.ndarray, photo, camera=None, rays=None) -> tuple[np.ndarray, dict]:
@@ -420,12 +420,6 @@ _Q_LUMA = np.array(
 )
 _Q_CHROMA = np.full((8, 8), 99.0)
 _Q_CHROMA[:4, :4] = [[17, 18, 24, 47], [18, 21, 26, 66], [24, 26, 56, 99], [47, 66, 99, 99]]
-_DCT = np.array(
-    [
-        [math.sqrt((1 if k == 0 else 2) / 8.0) * math.cos((2 * n + 1) * k * math.pi / 16) for n in range(8)]
-        for k in range(8)
-    ]
-)
 
 
 def jpeg_tables(quality: int) -> tuple[np.ndarray, np.ndarray]:
@@ -436,35 +430,24 @@ def jpeg_tables(quality: int) -> tuple[np.ndarray, np.ndarray]:
     return tuple(np.clip(np.floor((q * scale + 50.0) / 100.0), 1, 255) for q in (_Q_LUMA, _Q_CHROMA))
 
 
-def _code_plane(plane: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """Encode + decode one plane (level-shifted) through 8x8 DCT quantisation; same shape back."""
-    h, w = plane.shape
-    H8, W8 = -(-h // 8) * 8, -(-w // 8) * 8
-    p = np.pad(plane, ((0, H8 - h), (0, W8 - w)), mode="edge") - 128.0
-    blocks = p.reshape(H8 // 8, 8, W8 // 8, 8).transpose(0, 2, 1, 3)
-    coef = np.einsum("ij,abjk,lk->abil", _DCT, blocks, _DCT)
-    coef = np.round(coef / q) * q
-    back = np.einsum("ji,abjk,kl->abil", _DCT, coef, _DCT)
-    return (back.transpose(0, 2, 1, 3).reshape(H8, W8) + 128.0)[:h, :w]
+def jpeg_encode(rgb: np.ndarray, quality: int) -> bytes:
+    """The baseline JPEG file of ``rgb`` (H x W x 3 uint8) at IJG ``quality`` (1..100), written by
+    libjpeg(-turbo) through OpenCV: JFIF YCbCr, 4:2:0 chroma, 8x8 DCT quantised with the tables of
+    :func:`jpeg_tables`."""
+    jpeg_tables(quality)  # validates it
+    bgr = np.ascontiguousarray(np.asarray(rgb, np.uint8)[..., 2::-1])
+    params = [cv2.IMWRITE_JPEG_QUALITY, int(quality)]
+    if hasattr(cv2, "IMWRITE_JPEG_SAMPLING_FACTOR"):
+        params += [cv2.IMWRITE_JPEG_SAMPLING_FACTOR, cv2.IMWRITE_JPEG_SAMPLING_FACTOR_420]
+    ok, stream = cv2.imencode(".jpg", bgr, params)
+    if not ok:
+        raise RuntimeError(f"OpenCV could not JPEG-encode a {bgr.shape} image")
+    return stream.tobytes()
 
 
 def jpeg_roundtrip(rgb: np.ndarray, quality: int) -> np.ndarray:
-    """``rgb`` (H x W x 3 uint8) after baseline JPEG compression at ``quality`` and decoding:
-    JFIF YCbCr, 2x2 chroma subsampling (box down, replicate up), 8x8 DCT quantisation."""
-    q_luma, q_chroma = jpeg_tables(quality)
-    x = np.asarray(rgb, np.float64)
-    r, g, b = x[..., 0], x[..., 1], x[..., 2]
-    Y = 0.299 * r + 0.587 * g + 0.114 * b
-    cb = 128.0 - 0.168736 * r - 0.331264 * g + 0.5 * b
-    cr = 128.0 + 0.5 * r - 0.418688 * g - 0.081312 * b
-    h, w = Y.shape
-    Y = _code_plane(Y, q_luma)
-    chroma = []
-    for c in (cb, cr):
-        c2 = np.pad(c, ((0, h % 2), (0, w % 2)), mode="edge")
-        small = c2.reshape(c2.shape[0] // 2, 2, c2.shape[1] // 2, 2).mean(axis=(1, 3))
-        small = _code_plane(small, q_chroma)
-        chroma.append(np.repeat(np.repeat(small, 2, axis=0), 2, axis=1)[:h, :w] - 128.0)
-    cb, cr = chroma
-    out = np.stack([Y + 1.402 * cr, Y - 0.344136 * cb - 0.714136 * cr, Y + 1.772 * cb], axis=-1)
-    return np.clip(np.round(out), 0, 255).astype(np.uint8)
+    """``rgb`` (H x W x 3 uint8) after :func:`jpeg_encode` at ``quality`` and decoding with
+    libjpeg's default (fancy) chroma upsampling: what a phone or webcam JPEG of the same picture
+    holds."""
+    stream = np.frombuffer(jpeg_encode(rgb, quality), np.uint8)
+    return np.ascontiguousarray(cv2.imdecode(stream, cv2.IMREAD_COLOR)[..., ::-1])

@@ -185,6 +185,41 @@ def test_jpeg_round_trip_lowers_quality_and_makes_8x8_blocks():
             jpeg_tables(bad)
 
 
+def _dqt_tables(stream: bytes) -> dict[int, np.ndarray]:
+    """The 8-bit quantisation tables of a JPEG file's DQT segments (ITU-T T.81 B.2.4.1), by table
+    id, in natural (row-major) order: read from the bytes, not from the encoder."""
+    zigzag = sorted(
+        ((i, j) for i in range(8) for j in range(8)),
+        key=lambda p: (p[0] + p[1], p[1] if (p[0] + p[1]) % 2 == 0 else p[0]),
+    )
+    tables, at = {}, 2
+    while at < len(stream) and stream[at] == 0xFF and stream[at + 1] != 0xDA:
+        marker, length = stream[at + 1], int.from_bytes(stream[at + 2 : at + 4], "big")
+        if marker == 0xDB:
+            seg, k = stream[at + 4 : at + 2 + length], 0
+            while k < len(seg):
+                assert seg[k] >> 4 == 0, "16-bit table"
+                q = np.zeros((8, 8))
+                for (i, j), value in zip(zigzag, seg[k + 1 : k + 65]):
+                    q[i, j] = value
+                tables[seg[k] & 15], k = q, k + 65
+        at += 2 + length
+    return tables
+
+
+@pytest.mark.parametrize("quality", [10, 50, 75, 95])
+def test_the_jpeg_file_carries_the_ijg_tables_of_its_quality(quality):
+    from studio.imaging import jpeg_encode
+
+    rgb = np.clip(np.round(_smooth_image() * 255), 0, 255).astype(np.uint8)
+    stream = jpeg_encode(rgb, quality)
+    assert stream[:2] == b"\xff\xd8"
+    tables = _dqt_tables(stream)
+    luma, chroma = jpeg_tables(quality)
+    np.testing.assert_array_equal(tables[0], luma)
+    np.testing.assert_array_equal(tables[1], chroma)
+
+
 def test_develop_leaves_a_default_photo_unchanged():
     img = _smooth_image()
     out, record = develop(img, PhotoSpec())
@@ -265,13 +300,19 @@ def test_develop_applies_the_optics_before_metering_and_records_them():
     assert PhotoSpec(motion_blur_frac=0.01).active and not PhotoSpec(motion_blur_angle_deg=30.0).active
 
 
-@pytest.mark.parametrize("du, dv", [(0.3, -0.7), (-2.25, 1.5), (0.0, 0.0), (40.0, -3.1)])
-def test_a_constant_shift_is_the_bilinear_warp_of_that_shift(du, dv):
-    from studio.imaging import shift_bilinear, warp_bilinear
+@pytest.mark.parametrize("length, angle", [(0.3, 10.0), (2.5, 33.0), (6.0, 135.0), (9.7, 271.0)])
+def test_the_motion_kernel_is_the_mean_of_bilinear_warps_along_the_streak(length, angle):
+    """The filter equals its definition computed with the general warp: the mean of the image
+    bilinearly shifted to each sample of the streak, clamped at the border."""
+    from studio.imaging import motion_blur, warp_bilinear
 
     img = _smooth_image(17, 23) + RNG.random((17, 23, 3))
     v, u = np.mgrid[0:17, 0:23].astype(np.float64)
-    np.testing.assert_allclose(shift_bilinear(img, du, dv), warp_bilinear(img, u + du, v + dv), rtol=1e-12)
+    n = max(2, int(np.ceil(length)) + 1)
+    du, dv = np.cos(np.radians(angle)), np.sin(np.radians(angle))
+    ts = np.linspace(-0.5 * length, 0.5 * length, n)
+    expected = np.mean([warp_bilinear(img, u + t * du, v + t * dv) for t in ts], axis=0)
+    np.testing.assert_allclose(motion_blur(img, length, angle), expected, rtol=1e-10, atol=1e-12)
 
 
 def test_vignetting_takes_the_lens_maps_rays_when_given():
