@@ -21,7 +21,7 @@ build, both renders, writes, export), ``render`` (the Cycles RGB render, denoise
 The same seed gives other scenes before and after when the sampler changed, so a ratio compares
 the recipes' scene distributions, not frame for frame. Writes ``OUT/speed.json`` and prints a
 Markdown table (means over frames; ratio = after / before) and ``OUT/speed.png`` (stacked seconds per
-stage, before and after, with the 1.3x mark).
+stage, before and after, with the ``--target`` mark, default 1.5x).
 """
 
 from __future__ import annotations
@@ -44,7 +44,11 @@ if str(ROOT) not in sys.path:
 from frameio import read_manifest  # noqa: E402
 from tests.helpers.studio_runs import batch_args  # noqa: E402
 
-STAGES = ("total", "render", "build", "export", "ground_truth_render", "write")
+STAGES = ("total", "render", "beauty", "photo_lens", "build", "export", "ground_truth_render", "write")
+"""Per-frame stages summarised; ``beauty`` = ``render`` minus ``photo_lens`` (the lens warp and photo
+pipeline, part of ``render`` in the manifest and absent, 0, in trees before it was timed)."""
+FIXED = ("photo_lens", "build", "export", "ground_truth_render", "write")
+"""The stages that do not depend on the sample count: a frame's fixed costs."""
 RECIPES = ("indoor_room", "street", "tabletop", "office", "kitchen")
 
 
@@ -99,7 +103,10 @@ def summarise(timings: list[dict], frames: int) -> dict | None:
         return None
     out = {"frames": len(timings)}
     for stage in STAGES:
-        values = [t.get(stage, 0.0) for t in timings]
+        if stage == "beauty":
+            values = [t.get("render", 0.0) - t.get("photo_lens", 0.0) for t in timings]
+        else:
+            values = [t.get(stage, 0.0) for t in timings]
         out[f"{stage}_mean_s"] = round(statistics.mean(values), 3)
         out[f"{stage}_median_s"] = round(statistics.median(values), 3)
     return out
@@ -108,14 +115,14 @@ def summarise(timings: list[dict], frames: int) -> dict | None:
 def table(results: dict) -> str:
     lines = [
         "| recipe | frames | s/frame before | s/frame after | ratio | render before / after (ratio) "
-        "| build + export + GT + write before / after |",
+        "| fixed costs (photo + build + export + GT + write) before / after |",
         "|---|---|---|---|---|---|---|",
     ]
     for recipe, r in results.items():
         a, b = r["after"], r["before"]
 
         def fixed(s):
-            return sum(s[f"{k}_mean_s"] for k in ("build", "export", "ground_truth_render", "write"))
+            return sum(s.get(f"{k}_mean_s", 0.0) for k in FIXED)
 
         if b is None:
             lines.append(
@@ -132,7 +139,8 @@ def table(results: dict) -> str:
 
 
 PHASES = (
-    ("render", "RGB render (Cycles + denoiser)"),
+    ("beauty", "RGB render (Cycles + denoiser)"),
+    ("photo_lens", "lens + photo pipeline"),
     ("ground_truth_render", "ground-truth render"),
     ("export", "Mitsuba export + bakes"),
     ("build", "build"),
@@ -141,7 +149,7 @@ PHASES = (
 """Stages of a frame drawn by :func:`plot`, in bar order; ``total`` minus their sum is "other"."""
 
 
-def plot(results: dict, path: Path, target: float = 1.3, after_label: str = "after") -> None:
+def plot(results: dict, path: Path, target: float = 1.5, after_label: str = "after") -> None:
     """One row per recipe: stacked mean seconds per stage, before and after (named ``after_label``
     on the axis), the after bar labelled with its ratio, and a tick at ``target`` times the before
     total."""
@@ -163,7 +171,7 @@ def plot(results: dict, path: Path, target: float = 1.3, after_label: str = "aft
             ticks.append((y, f"{recipe} {after_label if which == 'after' else which}"))
             if s is not None:
                 left = 0.0
-                parts = [s[f"{k}_mean_s"] for k, _ in PHASES]
+                parts = [s.get(f"{k}_mean_s", 0.0) for k, _ in PHASES]
                 parts.append(max(0.0, s["total_mean_s"] - sum(parts)))
                 for i, width in enumerate(parts):
                     name = PHASES[i][1] if i < len(PHASES) else "other (sampling, checks)"
@@ -205,6 +213,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--width", type=int, default=640)
     ap.add_argument("--height", type=int, default=480)
     ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--target", type=float, default=1.5, help="ratio marked on the plot (issue 26: 1.5x)")
     ap.add_argument(
         "--after-args",
         default="",
@@ -247,7 +256,7 @@ def main(argv: list[str] | None = None) -> int:
         "recipes": results,
     }
     (args.out / "speed.json").write_text(json.dumps(summary, indent=1) + "\n")
-    plot(results, args.out / "speed.png", after_label=" ".join(["after", *after_extra]))
+    plot(results, args.out / "speed.png", target=args.target, after_label=" ".join(["after", *after_extra]))
     print(table(results))
     print(f"\n{args.out / 'speed.json'}\n{args.out / 'speed.png'}")
     return 0

@@ -193,10 +193,11 @@ def frame_camera(spec, versions: dict, photo: dict | None = None) -> Camera:
     )
 
 
-def _render_rgb(scene, spec, folder: Path, cfg: BatchConfig, lens) -> dict | None:
+def _render_rgb(scene, spec, folder: Path, cfg: BatchConfig, lens, t: dict) -> dict | None:
     """rgb.png: the plain Cycles render, or (lens distortion / [photo]) the linear render warped by
-    the lens and finished by :func:`finish_rgb`. Returns the photo record for camera.json (None if
-    no photo)."""
+    the lens and finished by :func:`finish_rgb`, whose seconds go to ``t["photo_lens"]`` (as in the
+    Mitsuba path; they are part of the caller's ``render``). Returns the photo record for
+    camera.json (None if no photo)."""
     seed = spec.frame_entropy[0] ^ spec.index
     png = folder / "rgb.png"
     if lens is None and not spec.photo.active:
@@ -205,11 +206,14 @@ def _render_rgb(scene, spec, folder: Path, cfg: BatchConfig, lens) -> dict | Non
     exr = folder / ".beauty.exr"
     render_beauty(scene, cfg.render, exr, seed=seed, linear=True)
     _check_stop()
+    t0 = time.perf_counter()
     rgb = read_linear_beauty(exr)
     exr.unlink()
     if lens is not None:
         rgb = warp_bilinear(rgb, lens[0], lens[1])
-    return finish_rgb(scene, rgb, spec.photo, png, spec.camera, lens[2:] if lens is not None else None)
+    record = finish_rgb(scene, rgb, spec.photo, png, spec.camera, lens[2:] if lens is not None else None)
+    t["photo_lens"] = time.perf_counter() - t0
+    return record
 
 
 def finish_rgb(scene, rgb_linear, photo, png: Path, camera=None, rays=None) -> dict | None:
@@ -241,7 +245,7 @@ def render_frame(scene, spec, base_dir: Path, folder: Path, cfg: BatchConfig, ve
     lens = lens_map(spec.camera, geometry) if is_distorted(spec.camera.distortion) else None
     t0 = time.perf_counter()
     with _quiet_stdout(cfg.quiet):
-        photo = _render_rgb(scene, spec, folder, cfg, lens)
+        photo = _render_rgb(scene, spec, folder, cfg, lens, t)
     _check_stop()
     t["render"] = time.perf_counter() - t0
     t0 = time.perf_counter()

@@ -157,3 +157,20 @@ def test_bad_after_args_are_refused_before_anything_renders(tmp_path, monkeypatc
     with pytest.raises(SystemExit, match="--after-args") as err:
         sba.main([*argv, f"--after-args={text}"])
     assert named in str(err.value) and not (tmp_path / "o").exists()
+
+
+@pytest.mark.core
+def test_the_photo_pipeline_is_a_fixed_cost_split_out_of_the_render(tmp_path):
+    """``photo_lens`` is part of the manifest's ``render``: the summary's ``beauty`` is the render
+    without it, and the table's fixed costs include it (a tree that did not time it reads 0)."""
+    _manifest(tmp_path / "a", [10.0, 10.0])
+    lines = [json.loads(x) for x in (tmp_path / "a" / "manifest.jsonl").read_text().splitlines()]
+    for record in lines:
+        record["timings_s"]["photo_lens"] = 0.5
+    (tmp_path / "a" / "manifest.jsonl").write_text("".join(json.dumps(x) + "\n" for x in lines))
+    s = sba.summarise(sba.frame_timings(tmp_path / "a"), 20)
+    assert s["render_mean_s"] == 9.0 and s["beauty_mean_s"] == 8.5 and s["photo_lens_mean_s"] == 0.5
+    old = sba.summarise(sba.frame_timings(tmp_path / "missing") or [{"total": 10.0, "render": 9.0}], 20)
+    assert old["beauty_mean_s"] == 9.0 and old["photo_lens_mean_s"] == 0.0
+    text = sba.table({"r": {"before": old, "after": s, "ratio_total": 1.0, "ratio_render": 1.0}})
+    assert text.splitlines()[-1].endswith("| 0.00 / 1.50 |")
