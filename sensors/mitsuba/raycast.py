@@ -124,6 +124,38 @@ def ray_returns(
     )
 
 
+def first_hits(
+    scene: mi.Scene,
+    footprints: Footprints,
+    world_from_sensor: np.ndarray,
+    sub: int = 4,
+    spp: int = 1,
+    seed: int = 0,
+) -> tuple[np.ndarray, np.ndarray]:
+    """What the surfaces are, without the radiometry: (M,) float64 receiver-to-first-hit distance
+    along every footprint sub-ray (metres, 0 = no hit) and (M,) diffuse reflectance of that hit
+    (0..1), for the same rays as :func:`ray_returns` (same ``sub``, ``spp`` and ``seed``), whose
+    ``range_m`` and ``reflectance`` they equal.
+
+    The transient mode needs only these (hit fraction, first range, the reflectance that scales
+    the ambient light): one intersection and one reflectance lookup per ray compile to a kernel a
+    fraction of :func:`ray_returns`' size, which has shadow rays, BSDF evaluation and the specular
+    bounce. Each frame's scene compiles its kernels anew (Dr.Jit bakes the scene's layout into
+    them), so a smaller kernel is most of what this saves."""
+    sampler = mi.load_dict({"type": "independent"})
+    ray, _weight, _pos, _n = footprint_rays(footprints, world_from_sensor, sub, spp, sampler, seed)
+    with dr.suspend_grad():
+        si = scene.ray_intersect(ray)
+        hit = si.is_valid()
+        rng = dr.select(hit, si.t, 0.0)
+        refl = dr.select(hit, mi.Float(si.bsdf().eval_diffuse_reflectance(si, hit)[0]), 0.0)
+        dr.eval(rng, refl)
+    return (
+        np.asarray(rng.numpy(), dtype=np.float64),
+        np.clip(np.asarray(refl.numpy(), dtype=np.float64), 0.0, 1.0),
+    )
+
+
 def footprint_radiance(
     scene: mi.Scene,
     footprints: Footprints,

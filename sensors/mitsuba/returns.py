@@ -78,25 +78,29 @@ def render_returns(
     rows, cols = fp.grid_shape
     scene_plain = build_scene(shapes)
     probe_sub = sub if settings.mode == "ray" else max(1, min(sub, 4))
-    rr = raycast.ray_returns(
-        scene_plain,
-        fp,
-        rig.world_from_sensor,
-        rig.world_from_laser,
-        rig.pattern,
-        sub=probe_sub,
-        spp=settings.ray_spp,
-        specular_bounce=settings.specular_bounce,
-        seed=settings.seed,
-        laser_radius_m=settings.laser_radius_m,
-    )
+    if settings.mode == "ray":
+        rr = raycast.ray_returns(
+            scene_plain,
+            fp,
+            rig.world_from_sensor,
+            rig.world_from_laser,
+            rig.pattern,
+            sub=probe_sub,
+            spp=settings.ray_spp,
+            specular_bounce=settings.specular_bounce,
+            seed=settings.seed,
+            laser_radius_m=settings.laser_radius_m,
+        )
+        range_m, reflectance = rr.range_m, rr.reflectance
+    else:  # the transient carries the returns: only the surfaces' geometry and reflectance here
+        range_m, reflectance = raycast.first_hits(
+            scene_plain, fp, rig.world_from_sensor, sub=probe_sub, spp=settings.ray_spp, seed=settings.seed
+        )
     per = probe_sub * probe_sub * settings.ray_spp
-    hit = (rr.range_m > 0).reshape(fp.count, per)
-    refl = rr.reflectance.reshape(fp.count, per).mean(axis=1)
+    hit = (range_m > 0).reshape(fp.count, per)
+    refl = reflectance.reshape(fp.count, per).mean(axis=1)
     hits = hit.sum(axis=1)
-    first = np.where(
-        hits > 0, (rr.range_m.reshape(fp.count, per) * hit).sum(axis=1) / np.maximum(hits, 1), 0.0
-    )
+    first = np.where(hits > 0, (range_m.reshape(fp.count, per) * hit).sum(axis=1) / np.maximum(hits, 1), 0.0)
     ray_opl = ray_energy = None
     if settings.mode == "ray":
         bins = TimeBins(t.n_bins, t.bin_width_s, t.start_s)  # tent binning keeps arrival times exact

@@ -123,6 +123,33 @@ def test_return_follows_rho_cos_over_r2(mi, mode):
     np.testing.assert_allclose(measured, expected, rtol=0.02)
 
 
+def test_first_hits_are_ray_returns_surfaces_without_the_radiometry(mi):
+    """The transient mode's probe: the same rays' first-hit distance and diffuse reflectance as
+    ray mode, and they are the geometry's (a plane at 2 m with rho 0.5 behind a box with 0.7)."""
+    from sensors.mitsuba import geometry, raycast
+
+    fp = geometry.planar_grid_footprints(4, 4, 45, 45)
+    pat = geometry.flash_pattern(45, 45, 1.1)
+    box = {
+        "type": "cube",
+        "to_world": mi.ScalarTransform4f().translate([0.25, 0.2, 1.2]).scale(0.15),
+        "bsdf": {"type": "diffuse", "reflectance": {"type": "rgb", "value": 0.7}},
+    }
+    scene = _scene(mi, [_plane(mi, 2.0, 0.5, size=1.0), box])
+    rr = raycast.ray_returns(scene, fp, np.eye(4), np.eye(4), pat, sub=4, spp=2, seed=3)
+    range_m, reflectance = raycast.first_hits(scene, fp, np.eye(4), sub=4, spp=2, seed=3)
+    np.testing.assert_allclose(range_m, rr.range_m, rtol=1e-6, atol=1e-7)
+    np.testing.assert_allclose(reflectance, rr.reflectance, rtol=1e-6, atol=1e-7)
+    hit = range_m > 0
+    assert 0.3 < hit.mean() < 1.0  # the 2 m plane does not fill the 45 degree field
+    assert set(np.round(reflectance[hit], 4)) == {0.5, 0.7} and np.all(reflectance[~hit] == 0)
+    on_plane = hit & (reflectance == 0.5)
+    ray = fp.anchor[np.repeat(np.arange(fp.count), 32)]  # footprint centres: z of the hit near 2 m
+    assert np.all(
+        np.abs(range_m[on_plane] * (ray[on_plane, 2] / np.linalg.norm(ray[on_plane], axis=1)) - 2.0) < 0.1
+    )
+
+
 def test_peak_at_twice_the_distance(mi):
     from sensors.mitsuba import transient
 
