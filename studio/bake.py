@@ -160,6 +160,13 @@ def _atlas(specs: list[MaterialSpec], materials: list, px: int):
     return obj, cols, rows
 
 
+TEXTURE_PNG_LEVEL = 1
+"""zlib level of the baked texture PNGs: level 1 encodes them in half the time of level 6 for files
+~9 % larger (measured on 192 smooth 128 px maps: 0.53 against 1.05 s, 1.72 against 1.58 MB); the
+encode was 0.3-0.6 s of a furnished room's frame. Two threads gain nothing at these sizes (the
+row filtering holds the GIL)."""
+
+
 def _files(m: MaterialSpec, colour: np.ndarray, data: np.ndarray) -> dict[str, bytes]:
     """PNG bytes of the four maps from the baked (px, px, 3) colour and data tiles (Blender's row
     order: row index grows with v), written in that order: Mitsuba's bitmap puts v = 0 on the
@@ -171,10 +178,10 @@ def _files(m: MaterialSpec, colour: np.ndarray, data: np.ndarray) -> dict[str, b
     else:
         normal = normal_map(height, float(m.pattern_period_m), relief)
     return {
-        "rgb": encode_png(srgb_encode(colour)),
-        "rough": encode_png(_u8(data[..., 0])),
-        "nir": encode_png(_u8(data[..., 1])),
-        "normal": encode_png(normal),
+        "rgb": encode_png(srgb_encode(colour), TEXTURE_PNG_LEVEL),
+        "rough": encode_png(_u8(data[..., 0]), TEXTURE_PNG_LEVEL),
+        "nir": encode_png(_u8(data[..., 1]), TEXTURE_PNG_LEVEL),
+        "normal": encode_png(normal, TEXTURE_PNG_LEVEL),
     }
 
 
