@@ -1,0 +1,67 @@
+"""bench/bench_simulate.py: its bookkeeping (frame copies, alternation, summary), with the
+simulation itself replaced; the real child process runs in `make bench`, not here."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from bench import bench_simulate as bs
+from frameio.errors import FrameError
+
+
+def _dataset(root, n=3, scene=True):
+    for i in range(n):
+        frame = root / f"{i:06d}"
+        frame.mkdir(parents=True)
+        (frame / "camera.json").write_text("{}")
+        if scene:
+            (frame / "scene").mkdir()
+            (frame / "scene" / "scene.xml").write_text("<scene/>")
+        (frame / "dtof").mkdir()  # an earlier simulation: not copied
+    return root
+
+
+@pytest.mark.core
+def test_trees_alternate_frame_by_frame_on_copies_and_the_means_add_up(tmp_path, monkeypatch):
+    data = _dataset(tmp_path / "data")
+    calls = []
+
+    def fake(tree, frame, sensor, threads):
+        calls.append((tree, frame.parent.name, frame.name))
+        assert frame.is_relative_to(tmp_path / "out") and (frame / "scene" / "scene.xml").is_file()
+        assert not (frame / "dtof").exists()
+        slow = 2.0 if tree != bs.ROOT else 1.0
+        return {
+            "import_s": 0.1,
+            "total_s": 3.0 * slow,
+            "compile_s": 2.0 * slow,
+            "execute_s": 0.5 * slow,
+            "kernels": 9,
+        }
+
+    monkeypatch.setattr(bs, "simulate_once", fake)
+    out = tmp_path / "out"
+    assert bs.main([str(data), "--out", str(out), "--before-tree", str(bs.ROOT), "--frames", "0:2"]) == 0
+    assert [(c[1], c[2]) for c in calls] == [
+        ("before", "000000"),
+        ("after", "000000"),
+        ("before", "000001"),
+        ("after", "000001"),
+    ]
+    summary = json.loads((out / "simulate_speed.json").read_text())
+    after = summary["results"]["after"]
+    assert after == {"frames": 2, "total_s": 3.0, "compile_s": 2.0, "execute_s": 0.5, "other_s": 0.5}
+    assert "| after | 2 | 3.00 | 2.00 | 0.50 | 0.50 |" in bs.table(summary["results"])
+    assert sorted(p.name for p in (data / "000000").iterdir()) == ["camera.json", "dtof", "scene"]
+
+
+@pytest.mark.core
+def test_bad_input_names_what_is_missing(tmp_path):
+    with pytest.raises(SystemExit, match="no rendered frames with a Mitsuba scene"):
+        bs.main([str(_dataset(tmp_path / "noscene", scene=False)), "--out", str(tmp_path / "o")])
+    with pytest.raises(SystemExit, match="no sensors/simulate.py"):
+        bs.main([str(_dataset(tmp_path / "d")), "--out", str(tmp_path / "o"), "--before-tree", str(tmp_path)])
+    with pytest.raises(FrameError, match="dataset folder not found"):
+        bs.main([str(tmp_path / "missing"), "--out", str(tmp_path / "o")])
