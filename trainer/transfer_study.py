@@ -216,6 +216,7 @@ def run_transfer_study(
     recipe's (smoke tests shrink the batch), ``data_changes`` its ``DataConfig`` fields (the crop
     size); ``real_frames``: only the first N real frames."""
     from frameio import read_json, write_json
+    from frameio.stop import Stopped
     from trainer import real_eval
     from trainer.checkpoint import export_weights
     from trainer.recipes import RECIPES as TRAIN_RECIPES
@@ -265,6 +266,12 @@ def run_transfer_study(
         run = out / variant / "run"
         cfg = train_config(recipe, dirs, run, budget.steps)
         result = train(cfg, progress=progress)
+        if result.stopped_by is not None:  # Ctrl-C / SIGTERM in training: checkpointed, not scored
+            raise Stopped(
+                result.stopped_by,
+                f"transfer study {variant}: training stopped by signal "
+                f"{result.stopped_by} at step {result.steps}; rerun to resume",
+            )
         weights = export_weights(result.checkpoint, run / "model.pt")
         scores_path = out / variant / "real.json"
         stamp = {"steps": result.steps, "budget": summary["budget"], "frames": summary["real_frames"]}
@@ -427,8 +434,17 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
+def console() -> int:
+    """``python -m trainer.transfer_study``: :func:`main` through the commands' one error path, so
+    SIGTERM stops it like Ctrl-C (the render or simulate child is stopped too, finished work is
+    kept) and exits 128 + signal."""
+    from frameio.command import run_guarded
+
+    return run_guarded("transfer_study", main)
+
+
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(console())
 
 
 __all__ = [

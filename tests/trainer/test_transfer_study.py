@@ -123,3 +123,51 @@ def test_a_toy_study_trains_and_scores_each_variant_on_the_same_scenes(tmp_path)
     again = run_transfer_study(tmp_path, ["default"], **toy)
     assert again["variants"]["default"]["per_seed"] == summary["variants"]["default"]["per_seed"]
     assert [p.stat().st_mtime_ns for p in kept] == stamps
+
+
+def test_a_training_stopped_by_a_signal_stops_the_study_unscored(tmp_path, monkeypatch):
+    """Ctrl-C or SIGTERM in a variant's training checkpoints it (``stopped_by``); the study must
+    stop there (exit 128 + signal through the commands' error path), not score the half-trained
+    model and go on to the next variant."""
+    import importlib
+    import types
+
+    from frameio.command import run_guarded
+    from frameio.stop import Stopped
+    from trainer import transfer_study
+
+    train_module, recipes, checkpoint = (
+        importlib.import_module(f"trainer.{m}") for m in ("train", "recipes", "checkpoint")
+    )  # modules: the package exports functions of the same names
+    scored, trained = [], []
+    monkeypatch.setattr(
+        transfer_study, "render_variant", lambda variant, recipes, budget, out: [out / variant]
+    )
+    monkeypatch.setattr(recipes, "train_config", lambda recipe, dirs, run, steps: run)
+    monkeypatch.setattr(
+        transfer_study,
+        "score_real",
+        lambda model, frames, budget, side: (
+            scored.append(model) or {"0": {"mean": {"rel": 0.05, "delta_1025": 0.6}}}
+        ),
+    )
+
+    def stopped_train(cfg, progress=True):
+        trained.append(cfg)
+        return types.SimpleNamespace(stopped_by=15, steps=3, checkpoint=cfg / "checkpoint.pt", seconds=1.0)
+
+    monkeypatch.setattr(train_module, "train", stopped_train)
+    monkeypatch.setattr(checkpoint, "export_weights", lambda *a: pytest.fail("exported"))
+    budget = Budget(frames=2, steps=10, width=64, height=48, samples=2, seeds=(0,))
+    with pytest.raises(Stopped, match="default: training stopped by signal 15 at step 3") as info:
+        transfer_study.run_transfer_study(
+            tmp_path, ["default", "no_photo"], ["tabletop"], budget, real_frames=1
+        )
+    assert info.value.signum == 15
+    assert scored == [None] and len(trained) == 1  # linear interpolation only; no_photo never started
+    assert not (tmp_path / "default" / "real.json").exists()
+
+    def main():
+        transfer_study.run_transfer_study(tmp_path, ["default"], ["tabletop"], budget, real_frames=1)
+
+    assert run_guarded("transfer_study", main) == 128 + 15
