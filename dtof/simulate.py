@@ -1,12 +1,13 @@
-"""``dtof simulate renders/NAME --sensor PRESET``: physically based dToF measurements per frame
-(thin; library: :mod:`sensors.options` builds the options and runs :mod:`sensors.simulate`)."""
+"""``dtof simulate renders/NAME --sensor PRESET [PRESET ...]``: physically based dToF measurements
+per frame (thin; library: :mod:`sensors.options` builds the options and runs :mod:`sensors.simulate`)."""
 
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 from dtof._args import FRAMES_HELP, frames_type
-from sensors.options import RENDER_FLAGS
+from sensors.options import RENDER_FLAGS, sensor_names
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -18,9 +19,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--sensor",
         required=True,
+        nargs="+",
         metavar="PRESET",
         help=f"preset name ({', '.join(list_presets())}; `dtof sensors` describes them) or a "
-        ".toml/.json preset file",
+        ".toml/.json preset file; several: each frame's scene is loaded once for all of them",
     )
     parser.add_argument(
         "--variant",
@@ -63,8 +65,11 @@ def run(args: argparse.Namespace) -> int:
         frames = None
         if args.frames is not None:
             frames = args.frames.select(int(f.name) for f in list_frames(args.dataset))
-        worker_args = {**vars(args), "engine": "local", "workers": None, "address": None}
-        status = run_farm(simulate_job(worker_args, frames, engine=args.engine), args, "simulate")
+        status = 0
+        for name in sensor_names(args):  # one job per sensor: its own manifest and done check
+            worker_args = {**vars(args), "sensor": name, "engine": "local", "workers": None, "address": None}
+            job = simulate_job(worker_args, frames, engine=args.engine)
+            status = max(status, run_farm(job, args, "simulate"))
         _print_zones(args, _written_files(args, frames))
         return status
     from sensors.options import simulate
@@ -74,22 +79,26 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _written_files(args: argparse.Namespace, frames) -> list:
-    """The measurement files of the frames a farm run was asked for (those that exist)."""
+    """The measurement files of the frames a farm run was asked for (those that exist), sensor by
+    sensor."""
     from frameio import list_frames, sensor_path
     from sensors.preset import resolve_preset
 
-    name = resolve_preset(args.sensor).name
     folders = [f for f in list_frames(args.dataset) if frames is None or int(f.name) in set(frames)]
-    return [p for p in (sensor_path(f, name) for f in folders) if p.is_file()]
+    names = [resolve_preset(name).name for name in sensor_names(args)]
+    return [p for name in names for p in (sensor_path(f, name) for f in folders) if p.is_file()]
 
 
 def _print_zones(args: argparse.Namespace, written) -> None:
-    """How many zones (dots, channel firings) of the written frames got a valid reading."""
+    """How many zones (dots, channel firings) of the written frames got a valid reading, per sensor."""
     from sensors.estimate import measurement_zone_counts
 
-    if written:
-        valid, total = measurement_zone_counts(written)
+    by_sensor: dict[str, list] = {}
+    for path in written:
+        by_sensor.setdefault(Path(path).stem, []).append(path)
+    for name, files in by_sensor.items():
+        valid, total = measurement_zone_counts(files)
         print(
-            f"simulate {args.sensor}: {valid} of {total} zones ({100 * valid / max(total, 1):.1f} %) "
-            f"got a valid reading (status 5 or 9) in {len(written)} frame(s)"
+            f"simulate {name}: {valid} of {total} zones ({100 * valid / max(total, 1):.1f} %) "
+            f"got a valid reading (status 5 or 9) in {len(files)} frame(s)"
         )

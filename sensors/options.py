@@ -31,28 +31,34 @@ def simulation_options(args: argparse.Namespace):
     )
 
 
+def sensor_names(args: argparse.Namespace) -> list[str]:
+    """The presets of ``--sensor`` (one name or file, or several), as given."""
+    return [args.sensor] if isinstance(args.sensor, str) else list(args.sensor)
+
+
 def simulate(args: argparse.Namespace) -> list[Path]:
-    """Simulate the dataset of ``args`` in this process (:func:`sensors.simulate.simulate_dataset`);
-    returns the files written. The first SIGINT/SIGTERM lets the frame in flight finish (Mitsuba and
-    drjit must not be unwound from inside a JIT call: that crashed the process at exit), the second
-    interrupts (:class:`frameio.stop.GracefulStop`)."""
+    """Simulate the dataset of ``args`` in this process (:func:`sensors.simulate.simulate_dataset`,
+    every ``--sensor`` preset on each frame while its scene is loaded); returns the files written.
+    The first SIGINT/SIGTERM lets the frame in flight finish (Mitsuba and drjit must not be
+    unwound from inside a JIT call: that crashed the process at exit), the second interrupts
+    (:class:`frameio.stop.GracefulStop`)."""
     from frameio.stop import GracefulStop
     from sensors.simulate import resolve_preset, simulate_dataset  # the simulator's own resolver
 
-    preset = resolve_preset(args.sensor)
+    presets = [resolve_preset(name) for name in sensor_names(args)]
     options = simulation_options(args)
     with GracefulStop(raise_at=2) as stop:
         written = simulate_dataset(
             args.dataset,
-            preset,
+            presets,
             options,
             frames=args.frames,
             overwrite=args.overwrite,
             stop=lambda: stop.signum,
         )
-    print(
-        f"simulate {preset.name} ({options.render.mode}): wrote {len(written)} frame(s) under {args.dataset}"
-    )
+    for p in presets:
+        n = sum(1 for path in written if path.stem == p.name)
+        print(f"simulate {p.name} ({options.render.mode}): wrote {n} frame(s) under {args.dataset}")
     return written
 
 

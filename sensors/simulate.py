@@ -14,6 +14,7 @@ from __future__ import annotations
 import json
 import sys
 import time
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -380,8 +381,14 @@ def simulate_frame(
     options: SimulationOptions = SimulationOptions(),
     frame_index: int | None = None,
     overwrite: bool = False,
+    scenes: dict | None = None,
 ) -> Path:
-    """Simulate one frame folder; returns the npz path (skipped when it exists unless overwrite)."""
+    """Simulate one frame folder; returns the npz path (skipped when it exists unless overwrite).
+
+    ``scenes``: the frame's loaded Mitsuba scenes, shared by the sensors simulated on it (a dict
+    this fills: ``(wavelength_m, filter_bandwidth_m, ambient)`` -> ``(shapes, ambient scene)``, the
+    ambient scene being scaled to the receiver's band); pass one dict per frame, never across
+    frames."""
     from .mitsuba import backend
 
     preset = resolve_preset(preset)
@@ -403,9 +410,13 @@ def simulate_frame(
     rng = np.random.default_rng(np.random.SeedSequence([options.seed, frame_index]))
     t0 = time.perf_counter()
     b = preset.budget
-    shapes, amb_scene = rig_mod.load_frame_scene(
-        scene_xml, b.wavelength_m, b.filter_bandwidth_m, ambient=options.ambient_irradiance_w_m2 is None
-    )
+    key = (b.wavelength_m, b.filter_bandwidth_m, options.ambient_irradiance_w_m2 is None)
+    if scenes is not None and key in scenes:
+        shapes, amb_scene = scenes[key]
+    else:
+        shapes, amb_scene = rig_mod.load_frame_scene(scene_xml, *key[:2], ambient=key[2])
+        if scenes is not None:
+            scenes[key] = (shapes, amb_scene)
     returns = render_returns(shapes, preset, frame.world_from_camera, options.render, ambient_scene=amb_scene)
     t_render = time.perf_counter() - t0
     m = measure(returns, preset, options.ambient_irradiance_w_m2, rng)
@@ -428,7 +439,7 @@ def simulate_frame(
 
 def simulate_dataset(
     dataset_dir: str | Path,
-    preset: SensorPreset | str,
+    preset: SensorPreset | str | Sequence[SensorPreset | str],
     options: SimulationOptions = SimulationOptions(),
     frames=None,
     overwrite: bool = False,
@@ -436,43 +447,65 @@ def simulate_dataset(
     stop=None,
 ) -> list[Path]:
     """Simulate every finished frame of a dataset (or the frame indices ``frames``: a list, or a
-    ``frameio.selection.FrameSelection`` whose open range ``START:`` means the frames on disk),
-    resumably.
+    ``frameio.selection.FrameSelection`` whose open range ``START:`` means the frames on disk) for
+    one sensor ``preset`` or several, resumably; returns the files written (frame by frame, in
+    the order of the presets).
 
-    Several processes may simulate one dataset at once: each frame is claimed with the lock file
-    ``<frame>/dtof/.<preset>.lock`` (:mod:`frameio.locks`) and a frame another live process holds
-    is left to it (and reported). An interrupt (``KeyboardInterrupt``) discards the frame in flight:
-    its npz is written atomically, so it is either complete or absent, and a rerun resumes.
-    ``stop()``, asked before each frame, returning a signal number ends the run there with a
-    ``KeyboardInterrupt`` carrying it (``signum``): the frames done so far are kept.
+    With several presets each frame's scene is loaded once for all of them (once per receiver
+    band: the ambient light is scaled to it) and the frame is done for every sensor before the
+    next; the sensors must have different names (their files are ``dtof/<name>.npz``).
+
+    Several processes may simulate one dataset at once: each frame is claimed per sensor with the
+    lock file ``<frame>/dtof/.<preset>.lock`` (:mod:`frameio.locks`) and a frame another live
+    process holds is left to it (and reported). An interrupt (``KeyboardInterrupt``) discards the
+    frame in flight: its npz is written atomically, so it is either complete or absent, and a
+    rerun resumes. ``stop()``, asked before each frame and sensor, returning a signal number ends
+    the run there with a ``KeyboardInterrupt`` carrying it (``signum``): the work done so far is
+    kept.
     """
     from tqdm import tqdm
 
-    preset = resolve_preset(preset)
+    given = [preset] if isinstance(preset, (str, SensorPreset)) else list(preset)
+    if not given:
+        raise ConfigError("simulate: no sensor preset given")
+    presets = [resolve_preset(p) for p in given]
+    names = [p.name for p in presets]
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:
+        raise ConfigError(f"simulate: sensor {', '.join(twice)} given twice (each writes dtof/<name>.npz)")
     folders = select_frames(dataset_dir, frames)
     written = []
-    todo = [f for f in folders if overwrite or not sensor_path(f, preset.name).exists()]
+
+    def missing(f: Path) -> list[SensorPreset]:
+        return [p for p in presets if overwrite or not sensor_path(f, p.name).exists()]
+
+    todo = [f for f in folders if missing(f)]
     busy = []
-    for f in tqdm(todo, desc=f"simulate {preset.name}", unit="frame", disable=not progress):
-        signum = stop() if stop is not None else None
-        if signum is not None:
-            exc = KeyboardInterrupt()
-            exc.signum = signum
-            raise exc
+    for f in tqdm(todo, desc=f"simulate {', '.join(names)}", unit="frame", disable=not progress):
         # a frame that cannot be simulated (no camera.json, a bad one, no scene export) is refused
         # before the lock makes its dtof/ folder: a failed run leaves the frame as it was
         _check_frame_inputs(f)
-        with claim(sensor_lock_path(f, preset.name)) as c:
-            if not c.held:
-                busy.append(f"{f.name} ({c.owner.describe()})")
-                continue
-            if not overwrite and sensor_path(f, preset.name).exists():
-                continue  # finished by another process since the listing
-            remove_stale_temps(sensor_path(f, preset.name).parent, preset.name)  # of a killed run
-            written.append(simulate_frame(f, preset, options, frame_index=int(f.name), overwrite=overwrite))
+        scenes: dict = {}  # this frame's scene, loaded once for its sensors
+        for p in missing(f):
+            signum = stop() if stop is not None else None
+            if signum is not None:
+                exc = KeyboardInterrupt()
+                exc.signum = signum
+                raise exc
+            with claim(sensor_lock_path(f, p.name)) as c:
+                if not c.held:
+                    busy.append(f"{f.name} {p.name} ({c.owner.describe()})")
+                    continue
+                if not overwrite and sensor_path(f, p.name).exists():
+                    continue  # finished by another process since the listing
+                remove_stale_temps(sensor_path(f, p.name).parent, p.name)  # of a killed run
+                written.append(
+                    simulate_frame(f, p, options, frame_index=int(f.name), overwrite=overwrite, scenes=scenes)
+                )
     if busy:
         shown = ", ".join(busy[:5]) + (f" and {len(busy) - 5} more" if len(busy) > 5 else "")
         print(
-            f"simulate {preset.name}: left frame(s) {shown} to the processes simulating them", file=sys.stderr
+            f"simulate {', '.join(names)}: left frame(s) {shown} to the processes simulating them",
+            file=sys.stderr,
         )
     return written

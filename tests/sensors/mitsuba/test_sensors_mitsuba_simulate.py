@@ -8,6 +8,7 @@ import pytest
 from sensors_mitsuba_fixtures import make_frame
 
 from frameio import FrameError, read_exr
+from frameio.errors import ConfigError
 
 pytestmark = pytest.mark.mitsuba
 
@@ -213,3 +214,43 @@ def test_cli_and_preview_pictures(frame, capsys):
     for name in names:
         img = panels[name](f, 160)
         assert img.dtype == np.uint8 and img.shape == (120, 160, 3) and img.max() > 0
+
+
+def test_several_sensors_share_each_frames_scene_and_measure_as_alone(tmp_path, monkeypatch, capsys):
+    """`--sensor a b c`: each frame's scene is loaded once per receiver band (the VL53L5CX
+    presets share 940 nm; the VLP-16's 905 nm band scales the ambient light its own way), and
+    every sensor's file equals what it gives simulated alone."""
+    from dtof.cli import main
+    from frameio import read_measurement, sensor_path
+    from sensors.mitsuba import rig
+    from sensors.simulate import simulate_dataset
+
+    def dataset(root):  # two frames: the wall at 2.4 and at 3.1 m
+        first = make_frame(root)
+        second = make_frame(root / "tmp", wall_z_m=3.1, box=False)
+        second.rename(root / "000001")
+        return [first, root / "000001"]
+
+    frames, alone = dataset(tmp_path / "shared"), dataset(tmp_path / "alone")
+    loads = []
+    real_load = rig.load_frame_scene
+    monkeypatch.setattr(rig, "load_frame_scene", lambda *a, **k: loads.append(a) or real_load(*a, **k))
+    names = ["vl53l5cx_4x4", "vl53l5cx_8x8", "vlp16"]
+    opts = _opts("ray", ambient=None, subpixels=2, azimuth_step_deg=2.0)
+    written = simulate_dataset(frames[0].parent, names, opts, progress=False)
+    assert written == [sensor_path(f, n) for f in frames for n in names]
+    assert len(loads) == 4 and {(a[1], a[2]) for a in loads[:2]} == {(a[1], a[2]) for a in loads[2:]}
+    for name in names:
+        simulate_dataset(alone[0].parent, name, opts, progress=False)
+        for f, g in zip(frames, alone):
+            x, y = read_measurement(sensor_path(f, name)), read_measurement(sensor_path(g, name))
+            for key in ("depth", "target_distance_m", "ambient_rate_hz"):
+                if key in x:
+                    np.testing.assert_allclose(x[key], y[key], rtol=1e-6, atol=1e-9, err_msg=f"{name} {key}")
+    assert simulate_dataset(frames[0].parent, names, opts, progress=False) == []  # all done: resumed
+    with pytest.raises(ConfigError, match="vl53l5cx_4x4 given twice"):
+        simulate_dataset(frames[0].parent, ["vl53l5cx_4x4", "vl53l5cx_4x4"], opts)
+    argv = ["simulate", str(frames[0].parent), "--sensor", "vl53l5cx_4x4", "vl53l5cx_8x8", "--mode", "ray"]
+    assert main([*argv, "--subpixels", "2", "--overwrite"]) == 0
+    out = capsys.readouterr().out
+    assert "simulate vl53l5cx_4x4 (ray): wrote 2 frame(s)" in out and "simulate vl53l5cx_8x8: " in out
