@@ -1,7 +1,7 @@
 """Seconds per ``dtof simulate`` frame, split into Dr.Jit kernel compilation, kernel execution and
 the rest, before and after a change, interleaved (issue 30: at most 0.5 s per 8x8 flash frame).
 
-    python -m bench.bench_simulate renders/room --sensor vl53l5cx_8x8 --out renders/simspeed \\
+    python -m bench.simulate_before_after renders/room --sensor vl53l5cx_8x8 --out renders/simspeed \\
         [--before-tree ../before] [--frames 0:6] [--threads 2]
 
 Each frame is simulated in a fresh process with an empty Dr.Jit kernel cache (``HOME`` pointed

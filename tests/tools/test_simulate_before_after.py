@@ -1,5 +1,5 @@
-"""bench/bench_simulate.py: its bookkeeping (frame copies, alternation, summary), with the
-simulation itself replaced; the real child process runs in `make bench`, not here."""
+"""bench/simulate_before_after.py: its bookkeeping (frame copies, alternation, summary) with the
+simulation replaced, and one real child process on a tiny frame."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import json
 
 import pytest
 
-from bench import bench_simulate as bs
+from bench import simulate_before_after as bs
 from frameio.errors import FrameError
 
 
@@ -65,3 +65,17 @@ def test_bad_input_names_what_is_missing(tmp_path):
         bs.main([str(_dataset(tmp_path / "d")), "--out", str(tmp_path / "o"), "--before-tree", str(tmp_path)])
     with pytest.raises(FrameError, match="dataset folder not found"):
         bs.main([str(tmp_path / "missing"), "--out", str(tmp_path / "o")])
+
+
+@pytest.mark.mitsuba
+def test_the_child_simulates_a_frame_on_a_cold_cache_and_reports_its_split(tmp_path):
+    from sensors_mitsuba_fixtures import HEIGHT, WIDTH, make_frame
+
+    from frameio import read_measurement, sensor_path
+
+    frame = make_frame(tmp_path / "data")
+    r = bs.simulate_once(bs.ROOT, frame, "vl53l5cx_4x4", threads=2)
+    assert r["kernels"] > 0 and r["compile_s"] > 0 and r["execute_s"] > 0  # an empty cache compiles
+    assert r["total_s"] >= r["compile_s"] + r["execute_s"] - 0.05
+    depth = read_measurement(sensor_path(frame, "vl53l5cx_4x4"))["depth"]  # the measurement was written
+    assert depth.shape == (HEIGHT, WIDTH) and (depth > 0).any()
