@@ -18,8 +18,9 @@ optics (:func:`optics`: residual vignetting, defocus and motion blur, all linear
 auto exposure (metered on the linear, distorted image the sensor sees), shot + read noise
 (seeded), white-balance error (per-channel gains), then Blender's view transform (done by the
 caller), then an optional JPEG
-round trip (:func:`jpeg_roundtrip`: libjpeg through OpenCV, YCbCr 4:2:0, IJG quality-scaled
-Annex K tables). The ground truth is never touched by the photo pipeline.
+round trip (:func:`jpeg_roundtrip`, a baseline JPEG codec in numpy: YCbCr 4:2:0, 8x8 DCT, IJG
+quality-scaled Annex K tables). numpy only: the studio runs inside Blender's own Python too.
+The ground truth is never touched by the photo pipeline.
 """
 
 from __future__ import annotations
@@ -27,7 +28,6 @@ from __future__ import annotations
 import dataclasses
 import math
 
-import cv2
 import numpy as np
 
 from frameio.errors import ConfigError
@@ -297,23 +297,32 @@ def vignetting_gain(
 def _correlate(image: np.ndarray, kernel: np.ndarray, anchor: tuple[int, int]) -> np.ndarray:
     """``sum_k kernel[k] image[p + k - anchor]`` for every pixel ``p`` of H x W (x C) ``image``
     (float64; ``kernel`` rows along v, columns along u; ``anchor`` its (u, v) origin), edge pixels
-    repeated beyond the border (so a flat image stays flat): OpenCV's ``filter2D``."""
-    img = np.ascontiguousarray(image, np.float64)
-    return cv2.filter2D(img, cv2.CV_64F, kernel, anchor=anchor, borderType=cv2.BORDER_REPLICATE)
+    repeated beyond the border (so a flat image stays flat). numpy only (the studio runs inside
+    Blender's Python): one multiply-add of a shifted view of the padded image per non-zero tap."""
+    img = np.asarray(image, np.float64)
+    kh, kw = kernel.shape
+    au, av = anchor
+    h, w = img.shape[:2]
+    pad = [(av, kh - 1 - av), (au, kw - 1 - au)] + [(0, 0)] * (img.ndim - 2)
+    padded = np.pad(img, pad, mode="edge")
+    out = np.zeros_like(img)
+    for dv, du in zip(*np.nonzero(kernel)):
+        out += kernel[dv, du] * padded[dv : dv + h, du : du + w]
+    return out
 
 
 def gaussian_blur(image: np.ndarray, sigma_px: float) -> np.ndarray:
     """Separable Gaussian blur of H x W (x C) ``image`` with std ``sigma_px`` pixels (0 = none),
     truncated at 3 sigma, edge pixels repeated beyond the border; a defocus point spread of a few
-    pixels' width (OpenCV's ``sepFilter2D``)."""
+    pixels' width."""
     if sigma_px <= 0:
         return image
     r = max(1, int(math.ceil(3.0 * sigma_px)))
     t = np.arange(-r, r + 1, dtype=np.float64)
     kernel = np.exp(-0.5 * (t / sigma_px) ** 2)
     kernel /= kernel.sum()
-    img = np.ascontiguousarray(image, np.float64)
-    return cv2.sepFilter2D(img, cv2.CV_64F, kernel, kernel, borderType=cv2.BORDER_REPLICATE)
+    rows = _correlate(image, kernel[:, None], (0, r))
+    return _correlate(rows, kernel[None, :], (r, 0))
 
 
 def motion_kernel(length_px: float, angle_deg: float) -> tuple[np.ndarray, tuple[int, int]]:
@@ -421,6 +430,13 @@ _Q_LUMA = np.array(
 _Q_CHROMA = np.full((8, 8), 99.0)
 _Q_CHROMA[:4, :4] = [[17, 18, 24, 47], [18, 21, 26, 66], [24, 26, 56, 99], [47, 66, 99, 99]]
 
+_DCT = np.array(
+    [
+        [math.sqrt((1 if k == 0 else 2) / 8.0) * math.cos((2 * n + 1) * k * math.pi / 16) for n in range(8)]
+        for k in range(8)
+    ]
+)
+
 
 def jpeg_tables(quality: int) -> tuple[np.ndarray, np.ndarray]:
     """Luma and chroma quantisation tables of IJG ``quality`` 1..100 (JPEG Annex K, scaled)."""
@@ -430,24 +446,35 @@ def jpeg_tables(quality: int) -> tuple[np.ndarray, np.ndarray]:
     return tuple(np.clip(np.floor((q * scale + 50.0) / 100.0), 1, 255) for q in (_Q_LUMA, _Q_CHROMA))
 
 
-def jpeg_encode(rgb: np.ndarray, quality: int) -> bytes:
-    """The baseline JPEG file of ``rgb`` (H x W x 3 uint8) at IJG ``quality`` (1..100), written by
-    libjpeg(-turbo) through OpenCV: JFIF YCbCr, 4:2:0 chroma, 8x8 DCT quantised with the tables of
-    :func:`jpeg_tables`."""
-    jpeg_tables(quality)  # validates it
-    bgr = np.ascontiguousarray(np.asarray(rgb, np.uint8)[..., 2::-1])
-    params = [cv2.IMWRITE_JPEG_QUALITY, int(quality)]
-    if hasattr(cv2, "IMWRITE_JPEG_SAMPLING_FACTOR"):
-        params += [cv2.IMWRITE_JPEG_SAMPLING_FACTOR, cv2.IMWRITE_JPEG_SAMPLING_FACTOR_420]
-    ok, stream = cv2.imencode(".jpg", bgr, params)
-    if not ok:
-        raise RuntimeError(f"OpenCV could not JPEG-encode a {bgr.shape} image")
-    return stream.tobytes()
+def _code_plane(plane: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Encode + decode one plane (level-shifted) through 8x8 DCT quantisation; same shape back."""
+    h, w = plane.shape
+    H8, W8 = -(-h // 8) * 8, -(-w // 8) * 8
+    p = np.pad(plane, ((0, H8 - h), (0, W8 - w)), mode="edge") - 128.0
+    blocks = p.reshape(H8 // 8, 8, W8 // 8, 8).transpose(0, 2, 1, 3)
+    coef = _DCT @ blocks @ _DCT.T  # batched 8x8 matrix products (far faster than an einsum)
+    coef = np.round(coef / q) * q
+    back = _DCT.T @ coef @ _DCT
+    return (back.transpose(0, 2, 1, 3).reshape(H8, W8) + 128.0)[:h, :w]
 
 
 def jpeg_roundtrip(rgb: np.ndarray, quality: int) -> np.ndarray:
-    """``rgb`` (H x W x 3 uint8) after :func:`jpeg_encode` at ``quality`` and decoding with
-    libjpeg's default (fancy) chroma upsampling: what a phone or webcam JPEG of the same picture
-    holds."""
-    stream = np.frombuffer(jpeg_encode(rgb, quality), np.uint8)
-    return np.ascontiguousarray(cv2.imdecode(stream, cv2.IMREAD_COLOR)[..., ::-1])
+    """``rgb`` (H x W x 3 uint8) after baseline JPEG compression at ``quality`` and decoding:
+    JFIF YCbCr, 2x2 chroma subsampling (box down, replicate up), 8x8 DCT quantisation."""
+    q_luma, q_chroma = jpeg_tables(quality)
+    x = np.asarray(rgb, np.float64)
+    r, g, b = x[..., 0], x[..., 1], x[..., 2]
+    Y = 0.299 * r + 0.587 * g + 0.114 * b
+    cb = 128.0 - 0.168736 * r - 0.331264 * g + 0.5 * b
+    cr = 128.0 + 0.5 * r - 0.418688 * g - 0.081312 * b
+    h, w = Y.shape
+    Y = _code_plane(Y, q_luma)
+    chroma = []
+    for c in (cb, cr):
+        c2 = np.pad(c, ((0, h % 2), (0, w % 2)), mode="edge")
+        small = c2.reshape(c2.shape[0] // 2, 2, c2.shape[1] // 2, 2).mean(axis=(1, 3))
+        small = _code_plane(small, q_chroma)
+        chroma.append(np.repeat(np.repeat(small, 2, axis=0), 2, axis=1)[:h, :w] - 128.0)
+    cb, cr = chroma
+    out = np.stack([Y + 1.402 * cr, Y - 0.344136 * cb - 0.714136 * cr, Y + 1.772 * cb], axis=-1)
+    return np.clip(np.round(out), 0, 255).astype(np.uint8)

@@ -185,41 +185,6 @@ def test_jpeg_round_trip_lowers_quality_and_makes_8x8_blocks():
             jpeg_tables(bad)
 
 
-def _dqt_tables(stream: bytes) -> dict[int, np.ndarray]:
-    """The 8-bit quantisation tables of a JPEG file's DQT segments (ITU-T T.81 B.2.4.1), by table
-    id, in natural (row-major) order: read from the bytes, not from the encoder."""
-    zigzag = sorted(
-        ((i, j) for i in range(8) for j in range(8)),
-        key=lambda p: (p[0] + p[1], p[1] if (p[0] + p[1]) % 2 == 0 else p[0]),
-    )
-    tables, at = {}, 2
-    while at < len(stream) and stream[at] == 0xFF and stream[at + 1] != 0xDA:
-        marker, length = stream[at + 1], int.from_bytes(stream[at + 2 : at + 4], "big")
-        if marker == 0xDB:
-            seg, k = stream[at + 4 : at + 2 + length], 0
-            while k < len(seg):
-                assert seg[k] >> 4 == 0, "16-bit table"
-                q = np.zeros((8, 8))
-                for (i, j), value in zip(zigzag, seg[k + 1 : k + 65]):
-                    q[i, j] = value
-                tables[seg[k] & 15], k = q, k + 65
-        at += 2 + length
-    return tables
-
-
-@pytest.mark.parametrize("quality", [10, 50, 75, 95])
-def test_the_jpeg_file_carries_the_ijg_tables_of_its_quality(quality):
-    from studio.imaging import jpeg_encode
-
-    rgb = np.clip(np.round(_smooth_image() * 255), 0, 255).astype(np.uint8)
-    stream = jpeg_encode(rgb, quality)
-    assert stream[:2] == b"\xff\xd8"
-    tables = _dqt_tables(stream)
-    luma, chroma = jpeg_tables(quality)
-    np.testing.assert_array_equal(tables[0], luma)
-    np.testing.assert_array_equal(tables[1], chroma)
-
-
 def test_develop_leaves_a_default_photo_unchanged():
     img = _smooth_image()
     out, record = develop(img, PhotoSpec())
