@@ -93,9 +93,10 @@ def _print_zones(args: argparse.Namespace, written) -> None:
     """How many zones (dots, channel firings) of the written frames got a valid reading, per sensor."""
     from sensors.estimate import measurement_zone_counts
 
+    names = sensor_names(args)
     by_sensor: dict[str, list] = {}
-    for path in written:
-        by_sensor.setdefault(Path(path).stem, []).append(path)
+    for path in written:  # dtof/<preset>.npz; with one sensor every file is its
+        by_sensor.setdefault(names[0] if len(names) == 1 else Path(path).stem, []).append(path)
     for name, files in by_sensor.items():
         valid, total = measurement_zone_counts(files)
         print(
