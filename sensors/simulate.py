@@ -12,6 +12,7 @@ The npz layout is documented in docs/sensors.md ("Simulated sensor files").
 from __future__ import annotations
 
 import json
+import os
 import sys
 import time
 from collections.abc import Sequence
@@ -465,7 +466,7 @@ def simulate_dataset(
     """
     from tqdm import tqdm
 
-    given = [preset] if isinstance(preset, (str, SensorPreset)) else list(preset)
+    given = [preset] if isinstance(preset, (str, os.PathLike, SensorPreset)) else list(preset)
     if not given:
         raise ConfigError("simulate: no sensor preset given")
     presets = [resolve_preset(p) for p in given]

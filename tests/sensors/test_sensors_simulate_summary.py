@@ -41,3 +41,15 @@ def test_valid_zones_are_counted_over_the_written_frames(tmp_path, capsys):
     assert (
         "4 of 32 zones (12.5 %) got a valid reading (status 5 or 9) in 2 frame(s)" in capsys.readouterr().out
     )
+
+
+def test_one_preset_file_given_as_a_path_is_one_preset(tmp_path):
+    """``simulate_dataset`` takes one preset or a list; a ``Path`` to a preset file is one preset
+    (read, and refused by its name when missing), not a sequence of anything."""
+    from pathlib import Path
+
+    from sensors.simulate import simulate_dataset
+
+    with pytest.raises(Exception, match="nosuch.toml") as info:
+        simulate_dataset(tmp_path, Path(tmp_path / "nosuch.toml"))
+    assert not isinstance(info.value, TypeError)
