@@ -3,7 +3,7 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 export MPLBACKEND ?= Agg
 
-.PHONY: setup demo test bench lint train-small transfer-study clean-venv
+.PHONY: setup demo test bench bench-throughput lint train-small transfer-study clean-venv
 
 setup:
 	@bash tools/bootstrap.sh
@@ -26,6 +26,11 @@ transfer-study: setup
 
 bench: setup
 	$(PY) -m bench.run_all
+
+# Issue 30's throughput table: frames per hour per recipe at 640x480, one and two workers and a
+# local two-worker Ray cluster, render and simulate (about an hour on 2 cores; resumable).
+bench-throughput: setup
+	$(PY) -m bench.throughput --out renders/throughput
 
 lint: setup
 	$(PY) -m ruff check .
