@@ -56,12 +56,16 @@ def test_each_variant_switches_off_its_feature_and_keeps_the_rest(tmp_path, vari
             "no_jpeg": {"jpeg"},
             "no_vignetting": {"vignetting"},
             "no_blur": {"defocus_sigma_frac", "motion_blur_frac"},
+            "more_noise": {"noise_shot", "noise_read"},
         }[variant]
         assert changed <= expected and changed, (recipe, changed)
         off = {"auto_exposure": False, "jpeg": False, "noise_shot": 0.0, "noise_read": 0.0, "vignetting": 0.0}
         off.update(defocus_sigma_frac=0.0, motion_blur_frac=0.0)
         for key in changed & set(off):
-            assert photo[key] == off[key], (recipe, key)
+            if variant == "more_noise":  # the same draw from ranges twice as wide: twice the noise
+                assert photo[key] == pytest.approx(2.0 * default[recipe][key], rel=1e-9), (recipe, key)
+            else:
+                assert photo[key] == off[key], (recipe, key)
         if "white_balance_kelvin" in changed:
             assert photo["white_balance_kelvin"] == 6504.0
         # everything before [photo] is the shipped text
