@@ -23,7 +23,7 @@ missing, and ``import frameio`` costs nothing until a codec is needed.
 
 from __future__ import annotations
 
-from frameio.lazy import lazy_getattr
+from frameio.lazy import lazy_exports
 
 _EXPORTS: dict[str, str] = {
     "append_line": "frameio.atomic",
@@ -123,10 +123,7 @@ _EXPORTS: dict[str, str] = {
 }
 """public name -> the submodule that defines it"""
 
-__all__ = sorted(_EXPORTS)
-
-
-__getattr__ = lazy_getattr(globals(), _EXPORTS)
+lazy_exports(globals(), _EXPORTS)
 
 
 def __dir__() -> list[str]:

@@ -1,5 +1,6 @@
-"""Package attributes imported on first use (stdlib only): a package's ``__getattr__`` built from a
-table of its public names, so that importing the package loads none of its submodules."""
+"""Package attributes imported on first use (stdlib only): a package's ``__getattr__``, ``__dir__``
+and ``__all__`` built from a table of its public names, so that importing the package loads none
+of its submodules while ``dir()``, tab completion and ``from package import *`` still see them."""
 
 from __future__ import annotations
 
@@ -22,3 +23,16 @@ def lazy_getattr(namespace: dict, exports: Mapping[str, str]) -> Callable[[str],
         return value
 
     return __getattr__
+
+
+def lazy_exports(namespace: dict, exports: Mapping[str, str]) -> None:
+    """Make ``exports`` (public name -> the module that defines it) the public API of the package
+    whose globals are ``namespace``: sets its ``__all__`` (sorted), its ``__getattr__``
+    (:func:`lazy_getattr`) and a ``__dir__`` that lists the names not yet imported too."""
+    namespace["__all__"] = sorted(exports)
+    namespace["__getattr__"] = lazy_getattr(namespace, exports)
+
+    def __dir__() -> list[str]:
+        return sorted(set(namespace) | set(exports))
+
+    namespace["__dir__"] = __dir__

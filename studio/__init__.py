@@ -5,12 +5,8 @@ API: :func:`run_batch` (``studio.batch``), imported when first used so that ``im
 (and ``studio.passes_defaults``) works without bpy.
 """
 
-from frameio.lazy import lazy_getattr
+from frameio.lazy import lazy_exports
 
 __version__ = "0.1.0"
 
-_API = {"run_batch": "studio.batch"}
-__all__ = ["run_batch"]
-
-
-__getattr__ = lazy_getattr(globals(), _API)
+lazy_exports(globals(), {"run_batch": "studio.batch"})

@@ -13,7 +13,7 @@ the module. Import names from the module with ``from trainer.train import TrainC
 import sys
 import types
 
-from frameio.lazy import lazy_getattr
+from frameio.lazy import lazy_exports
 
 _API = {
     "build_model": "trainer.models.registry",
@@ -23,10 +23,7 @@ _API = {
     "run_evaluation": "trainer.evaluate",
     "DepthCompleter": "trainer.infer",
 }
-__all__ = sorted(_API)
-
-
-__getattr__ = lazy_getattr(globals(), _API)
+lazy_exports(globals(), _API)
 
 
 class _Package(types.ModuleType):

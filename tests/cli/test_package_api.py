@@ -78,6 +78,25 @@ def test_studio_imports_without_bpy():
     assert "needs blocked bpy" in _run(code)
 
 
+@pytest.mark.core
+def test_lazy_packages_list_their_names_before_importing_them():
+    code = BLOCK + (
+        "sys.meta_path.insert(0, Block(('bpy', 'torch', 'mitsuba')))\n"
+        "import frameio, studio, trainer\n"
+        "before = set(sys.modules)\n"
+        "for pkg in (frameio, studio, trainer):\n"
+        "    assert pkg.__all__ == sorted(pkg.__all__) and pkg.__all__, pkg\n"
+        "    assert set(pkg.__all__) <= set(dir(pkg)), pkg\n"
+        "assert 'write_exr' in dir(frameio) and 'train' in dir(trainer) and 'run_batch' in dir(studio)\n"
+        "assert set(sys.modules) == before, 'dir() imported a submodule'\n"
+        "ns = {}\n"
+        "exec('from frameio import *', ns)\n"
+        "assert callable(ns['write_exr']) and callable(ns['read_manifest'])\n"
+        "print('ok')\n"
+    )
+    assert _run(code).strip() == "ok"
+
+
 @pytest.mark.blender
 def test_studio_run_batch_resolves():
     out = _run("import studio, studio.batch\nprint(studio.run_batch is studio.batch.run_batch)\n")
