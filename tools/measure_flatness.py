@@ -19,7 +19,10 @@ Per image (grey = OpenCV's BT.601 luma of the 8-bit sRGB image, 0..255):
   ``one_surface`` (1 when that is above 0.6, a close-up of one wall, floor or piece of furniture);
   ``nir_cv``, the median coefficient of variation (std / mean) of ``nir_reflectance`` inside the
   instances that cover at least 2 % of the image (NIR that follows the texture); with
-  ``--by-pattern``, that CV per material pattern family (from each frame's spec.json).
+  ``--by-pattern``, that CV per material pattern family (from each frame's spec.json);
+  with ``--by-surface``, where the flat blocks are: per object role and material pattern
+  (``wall:plaster``, ``floor:wood``; from spec.json, by the instance at each block's centre), its
+  share of all blocks, the share of its blocks that are flat, and its share of all flat blocks.
 
 Frames are the folders under each dataset with an ``rgb.png``. Figures are means over images
 (with the per-image spread). This script lives in tools/ because it uses OpenCV, which studio/
@@ -108,6 +111,37 @@ def surfaces(instance: np.ndarray, nir: np.ndarray | None, patterns: dict[int, s
     return out
 
 
+def instance_surfaces(spec_path: Path) -> dict[int, str]:
+    """Instance id -> ``<role>:<pattern>`` of its object and material, from a frame's spec.json
+    ({} without one)."""
+    if not spec_path.is_file():
+        return {}
+    spec = json.loads(spec_path.read_text(encoding="utf-8"))
+    pattern = {m["material_id"]: m.get("pattern", "none") for m in spec.get("materials", [])}
+    return {
+        o["instance_id"]: f"{o.get('role') or o.get('group') or '?'}:{pattern.get(o.get('material_id'), '?')}"
+        for o in spec.get("objects", [])
+    }
+
+
+def flat_by_surface(g: np.ndarray, instance: np.ndarray, names: dict[int, str]) -> dict[str, list[int]]:
+    """``{surface: [blocks, flat blocks]}`` of a frame: each 8x8 block counts for the instance at its
+    centre pixel (``background`` for id 0, ``?`` for ids not in ``names``)."""
+    h, w = (g.shape[0] // BLOCK) * BLOCK, (g.shape[1] // BLOCK) * BLOCK
+    flat = (
+        g[:h, :w].astype(np.float64).reshape(h // BLOCK, BLOCK, w // BLOCK, BLOCK).std(axis=(1, 3)) < FLAT_STD
+    )
+    centre = instance[BLOCK // 2 : h : BLOCK, BLOCK // 2 : w : BLOCK]
+    out: dict[str, list[int]] = {}
+    for i in np.unique(centre):
+        key = "background" if i == 0 else names.get(int(i), "?")
+        sel = centre == i
+        counts = out.setdefault(key, [0, 0])
+        counts[0] += int(sel.sum())
+        counts[1] += int(flat[sel].sum())
+    return out
+
+
 def instance_patterns(spec_path: Path) -> dict[int, str]:
     """Instance id -> the pattern family of its material, from a frame's spec.json ({} without one)."""
     if not spec_path.is_file():
@@ -138,10 +172,16 @@ def rendered_images(dataset: Path):
         folder = rgb.parent
         z, inst, nir = folder / "z_depth.exr", folder / "instance.png", folder / "nir_reflectance.exr"
         extra = {}
+        bgr = cv2.imread(str(rgb), cv2.IMREAD_COLOR)
         if inst.is_file():
             nir_map = read_exr(nir) if nir.is_file() else None
-            extra = surfaces(read_image(inst), nir_map, instance_patterns(folder / "spec.json"))
-        yield rgb, cv2.imread(str(rgb), cv2.IMREAD_COLOR), read_exr(z) if z.is_file() else None, extra
+            ids = read_image(inst)
+            extra = surfaces(ids, nir_map, instance_patterns(folder / "spec.json"))
+            if bgr is not None and ids.shape == bgr.shape[:2]:
+                extra["_flat_by_surface"] = flat_by_surface(
+                    grey(bgr), ids, instance_surfaces(folder / "spec.json")
+                )
+        yield rgb, bgr, read_exr(z) if z.is_file() else None, extra
 
 
 def real_images(color_dir: Path):
@@ -175,8 +215,14 @@ def main(argv=None) -> int:
         action="store_true",
         help="also print the median NIR CV per material pattern family over every dataset's large instances",
     )
+    ap.add_argument(
+        "--by-surface",
+        action="store_true",
+        help="also print where the flat 8x8 blocks are, per object role and material pattern",
+    )
     args = ap.parse_args(argv)
     by_pattern: dict[str, list[float]] = {}
+    by_surface: dict[str, list[int]] = {}
     result = {"settings": {"block": BLOCK, "flat_std": FLAT_STD, "canny": CANNY, "depth_step": DEPTH_STEP}}
     sources = [(str(d), rendered_images(d)) for d in args.datasets]
     sources += [(str(r), real_images(r)) for r in args.real]
@@ -188,6 +234,10 @@ def main(argv=None) -> int:
             rows.append({"image": str(path), **measure(bgr, depth, extra)})
             for pattern, cv in extra.get("_nir_by_pattern", []):
                 by_pattern.setdefault(pattern, []).append(cv)
+            for surface, (blocks, flat) in extra.get("_flat_by_surface", {}).items():
+                counts = by_surface.setdefault(surface, [0, 0])
+                counts[0] += blocks
+                counts[1] += flat
         if not rows:
             raise SystemExit(f"{name}: no images found")
         result[name] = summarise(rows)
@@ -212,6 +262,17 @@ def main(argv=None) -> int:
                 "instances": len(cvs),
             }
             print(f"  {pattern:14s} {np.median(cvs):.3f} ({len(cvs)})")
+    if args.by_surface and by_surface:
+        blocks = sum(b for b, _ in by_surface.values())
+        flats = max(1, sum(f for _, f in by_surface.values()))
+        result["flat_by_surface"] = {}
+        print("flat 8x8 blocks by surface (role:pattern), over every dataset's frames:")
+        print(f"  {'surface':28s} {'of blocks':>9s} {'flat within':>11s} {'of flat':>7s}")
+        for surface, (b, f) in sorted(by_surface.items(), key=lambda kv: -kv[1][1]):
+            row = {"share_of_blocks": b / blocks, "flat_within": f / b, "share_of_flat": f / flats}
+            result["flat_by_surface"][surface] = {k: round(v, 4) for k, v in row.items()}
+            cells = f"{row['share_of_blocks']:9.3f} {row['flat_within']:11.2f} {row['share_of_flat']:7.3f}"
+            print(f"  {surface:28s} {cells}")
     if args.json:
         args.json.write_text(json.dumps(result, indent=1) + "\n")
     return 0

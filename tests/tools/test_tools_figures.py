@@ -114,3 +114,24 @@ def test_instance_patterns_come_from_the_frames_spec(tmp_path):
     (tmp_path / "spec.json").write_text(json.dumps(spec))
     assert measure_flatness.instance_patterns(tmp_path / "spec.json") == {5: "plaster", 6: "wood"}
     assert measure_flatness.instance_patterns(tmp_path / "missing.json") == {}
+
+
+@pytest.mark.core
+def test_flat_blocks_are_counted_for_the_surface_at_their_centre(tmp_path):
+    g = np.full((16, 32), 100, np.uint8)
+    g[:, 16:] = np.tile([0, 255], (16, 8))  # right half striped: never flat
+    instance = np.zeros((16, 32), np.uint16)
+    instance[:, :8] = 1  # a wall: two flat blocks
+    instance[:, 8:24] = 2  # a table: two flat blocks on the left, two striped on the right
+    by = measure_flatness.flat_by_surface(g, instance, {1: "wall:plaster"})
+    assert by == {"wall:plaster": [2, 2], "?": [4, 2], "background": [2, 0]}
+    spec = {
+        "materials": [{"material_id": 1, "pattern": "plaster"}],
+        "objects": [
+            {"instance_id": 1, "material_id": 1, "role": "wall"},
+            {"instance_id": 2, "material_id": 9},
+        ],
+    }
+    (tmp_path / "spec.json").write_text(json.dumps(spec))
+    assert measure_flatness.instance_surfaces(tmp_path / "spec.json") == {1: "wall:plaster", 2: "?:?"}
+    assert measure_flatness.instance_surfaces(tmp_path / "missing.json") == {}
