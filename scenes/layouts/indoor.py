@@ -48,6 +48,13 @@ ROOM_SHELL: dict[str, Field] = {
     "skirting_material": SAME("wall_material", "class of skirting boards"),
     "pictures": I(0, 20, 0, "framed pictures on walls (frame + printed picture)"),
     "picture_material": SAME("wall_material", "class of the pictures (e.g. a print class)"),
+    "doors": I(0, 4, 0, "doors on the floor against walls: leaf (plain or panelled), architrave, handle"),
+    "door_material": SAME("window_frame_material", "class of door leaves and architraves"),
+    "door_handle_material": SAME("window_frame_material", "class of door handles (e.g. a metal class)"),
+    "wall_fixtures": I(0, 20, 0, "light switches (beside doors when there are any) and sockets"),
+    "fixture_material": SAME("window_frame_material", "class of switch and socket plates"),
+    "radiator_probability": F(0.0, 1.0, 0.0, "chance of a ribbed panel radiator under each window"),
+    "radiator_material": SAME("window_frame_material", "class of radiators (e.g. a white paint class)"),
     "rugs": I(0, 10, 0, "rugs on the floor (thin bevelled slabs)"),
     "rug_material": SAME("floor_material", "class of rugs"),
     "plants": I(0, 20, 0, "potted plants (pot, soil, displaced foliage)"),
@@ -68,7 +75,20 @@ SHELL = Table("room", ROOM_SHELL, part="the shell")
 """The shell's table, part of the ``[room]`` section of every indoor layout."""
 
 _SHELL_GROUPS = ("room", "exterior")
-_NOT_TARGETS = ("ceiling_lamp", "lamp_cord", "skirting", "rug", "curtain")
+_NOT_TARGETS = (
+    "ceiling_lamp",
+    "lamp_cord",
+    "skirting",
+    "rug",
+    "curtain",
+    "door_leaf",
+    "door_panel",
+    "architrave",
+    "door_handle",
+    "switch",
+    "socket",
+    "radiator",
+)
 
 
 _OPEN_SIDE_OUTWARD_DEG = {0: -90.0, 1: 90.0, 2: 180.0, 3: 0.0}
@@ -240,20 +260,31 @@ def _exterior(b: Builder, shell: Shell) -> None:
         )
 
 
+def _wall_free(shell: Shell, taken: list, side: int, a: float, w: float, gap: float) -> bool:
+    """Whether ``w`` metres of wall ``side`` centred at ``a`` keep ``gap`` from its windows and from
+    the ``taken`` (side, centre, width) spans."""
+    spans = [(s, a2, w2) for s, a2, w2, _, _ in shell.windows] + taken
+    return not any(s == side and abs(a - a2) < (w + w2) / 2 + gap for s, a2, w2 in spans)
+
+
 def _room_decor(b: Builder, shell: Shell, foot: Footprints) -> None:
-    """Skirting boards, framed pictures, rugs and potted plants (``[room]`` decoration keys)."""
+    """Skirting boards, doors, radiators, switches and sockets, framed pictures, rugs and potted
+    plants (``[room]`` decoration keys)."""
     W, D, H = shell.W, shell.D, shell.H
     if b.rng.uniform() < b.draw("room", "skirting_probability"):
         mat, sh, sd = b.material("room", "skirting_material"), b.draw("room", "skirting_height_m"), 0.015
         for side in shell.sides():
             f = Frame(b, *wall_point(side, 0.0, sd / 2, W, D), "room")
             f.box(0, 0, sh / 2, (shell.length(side), sd, sh), mat, "skirting", 0.003)
+    doors = _doors(b, shell)
+    _radiators(b, shell)
+    _wall_fixtures(b, shell, doors)
     for _ in range(b.draw("room", "pictures")):
         w, h = b.u(0.25, 1.2), b.u(0.25, 0.9)
         side = int(b.rng.choice(shell.sides()))
         half = shell.length(side) / 2 - w / 2 - 0.1
         a = b.u(-half, half) if half > 0 else 0.0
-        if any(s == side and abs(a - a2) < (w + w2) / 2 + 0.05 for s, a2, w2, _, _ in shell.windows):
+        if not _wall_free(shell, doors, side, a, w, 0.05):
             continue
         fd, fw = b.u(0.015, 0.04), b.u(0.015, 0.07)
         f = Frame(b, *wall_point(side, a, fd / 2, W, D), b.group("picture"))
@@ -277,6 +308,106 @@ def _room_decor(b: Builder, shell: Shell, foot: Footprints) -> None:
         )
     for _ in range(b.draw("room", "plants")):
         _plant(b, shell, foot)
+
+
+DOOR_WIDTH_M = (0.7, 0.95)
+"""Door leaf widths (EN 14351 / DIN 18101 interior doors: 0.61-1.01 m, most 0.76-0.89)."""
+DOOR_HEIGHT_M = (1.98, 2.11)
+"""Door leaf heights (DIN 18101: 1.985 / 2.11 m; US interior doors 80 in = 2.03 m)."""
+
+
+def _doors(b: Builder, shell: Shell) -> list[tuple[int, float, float]]:
+    """Doors standing on the floor against walls: a leaf (flush, or with two raised panels), an
+    architrave round it standing proud of the leaf, and a lever handle at 1.0-1.05 m (DIN 18101:
+    1.05 m); returns the (side, centre, width) wall spans they take, architrave included."""
+    taken: list[tuple[int, float, float]] = []
+    n = b.draw("room", "doors")
+    if not n:
+        return taken
+    mat = b.shared("room", "door_material")
+    handle = b.shared("room", "door_handle_material")
+    t = 0.03  # leaf thickness; the leaf stands against the wall face (the wall has no opening)
+    for _ in range(n):
+        w, h = b.u(*DOOR_WIDTH_M), min(b.u(*DOOR_HEIGHT_M), shell.H - 0.15)
+        aw, ad = b.u(0.05, 0.09), b.u(0.035, 0.045)  # architrave width and depth
+        side = int(b.rng.choice(shell.sides()))
+        span = w + 2 * aw
+        half = shell.length(side) / 2 - span / 2 - 0.15
+        a = b.u(-half, half) if half > 0 else 0.0
+        panelled = b.rng.uniform() < 0.5
+        hand = 1.0 if b.rng.uniform() < 0.5 else -1.0
+        if half <= 0 or not _wall_free(shell, taken, side, a, span, 0.3):
+            continue
+        taken.append((side, a, span))
+        f = Frame(b, *wall_point(side, a, t / 2, shell.W, shell.D), b.group("door"))
+        f.box(0, 0, h / 2, (w, t, h), mat, "door_leaf", 0.002)
+        back = t / 2 - ad / 2  # local +y is the wall: the architrave's back is on the wall too
+        for side_x in (-1.0, 1.0):
+            f.box(side_x * (w + aw) / 2, back, (h + aw) / 2, (aw, ad, h + aw), mat, "architrave")
+        f.box(0, back, h + aw / 2, (span, ad, aw), mat, "architrave")
+        if panelled:
+            for z0, z1 in ((0.15, h * 0.45), (h * 0.5, h - 0.15)):
+                f.box(0, -t / 2 - 0.004, (z0 + z1) / 2, (w - 0.24, 0.008, z1 - z0), mat, "door_panel", 0.003)
+        hx, hz = hand * (w / 2 - 0.07), b.u(1.0, 1.05)
+        out = (90.0, 0.0, 0.0)  # cylinders along local y, out of the leaf
+        f.add("cylinder", hx, -t / 2 - 0.004, hz, (0.052, 0.052, 0.008), handle, "door_handle", out)
+        f.add("cylinder", hx, -t / 2 - 0.03, hz, (0.018, 0.018, 0.052), handle, "door_handle", out)
+        f.box(hx - hand * 0.055, -t / 2 - 0.052, hz, (0.13, 0.02, 0.018), handle, "door_handle", 0.004)
+    return taken
+
+
+def _radiators(b: Builder, shell: Shell) -> None:
+    """A ribbed panel radiator 0.1-0.15 m above the floor, 4 cm off the wall, under each window
+    (with ``radiator_probability``) whose sill leaves room for one."""
+    p = b.draw("room", "radiator_probability")
+    if p <= 0:
+        return
+    for side, a, ww, z0, _ in shell.windows:
+        if b.rng.uniform() >= p or z0 < 0.5:
+            continue
+        w, bottom, d = min(ww, b.u(0.6, 1.6)), b.u(0.1, 0.15), b.u(0.06, 0.11)
+        h = min(z0 - bottom - 0.08, b.u(0.3, 0.6))
+        if h < 0.2:
+            continue
+        mat = b.shared("room", "radiator_material")
+        f = Frame(b, *wall_point(side, a, 0.04 + d / 2, shell.W, shell.D), b.group("radiator"))
+        f.box(0, d / 4, bottom + h / 2, (w, d / 2, h), mat, "radiator", 0.004)
+        ribs = max(4, min(12, int(w / 0.08)))
+        pitch = w / ribs
+        for k in range(ribs):  # vertical convector ribs in front of the back panel
+            f.box(
+                -w / 2 + pitch * (k + 0.5),
+                -d / 4,
+                bottom + h / 2,
+                (pitch * 0.55, d / 2, h * 0.96),
+                mat,
+                "radiator",
+            )
+
+
+def _wall_fixtures(b: Builder, shell: Shell, doors: list[tuple[int, float, float]]) -> None:
+    """Light switches at 1.0-1.1 m, every other one 0.1-0.2 m beside a door frame when there are
+    doors, and sockets at 0.25-0.35 m (DIN 18015-3's installation zones): 8x8 cm plates, sockets
+    single or double."""
+    n = b.draw("room", "wall_fixtures")
+    if not n:
+        return
+    mat = b.shared("room", "fixture_material")
+    for k in range(n):
+        if doors and k % 2 == 0:
+            side, a, span = doors[int(b.rng.integers(len(doors)))]
+            a += (1.0 if b.rng.uniform() < 0.5 else -1.0) * (span / 2 + b.u(0.1, 0.2))
+            z, role = b.u(1.0, 1.1), "switch"
+        else:
+            side = int(b.rng.choice(shell.sides()))
+            half = shell.length(side) / 2 - 0.2
+            a = b.u(-half, half) if half > 0 else 0.0
+            z, role = (b.u(1.0, 1.1), "switch") if b.rng.uniform() < 0.3 else (b.u(0.25, 0.35), "socket")
+        pw = 0.15 if role == "socket" and b.rng.uniform() < 0.3 else 0.08
+        if abs(a) > shell.length(side) / 2 - 0.1 or not _wall_free(shell, doors, side, a, pw, 0.02):
+            continue
+        f = Frame(b, *wall_point(side, a, 0.006, shell.W, shell.D), b.group(role))
+        f.box(0, 0, z, (pw, 0.012, 0.08), mat, role, 0.002)
 
 
 def _plant(b: Builder, shell: Shell, foot: Footprints) -> None:

@@ -333,6 +333,21 @@ def test_unset_material_keys_fall_back_to_their_same_as_key(tmp_path):
         ),
         ("kitchen", 'worktop_material = "stone"', "", "kitchen.worktop_material", "required key missing"),
         ("kitchen", "[kitchen]", "[kitchn]\nx = 1\n[kitchen]", "kitchn", "unknown section"),
+        ("indoor_room", "doors = {int = [0, 2]}", "doors = 5", "room.doors", "out of range"),
+        (
+            "office",
+            "radiator_probability = 0.6",
+            "radiator_probability = 1.5",
+            "room.radiator_probability",
+            "out of range",
+        ),
+        (
+            "kitchen",
+            'door_handle_material = "metal"',
+            'door_handle_material = "brass"',
+            "room.door_handle_material",
+            "unknown material class",
+        ),
     ],
 )
 def test_new_keys_fail_with_file_and_key(tmp_path, recipe, old, new, key, words):
@@ -355,7 +370,8 @@ def test_small_crowded_rooms_sample_without_errors(tmp_path, name):
     text = (SCENES / f"{name}.toml").read_text()
     for key, value in (("width_m", "1.5"), ("depth_m", "1.5"), ("height_m", "2.0"), ("windows", "4")):
         text = re.sub(rf"(?m)^{key} = .*$", f"{key} = {value}", text, count=1)
-    for key in ("desks", "partitions", "cabinets", "shelves", "beds", "sofas", "plants", "pictures", "rugs"):
+    crowded = ("desks", "partitions", "cabinets", "shelves", "beds", "sofas", "plants", "pictures", "rugs")
+    for key in crowded + ("doors", "wall_fixtures"):
         text = re.sub(rf"(?m)^{key} = .*$", f"{key} = 3", text)
     path = tmp_path / f"{name}.toml"
     path.write_text(text)
@@ -369,3 +385,68 @@ def test_small_crowded_rooms_sample_without_errors(tmp_path, name):
         ok += 1
         assert all(min(o.size_m if o.shape != "plane" else o.size_m[:2]) > 0 for o in spec.objects)
     assert ok > 0
+
+
+def _wall_gap(o, walls) -> float:
+    """Distance from the centre of ``o`` along its local +y (towards the wall it stands against)
+    to the nearest wall piece, metres."""
+    R = np.array(rotation_matrix_deg(o.rotation_deg))
+    return float(ray_box_hits(np.array(o.location_m), R[:, 1][None, :], _boxes(walls))[0])
+
+
+def _along(o) -> tuple[int, float, float]:
+    """(normal axis, coordinate along the wall, coordinate of the wall plane) of a wall-mounted part."""
+    R = np.array(rotation_matrix_deg(o.rotation_deg))
+    axis = int(np.argmax(np.abs(R[:2, 1])))
+    return axis, float(o.location_m[1 - axis]), float(o.location_m[axis])
+
+
+def test_doors_stand_on_the_floor_against_a_wall_clear_of_windows():
+    from scenes.layouts.indoor import DOOR_HEIGHT_M, DOOR_WIDTH_M
+
+    doors = 0
+    for spec in _specs("indoor_room", 20) + _specs("office", 10) + _specs("kitchen", 10):
+        walls = [o for o in spec.objects if o.role == "wall"]
+        groups = _groups(spec)
+        panes = [o for o in spec.objects if o.role == "window"]
+        for leaf in (o for o in spec.objects if o.role == "door_leaf"):
+            doors += 1
+            w, t, h = leaf.size_m
+            assert leaf.location_m[2] - h / 2 == pytest.approx(0.0, abs=1e-9)  # on the floor
+            assert DOOR_WIDTH_M[0] <= w <= DOOR_WIDTH_M[1] and h <= DOOR_HEIGHT_M[1]
+            assert _wall_gap(leaf, walls) == pytest.approx(t / 2, abs=1e-6)  # its back on the wall
+            parts = groups[leaf.group]
+            handles = [o for o in parts if o.role == "door_handle"]
+            assert len(handles) == 3 and all(1.0 <= o.location_m[2] <= 1.05 for o in handles)
+            frames = [o for o in parts if o.role == "architrave"]
+            assert len(frames) == 3 and all(o.size_m[1] > t for o in frames)  # proud of the leaf
+            axis, a, plane = _along(leaf)
+            for pane in panes:
+                p_axis, p_a, p_plane = _along(pane)
+                if p_axis == axis and abs(p_plane - plane) < 0.5:
+                    assert abs(p_a - a) >= (w + pane.size_m[0]) / 2, (spec.index, leaf.name, pane.name)
+    assert doors >= 10
+
+
+def test_switches_sockets_and_radiators_sit_where_installers_put_them():
+    seen = collections.Counter()
+    for spec in _specs("indoor_room", 20) + _specs("office", 10) + _specs("kitchen", 10):
+        walls = [o for o in spec.objects if o.role == "wall"]
+        panes = [o for o in spec.objects if o.role == "window"]
+        for o in spec.objects:
+            if o.role in ("switch", "socket"):
+                seen[o.role] += 1
+                lo, hi = (1.0, 1.1) if o.role == "switch" else (0.25, 0.35)
+                assert lo <= o.location_m[2] <= hi, (spec.index, o.name)
+                assert _wall_gap(o, walls) == pytest.approx(0.006, abs=1e-6)  # a plate on the wall
+        for group, parts in _groups(spec).items():
+            if not group.startswith("radiator"):
+                continue
+            seen["radiator"] += 1
+            axis, a, plane = _along(parts[0])
+            above = [p for p in panes if _along(p)[0] == axis and abs(_along(p)[1] - a) < 1e-6]
+            assert above, (spec.index, group)  # under a window
+            sill = min(p.location_m[2] - p.size_m[2] / 2 for p in above)
+            assert max(p.location_m[2] + p.size_m[2] / 2 for p in parts) < sill
+            assert min(p.location_m[2] - p.size_m[2] / 2 for p in parts) >= 0.09  # off the floor
+    assert seen["switch"] >= 10 and seen["socket"] >= 10 and seen["radiator"] >= 5, seen
