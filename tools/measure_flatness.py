@@ -12,6 +12,10 @@ Per image (grey = OpenCV's BT.601 luma of the 8-bit sRGB image, 0..255):
   ``depth/*.png`` beside a real ``color/*.jpg``): share of Canny edge pixels within 2 px of a depth
   discontinuity (relative depth step > 5 % between 4-neighbours, or a valid/invalid boundary).
   In real photographs most edges are texture and print, so this share is small.
+- ``noise_sigma``: the grey image's noise standard deviation (0..255) by Immerkaer's estimator
+  (J. Immerkaer, "Fast noise variance estimation", CVIU 64(2), 1996: the mean absolute response
+  to the 3x3 Laplacian-difference kernel times sqrt(pi/2)/6), over the smoother half of the pixels
+  (Sobel magnitude at most its median) so that edges and texture count less;
 - ``luminance_median`` and ``contrast``: the median and the standard deviation of the grey image,
   0..1 (issue 26: real indoor captures 0.28-0.57 and 0.15-0.27);
 - rendered frames only (they have ``instance.png`` and ``nir_reflectance.exr``):
@@ -59,6 +63,18 @@ def flat_blocks(g: np.ndarray) -> float:
     h, w = (g.shape[0] // BLOCK) * BLOCK, (g.shape[1] // BLOCK) * BLOCK
     b = g[:h, :w].astype(np.float64).reshape(h // BLOCK, BLOCK, w // BLOCK, BLOCK)
     return float((b.std(axis=(1, 3)) < FLAT_STD).mean())
+
+
+_IMMERKAER = np.array([[1, -2, 1], [-2, 4, -2], [1, -2, 1]], np.float64)
+
+
+def noise_sigma(g: np.ndarray) -> float:
+    """Noise std of a grey image (its units) by Immerkaer's estimator on its smoother half."""
+    x = g.astype(np.float64)
+    response = np.abs(cv2.filter2D(x, -1, _IMMERKAER))[1:-1, 1:-1]
+    gradient = np.hypot(cv2.Sobel(x, cv2.CV_64F, 1, 0), cv2.Sobel(x, cv2.CV_64F, 0, 1))[1:-1, 1:-1]
+    smooth = gradient <= np.median(gradient)
+    return float(np.sqrt(np.pi / 2.0) / 6.0 * response[smooth].mean())
 
 
 def canny(g: np.ndarray) -> np.ndarray:
@@ -157,6 +173,7 @@ def measure(bgr: np.ndarray, depth: np.ndarray | None, extra: dict | None = None
     out = {
         "flat_blocks": flat_blocks(g),
         "canny_density": float(edges.mean()),
+        "noise_sigma": noise_sigma(g),
         "luminance_median": float(np.median(g) / 255.0),
         "contrast": float(g.std() / 255.0),
     }
@@ -248,6 +265,7 @@ def main(argv=None) -> int:
             line += f", edges at depth edges {s['depth_edge_share']['mean']:.3f}"
         line += f", median luminance {s['luminance_median']['median']:.2f}"
         line += f", contrast {s['contrast']['median']:.3f}"
+        line += f", noise {s['noise_sigma']['median']:.2f}"
         if "one_surface" in s:
             line += f", one-surface frames {s['one_surface']['mean']:.2f}"
         if "nir_cv" in s:

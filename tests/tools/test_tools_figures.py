@@ -135,3 +135,18 @@ def test_flat_blocks_are_counted_for_the_surface_at_their_centre(tmp_path):
     (tmp_path / "spec.json").write_text(json.dumps(spec))
     assert measure_flatness.instance_surfaces(tmp_path / "spec.json") == {1: "wall:plaster", 2: "?:?"}
     assert measure_flatness.instance_surfaces(tmp_path / "missing.json") == {}
+
+
+@pytest.mark.core
+def test_noise_estimate_recovers_the_noise_of_a_smooth_image():
+    rng = np.random.default_rng(0)
+    ramp = np.tile(np.linspace(60.0, 180.0, 320), (240, 1))  # a smooth gradient: no noise of its own
+    assert measure_flatness.noise_sigma(ramp) == pytest.approx(0.0, abs=1e-9)
+    for sigma in (1.0, 3.0):
+        noisy = ramp + rng.normal(0.0, sigma, ramp.shape)
+        assert measure_flatness.noise_sigma(noisy) == pytest.approx(sigma, rel=0.1)
+    edges = ramp.copy()
+    edges[:, ::16] += 80.0  # thin bright lines: texture, not noise, mostly outside the smooth half
+    assert measure_flatness.noise_sigma(edges) < 0.5 * measure_flatness.noise_sigma(
+        ramp + rng.normal(0, 3, ramp.shape)
+    )
