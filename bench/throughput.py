@@ -20,7 +20,8 @@ waits for. Simulate runs with an empty Dr.Jit kernel cache (``HOME`` pointed at 
 because the modes render the same scenes and would otherwise reuse each other's kernels.
 With ``--before-tree`` the two trees alternate per (recipe, mode), so that both see the same load.
 Timings are kept in ``OUT/throughput.json`` as they are measured; running the command again
-measures only what is missing and summarises.
+measures only what is missing and summarises. ``OUT/throughput.png`` draws this tree's frames per
+hour per recipe and mode.
 
 The Ray projection for N machines like this one is N times the frames per hour that the local
 two-worker cluster reached (its start-up amortised over ``--frames`` frames only, so on a long run
@@ -225,6 +226,33 @@ def projection_table(proj: dict) -> str:
     return "\n".join(lines)
 
 
+def plot(summary: dict, modes: list[str], path: Path, tree: str = "after") -> None:
+    """Bars of frames per hour per recipe, one per mode, render and simulate side by side."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    rows = summary.get(tree, {})
+    recipes = list(rows)
+    fig, axes = plt.subplots(1, 2, figsize=(11, 3.8), dpi=110)
+    width = 0.8 / max(1, len(modes))
+    for ax, stage in zip(axes, ("render", "simulate")):
+        for k, mode in enumerate(modes):
+            values = [rows[r].get(mode, {}).get(f"{stage}_fph", 0.0) for r in recipes]
+            x = np.arange(len(recipes)) + (k - (len(modes) - 1) / 2) * width
+            bars = ax.bar(x, values, width, label=mode)
+            ax.bar_label(bars, fmt="%.0f", fontsize=7)
+        ax.set_xticks(np.arange(len(recipes)), recipes, fontsize=8)
+        ax.set_ylabel("frames per hour")
+        ax.set_title(f"dtof {stage}")
+        ax.legend(fontsize=8, title="mode", title_fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument(
@@ -282,6 +310,8 @@ def main(argv: list[str] | None = None) -> int:
     proj = projection(summary, store, saved.get("ray_start_s")) if "ray" in modes and "two" in modes else {}
     doc = json.loads(path.read_text()) | {"summary": summary, "projection": proj}
     path.write_text(json.dumps(doc, indent=1) + "\n")
+    if summary.get("after"):
+        plot(summary, modes, args.out / "throughput.png")
     print(f"frames per hour, {args.width}x{args.height}, {args.frames} frames per recipe and mode:")
     print(table(summary, modes))
     if proj:

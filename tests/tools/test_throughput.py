@@ -85,6 +85,7 @@ def test_modes_alternate_trees_resume_and_refuse_other_settings(tmp_path, monkey
     assert doc["runs"]["after/one/room"] == {"frames": 2, "render_s": 36.0, "simulate_s": 36.0}
     assert doc["ray_start_s"] == 10.0
     assert doc["summary"]["after"]["room"]["ray"]["render_fph"] == pytest.approx(200.0)
+    assert (out / "throughput.png").stat().st_size > 0
 
     calls.clear()
     assert tp.main(argv + ["--modes", "one,ray"]) == 0
