@@ -26,7 +26,8 @@ import sys
 import tempfile
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
+from bench.trees import ROOT as ROOT  # the tests compare trees with it
+from bench.trees import compared_trees
 
 _CHILD = r"""
 import json, sys, time
@@ -111,12 +112,7 @@ def main(argv: list[str] | None = None) -> int:
     frames = [f for f in select_frames(args.dataset, selection) if (f / "scene").is_dir()]
     if not frames:
         raise SystemExit(f"{args.dataset}: no rendered frames with a Mitsuba scene (scene/) selected")
-    trees = {"after": ROOT}
-    if args.before_tree is not None:
-        before = args.before_tree.resolve()
-        if not (before / "sensors" / "simulate.py").is_file():
-            raise SystemExit(f"--before-tree {args.before_tree}: no sensors/simulate.py there")
-        trees = {"before": before, "after": ROOT}
+    trees = compared_trees(args.before_tree, "sensors/simulate.py")
     runs: dict[str, list[dict]] = {name: [] for name in trees}
     for i, frame in enumerate(frames):
         for name, tree in trees.items():

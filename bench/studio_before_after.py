@@ -41,6 +41,7 @@ ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
+from bench.trees import compared_trees  # noqa: E402
 from frameio import read_manifest  # noqa: E402
 from tests.helpers.studio_runs import batch_args  # noqa: E402
 
@@ -222,9 +223,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     after_extra = after_arguments(args.after_args)
     args.out = args.out.resolve()  # each tree renders with its own working directory
-    before_tree = args.before_tree.resolve()
-    if not (before_tree / "studio" / "render.py").is_file():
-        raise SystemExit(f"--before-tree {args.before_tree}: no studio/render.py there")
+    before_tree = compared_trees(args.before_tree, "studio/render.py")["before"]
     if args.frames < 1 or args.step < 1:
         raise SystemExit("--frames and --step must be >= 1")
     recipes = [r for r in args.recipes.split(",") if r]

@@ -43,7 +43,8 @@ import tempfile
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
+from bench.trees import ROOT as ROOT  # the tests compare trees with it
+from bench.trees import compared_trees
 
 MODES: dict[str, tuple[str, ...]] = {
     "one": ("--workers", "1"),
@@ -276,12 +277,7 @@ def main(argv: list[str] | None = None) -> int:
         bad = ", ".join(unknown) or "(none given)"
         raise SystemExit(f"--modes {args.modes!r}: unknown {bad}; known: {', '.join(MODES)}")
     recipes = [r for r in args.recipes.split(",") if r]
-    trees = {"after": ROOT}
-    if args.before_tree is not None:
-        before = args.before_tree.resolve()
-        if not (before / "dtof" / "cli.py").is_file():
-            raise SystemExit(f"--before-tree {args.before_tree}: no dtof/cli.py there")
-        trees = {"before": before, "after": ROOT}
+    trees = compared_trees(args.before_tree, "dtof/cli.py")
     args.out.mkdir(parents=True, exist_ok=True)
     path = args.out / "throughput.json"
     saved = json.loads(path.read_text()) if path.is_file() else {}
