@@ -208,11 +208,16 @@ def _shelf_fill(b: Builder, f: Frame, x0, x1, z, gap, d, books, item_mat, shapes
         x += b.u(0.0, 0.15) if b.rng.uniform() < 0.3 else 0.0
 
 
-def shelf(b: Builder, shell: Shell, mat, book_section: tuple[str, str], item_mat, shapes) -> None:
+def shelf(
+    b: Builder, shell: Shell, mat, book_section: tuple[str, str], item_mat, shapes, foot: Footprints
+) -> None:
     """A bookcase against a wall: sides, top, optional back, boards filled with books and boxes
-    (``book_section``: the (section, key) of the book material class, 2-5 instances per shelf)."""
+    (``book_section``: the (section, key) of the book material class, 2-5 instances per shelf);
+    its footprint goes into ``foot``, so later pieces (doors, plants) keep off it."""
     w, d, h = b.u(0.6, 1.6), b.u(0.25, 0.45), b.u(1.0, min(2.2, shell.H - 0.1))
-    f = Frame(b, *wall_slot(b, shell.W, shell.D, w, d, shell.open_side), b.group("shelf"))
+    x, y, yaw = wall_slot(b, shell.W, shell.D, w, d, shell.open_side)
+    foot.discs.append((x, y, max(w, d) / 2))
+    f = Frame(b, x, y, yaw, b.group("shelf"))
     t, bev = 0.02, bevel(b)
     for sx in (-1, 1):
         f.box(sx * (w / 2 - t / 2), 0, h / 2, (t, d, h), mat, "shelf_side", bev)

@@ -276,7 +276,7 @@ def _room_decor(b: Builder, shell: Shell, foot: Footprints) -> None:
         for side in shell.sides():
             f = Frame(b, *wall_point(side, 0.0, sd / 2, W, D), "room")
             f.box(0, 0, sh / 2, (shell.length(side), sd, sh), mat, "skirting", 0.003)
-    doors = _doors(b, shell)
+    doors = _doors(b, shell, foot)
     _radiators(b, shell)
     _wall_fixtures(b, shell, doors)
     for _ in range(b.draw("room", "pictures")):
@@ -316,10 +316,16 @@ DOOR_HEIGHT_M = (1.98, 2.11)
 """Door leaf heights (DIN 18101: 1.985 / 2.11 m; US interior doors 80 in = 2.03 m)."""
 
 
-def _doors(b: Builder, shell: Shell) -> list[tuple[int, float, float]]:
+DOOR_CLEARANCE_M = 0.4
+"""Floor in front of a door kept free of furniture (the footprints already placed), metres from the wall."""
+
+
+def _doors(b: Builder, shell: Shell, foot: Footprints) -> list[tuple[int, float, float]]:
     """Doors standing on the floor against walls: a leaf (flush, or with two raised panels), an
     architrave round it standing proud of the leaf, and a lever handle at 1.0-1.05 m (DIN 18101:
-    1.05 m); returns the (side, centre, width) wall spans they take, architrave included."""
+    1.05 m), where neither a window nor a footprint already placed (furniture) is in the way;
+    the floor in front is claimed so that later pieces (plants) keep off it. Returns the (side,
+    centre, width) wall spans the doors take, architrave included."""
     taken: list[tuple[int, float, float]] = []
     n = b.draw("room", "doors")
     if not n:
@@ -338,6 +344,16 @@ def _doors(b: Builder, shell: Shell) -> list[tuple[int, float, float]]:
         hand = 1.0 if b.rng.uniform() < 0.5 else -1.0
         if half <= 0 or not _wall_free(shell, taken, side, a, span, 0.3):
             continue
+        # the floor in front of the door, as discs of radius r along the span (footprints are discs)
+        r = DOOR_CLEARANCE_M / 2
+        steps = max(2, int(math.ceil(span / r)))
+        front = [
+            wall_point(side, a - span / 2 + span * (k + 0.5) / steps, r, shell.W, shell.D)[:2]
+            for k in range(steps)
+        ]
+        if any(math.hypot(x - fx, y - fy) < r + fr for x, y in front for fx, fy, fr in foot.discs):
+            continue
+        foot.discs.extend((x, y, r) for x, y in front)
         taken.append((side, a, span))
         f = Frame(b, *wall_point(side, a, t / 2, shell.W, shell.D), b.group("door"))
         f.box(0, 0, h / 2, (w, t, h), mat, "door_leaf", 0.002)

@@ -98,6 +98,7 @@ def _office_contents(b: Builder, shell: Shell, foot: Footprints) -> list:
             ("office", "book_material"),
             b.material("office", "clutter_material"),
             b.recipe.get("office", "clutter_shapes"),
+            foot,
         )
     surface_clutter(b, "office", shell, foot, tops)
     return tops

@@ -110,6 +110,7 @@ def _room_furniture(b: Builder, shell: Shell, foot: Footprints):
             ("room", "book_material"),
             b.material("room", "clutter_material"),
             b.recipe.get("room", "clutter_shapes"),
+            foot,
         )
     for _ in range(b.draw("room", "lamps")):
         p = foot.place(0.2, xlim, ylim)

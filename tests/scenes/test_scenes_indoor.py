@@ -401,6 +401,9 @@ def _along(o) -> tuple[int, float, float]:
     return axis, float(o.location_m[1 - axis]), float(o.location_m[axis])
 
 
+_WALL_THINGS = ("switch", "socket", "picture", "picture_frame", "skirting", "rug", "radiator", "curtain")
+
+
 def test_doors_stand_on_the_floor_against_a_wall_clear_of_windows():
     from scenes.layouts.indoor import DOOR_HEIGHT_M, DOOR_WIDTH_M
 
@@ -420,6 +423,15 @@ def test_doors_stand_on_the_floor_against_a_wall_clear_of_windows():
             assert len(handles) == 3 and all(1.0 <= o.location_m[2] <= 1.05 for o in handles)
             frames = [o for o in parts if o.role == "architrave"]
             assert len(frames) == 3 and all(o.size_m[1] > t for o in frames)  # proud of the leaf
+            # nothing placed before the doors stands in front of one (what Footprints saw)
+            R = np.array(rotation_matrix_deg(leaf.rotation_deg))
+            span = max(o.size_m[0] for o in frames)
+            for o in spec.objects:
+                if o.group in (leaf.group, "room", "exterior") or o.role in _WALL_THINGS:
+                    continue
+                local = R.T @ (np.array(o.location_m) - np.array(leaf.location_m))
+                inside = abs(local[0]) < span / 2 and -0.3 < local[1] < -t / 2 and o.location_m[2] < h
+                assert not inside, (spec.index, leaf.name, o.name)
             axis, a, plane = _along(leaf)
             for pane in panes:
                 p_axis, p_a, p_plane = _along(pane)
