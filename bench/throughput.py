@@ -36,6 +36,7 @@ import argparse
 import json
 import os
 import shlex
+import shutil
 import statistics
 import subprocess
 import sys
@@ -45,6 +46,7 @@ from pathlib import Path
 
 from bench.trees import ROOT as ROOT  # the tests compare trees with it
 from bench.trees import compared_trees
+from frameio import write_json
 
 MODES: dict[str, tuple[str, ...]] = {
     "one": ("--workers", "1"),
@@ -136,8 +138,6 @@ def measure(tree_name: str, tree: Path, recipe: str, mode: str, args, store: dic
     log = args.out / tree_name / mode / f"{recipe}.log"
     if "render_s" not in entry:
         if dataset.exists():
-            import shutil
-
             shutil.rmtree(dataset)  # a half-rendered dataset from an interrupted run: its time is lost
         entry["render_s"] = round(run_timed(tree, render_command(tree, recipe, dataset, args, mode), log), 3)
         save()
@@ -286,13 +286,11 @@ def main(argv: list[str] | None = None) -> int:
         raise SystemExit(f"{path}: measured with {saved.get('settings')}, not {settings}; use another --out")
     store: dict = saved.get("runs", {})
 
-    def save() -> None:
+    def save(**summary) -> None:
         doc = {"settings": settings, "trees": {k: str(v) for k, v in trees.items()}, "runs": store}
         if "ray_start_s" in saved:
             doc["ray_start_s"] = saved["ray_start_s"]
-        tmp = path.with_suffix(".json.tmp")
-        tmp.write_text(json.dumps(doc, indent=1) + "\n")
-        tmp.replace(path)
+        write_json(path, doc | summary)  # atomic: an interrupted run keeps what it measured
 
     for recipe in recipes:
         for mode in modes:
@@ -301,11 +299,9 @@ def main(argv: list[str] | None = None) -> int:
     if "ray" in modes and "ray_start_s" not in saved:
         saved["ray_start_s"] = round(statistics.median(ray_start_s() for _ in range(3)), 3)
         print(f"local Ray cluster start + stop: {saved['ray_start_s']:.1f} s (median of 3)", flush=True)
-    save()
     summary = summarise(store)
     proj = projection(summary, store, saved.get("ray_start_s")) if "ray" in modes and "two" in modes else {}
-    doc = json.loads(path.read_text()) | {"summary": summary, "projection": proj}
-    path.write_text(json.dumps(doc, indent=1) + "\n")
+    save(summary=summary, projection=proj)
     if summary.get("after"):
         plot(summary, modes, args.out / "throughput.png")
     print(f"frames per hour, {args.width}x{args.height}, {args.frames} frames per recipe and mode:")

@@ -158,13 +158,14 @@ def flat_by_surface(g: np.ndarray, instance: np.ndarray, names: dict[int, str]) 
     return out
 
 
+def patterns_of(surfaces_by_id: dict[int, str]) -> dict[int, str]:
+    """Instance id -> the pattern family, from :func:`instance_surfaces`' ``<role>:<pattern>``."""
+    return {i: name.rsplit(":", 1)[1] for i, name in surfaces_by_id.items()}
+
+
 def instance_patterns(spec_path: Path) -> dict[int, str]:
     """Instance id -> the pattern family of its material, from a frame's spec.json ({} without one)."""
-    if not spec_path.is_file():
-        return {}
-    spec = json.loads(spec_path.read_text(encoding="utf-8"))
-    pattern = {m["material_id"]: m.get("pattern", "none") for m in spec.get("materials", [])}
-    return {o["instance_id"]: pattern.get(o.get("material_id"), "?") for o in spec.get("objects", [])}
+    return patterns_of(instance_surfaces(spec_path))
 
 
 def measure(bgr: np.ndarray, depth: np.ndarray | None, extra: dict | None = None) -> dict:
@@ -193,11 +194,10 @@ def rendered_images(dataset: Path):
         if inst.is_file():
             nir_map = read_exr(nir) if nir.is_file() else None
             ids = read_image(inst)
-            extra = surfaces(ids, nir_map, instance_patterns(folder / "spec.json"))
+            named = instance_surfaces(folder / "spec.json")  # the frame's spec.json, read once
+            extra = surfaces(ids, nir_map, patterns_of(named))
             if bgr is not None and ids.shape == bgr.shape[:2]:
-                extra["_flat_by_surface"] = flat_by_surface(
-                    grey(bgr), ids, instance_surfaces(folder / "spec.json")
-                )
+                extra["_flat_by_surface"] = flat_by_surface(grey(bgr), ids, named)
         yield rgb, bgr, read_exr(z) if z.is_file() else None, extra
 
 
