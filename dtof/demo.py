@@ -30,6 +30,8 @@ def run(args: argparse.Namespace) -> int:
     print()
     print("held-out frames, model vs nearest-neighbour fill (Rel, lower is better):")
     print("  " + result.headline.replace("; ", "\n  "))
+    if result.real_headline:
+        print(result.real_headline)
     stages = ", ".join(f"{k} {v:.0f} s" for k, v in result.timings_s.items())
     print(f"demo finished in {total:.0f} s (stages: {stages})")
     print(f"checkpoint: {Path(cfg.run_dir) / 'checkpoint.pt'}")

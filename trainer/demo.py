@@ -12,7 +12,11 @@ Stages (each skips work already done, so an interrupted demo resumes where it st
             the physical maps), checkpoint at ``runs/demo/checkpoint.pt``;
 4. eval     the held-out frames under random500, the noise protocols, both physical sensors and
             the sparsity sweep, model against nearest-neighbour fill and IP-Basic;
-5. report   ``renders/demo/report.html`` with the tables and pictures.
+5. real     the real RGB-D dev set of ``trainer.real_eval`` (``../shared/real-samples/rgbd-open3d``,
+            scored, never trained on): 500 random points of the sensor's own depth per frame,
+            point seeds 0-4, the model against linear interpolation and nearest fill; skipped with
+            a note where the folder is absent;
+6. report   ``renders/demo/report.html`` with the tables and pictures.
 
 :func:`run_demo` runs them all and returns a :class:`DemoResult`.
 """
@@ -75,6 +79,25 @@ class DemoConfig:
     residual_guided: bool = True
     """Train dtof_tiny with ``residual_depth`` and ``guidance`` (docs/model.md): from scratch in a
     few CPU minutes the plain model does not learn to use the sparse depth at all."""
+    depth_fill: str = "linear"
+    """Residual base of the depth head under ``residual_guided``: ``"linear"`` (Delaunay
+    interpolation of the points, the base of ``models/small-cpu.pt``; with it the model's
+    correction transfers to real images, docs/studies/transfer.md) or the paper's ``"nearest"``
+    fill (with it the demo model lost to linear interpolation on the real dev set)."""
+    real_root: str = "../shared/real-samples/rgbd-open3d"
+    """Real RGB-D dev set (``trainer.real_eval`` layout), relative to the repository or absolute."""
+    real_points: int = 500
+    """Random sensor points per real frame."""
+    real_seeds: tuple[int, ...] = (0, 1, 2, 3, 4)
+    """Point seeds of the real-frame scores (one table row per method, the range over these)."""
+    real_frames: int = 0
+    """Score only the first N real frames (0: all eight)."""
+    working_max_side: int = 192
+    """Longer side, pixels, at which the demo model completes larger images (``TrainConfig.
+    working_max_side``, carried by the checkpoint: ``dtof eval``, ``dtof infer`` and the real-frame
+    scores use it; the 128x96 renders are completed at their own size). Training never reads it.
+    192: 500 points on 192x144 lie in the training crops' density range; measured on the real dev
+    set (docs/trainer.md, "Demo") it beat 128 (the render size) and 160 in delta<1.025."""
 
 
 def stage_render(cfg: DemoConfig) -> list[Path]:
@@ -105,6 +128,17 @@ def _split(cfg: DemoConfig) -> tuple[int, int]:
         raise ConfigError(
             f"demo: need training and held-out frames: frames_per_recipe {cfg.frames_per_recipe} must "
             f"exceed held_out {cfg.held_out} >= 1"
+        )
+    from trainer.preprocess import DEPTH_FILLS
+
+    if cfg.depth_fill not in DEPTH_FILLS:
+        raise ConfigError(f"demo: depth_fill must be one of {DEPTH_FILLS}, got {cfg.depth_fill!r}")
+    if cfg.working_max_side < 16:
+        raise ConfigError(f"demo: working_max_side must be >= 16 pixels, got {cfg.working_max_side}")
+    if not cfg.real_seeds or cfg.real_points < 1 or cfg.real_frames < 0:
+        raise ConfigError(
+            f"demo: the real-frame scores need point seeds and points: real_seeds {cfg.real_seeds!r}, "
+            f"real_points {cfg.real_points}, real_frames {cfg.real_frames} (0 = all)"
         )
     return n_train, cfg.frames_per_recipe
 
@@ -142,7 +176,11 @@ def train_config(cfg: DemoConfig, dirs: list[Path]):
         data=data,
         out_dir=str(REPO / cfg.run_dir),
         model="dtof_tiny",
-        model_overrides={"residual_depth": True, "guidance": True} if cfg.residual_guided else {},
+        model_overrides=(
+            {"residual_depth": True, "guidance": True, "depth_fill": cfg.depth_fill}
+            if cfg.residual_guided
+            else {}
+        ),
         iterations=cfg.iterations,
         batch_size=cfg.batch_size,
         lr_encoder=cfg.lr,
@@ -156,24 +194,44 @@ def train_config(cfg: DemoConfig, dirs: list[Path]):
         image_every=250,
         num_workers=0,
         device="cpu",
+        working_max_side=cfg.working_max_side,
     )
 
 
+INFERENCE_ONLY_FIELDS = ("working_max_side",)
+"""``TrainConfig`` fields training never reads: a checkpoint that differs from the demo's
+configuration only in these is restamped with the new values, not trained again."""
+
+
+def _training_part(train_config: dict) -> dict:
+    return {k: v for k, v in train_config.items() if k not in INFERENCE_ONLY_FIELDS}
+
+
 def stage_train(cfg: DemoConfig, dirs: list[Path]):
-    from trainer.checkpoint import load_checkpoint
+    from trainer.checkpoint import load_checkpoint, save_checkpoint
     from trainer.train import train
 
     tc = train_config(cfg, dirs)
     ckpt = Path(tc.out_dir) / "checkpoint.pt"
     if ckpt.is_file():
         payload = load_checkpoint(ckpt)
-        if payload.get("step", 0) >= tc.iterations and payload.get("train_config") == tc.to_dict():
-            print(f"train: {ckpt} is complete ({payload['step']} steps), skipping")
-            return ckpt, [float(x) for x in payload.get("losses", [])]
-        if payload.get("train_config") != tc.to_dict():
+        stored = payload.get("train_config") or {}
+        if _training_part(stored) != _training_part(tc.to_dict()):
             stale = ckpt.with_name("checkpoint.stale.pt")
             print(f"train: {ckpt} is from another training configuration; moved to {stale.name}")
             os.replace(ckpt, stale)
+        else:
+            if stored != tc.to_dict():
+                new = tc.to_dict()
+                changed = ", ".join(
+                    f"{k} {stored.get(k)} -> {v}" for k, v in new.items() if stored.get(k) != v
+                )
+                payload["train_config"] = new
+                save_checkpoint(ckpt, payload)
+                print(f"train: {ckpt}: restamped {changed} (training never reads it)")
+            if payload.get("step", 0) >= tc.iterations:
+                print(f"train: {ckpt} is complete ({payload['step']} steps), skipping")
+                return ckpt, [float(x) for x in payload.get("losses", [])]
     result = train(tc, resume=True)
     print(f"train: {result.steps} steps, {result.seconds:.0f} s this run")
     return result.checkpoint, result.losses
@@ -212,6 +270,55 @@ def stage_eval(cfg: DemoConfig, dirs: list[Path], ckpt: Path):
         keep_outputs=len(dirs) * cfg.held_out,
     )["examples"]
     return res, examples, strip_examples
+
+
+def stage_real(cfg: DemoConfig, ckpt: Path) -> dict | None:
+    """Score the model on the real RGB-D dev set against linear interpolation and nearest fill
+    (:func:`trainer.real_eval.evaluate_real_seeds`), the model completing at ``working_max_side``;
+    writes ``<run_dir>/eval/real.md`` and ``real.json``. None (and a printed note)
+    where ``cfg.real_root`` is absent."""
+    from frameio import atomic_write_text, write_json
+    from trainer import real_eval
+    from trainer.baselines import BASELINES
+    from trainer.infer import DepthCompleter
+
+    root = REPO / cfg.real_root
+    if not root.is_dir():
+        print(f"real: no real RGB-D dev set at {root} (real_root): the real-frame table is left out")
+        return None
+    frames = real_eval.load_rgbd_open3d(root)[: cfg.real_frames or None]
+    # the checkpoint's token counts, capped per native patch at the working size
+    model = DepthCompleter.from_checkpoint(ckpt, device="cpu", working_max_side=cfg.working_max_side)
+    methods = {
+        f"{model.name} (demo)": model,
+        "linear interpolation": BASELINES["linear"],
+        "nearest fill": BASELINES["nearest"],
+    }
+    print(f"real: {len(frames)} real RGB-D frames, point seeds {list(cfg.real_seeds)}", flush=True)
+    result = real_eval.evaluate_real_seeds(methods, frames, cfg.real_points, cfg.real_seeds)
+    result["markdown"] = real_eval.markdown_real_seeds(result)
+    out = REPO / cfg.run_dir / "eval"
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(out / "real.md", result["markdown"])
+    write_json(out / "real.json", result)
+    return result
+
+
+def real_headline(real: dict | None) -> str:
+    """Model vs linear interpolation on the real frames (mean over the point seeds), e.g.
+    ``real RGB-D (8 frames, 5 seeds): model Rel 3.9 % vs linear 4.3 % ...``; "" without them."""
+    if not real:
+        return ""
+    methods = real["methods"]
+    model = next(m for m in methods if m.endswith("(demo)"))
+    a, b = methods[model]["mean"], methods["linear interpolation"]["mean"]
+    rel_ok, delta_ok = a["rel"] <= b["rel"], a["delta_1025"] >= b["delta_1025"]
+    verdict = "matches or beats" if rel_ok and delta_ok else "does NOT match"
+    return (
+        f"real RGB-D ({len(real['frames'])} frames, {len(real['seeds'])} point seeds): model Rel "
+        f"{100 * a['rel']:.2f} % / δ<1.025 {100 * a['delta_1025']:.2f} % vs linear interpolation "
+        f"{100 * b['rel']:.2f} % / {100 * b['delta_1025']:.2f} % ({verdict} it)"
+    )
 
 
 def _eval_tokens(tc, cfg: DemoConfig) -> tuple[int, int]:
@@ -322,7 +429,9 @@ def _sensor_overlays(cfg: DemoConfig, dirs: list[Path], path: Path) -> None:
         save_figure(fig, path)
 
 
-def _report_sections(cfg: DemoConfig, res: dict, method_names: list[str], timings: dict) -> list:
+def _report_sections(
+    cfg: DemoConfig, res: dict, method_names: list[str], timings: dict, real: dict | None = None
+) -> list:
     """The report's sections for :func:`viz.html.write_html_page`."""
     from trainer.report import markdown_table_extra, markdown_table_main, markdown_table_noise
 
@@ -338,6 +447,8 @@ def _report_sections(cfg: DemoConfig, res: dict, method_names: list[str], timing
     )
     summary = [
         headline(results),
+        real_headline(real)
+        or f"No real RGB-D dev set at `{cfg.real_root}`: the real-frame table is left out.",
         "Wall time of this run by stage (a stage that was already done takes about 0 s):",
         "| stage | seconds |\n|---|---|\n" + stage_rows,
         "Configuration (`trainer.demo.DemoConfig`):",
@@ -348,6 +459,17 @@ def _report_sections(cfg: DemoConfig, res: dict, method_names: list[str], timing
         ("Depth completion on held-out frames (Table 1 layout; Rel and δ<1.025 in %)", table_items),
         ("All metrics, random500", [markdown_table_extra(results["random500"])]),
     ]
+    if real:
+        sections.append(
+            (
+                "Real RGB-D frames (never trained on; Rel and δ<1.025 in %)",
+                [
+                    f"The demo model completes at {cfg.working_max_side} px on the longer side (its "
+                    "working size), the baselines at the frames' own size.",
+                    real["markdown"],
+                ],
+            )
+        )
     if any(p in results for p in ("spatial", "degradation", "holes")):
         sections.append(("Robustness to noise (Table 2 layout; Rel %)", [markdown_table_noise(results)]))
     maps_caption = (
@@ -375,6 +497,7 @@ def stage_report(
     examples: list[dict],
     losses: list[float],
     timings: dict[str, float],
+    real: dict | None = None,
 ) -> Path:
     """Write ``<root>/report.html`` and its pictures under ``<root>/report_files/``."""
     import shutil
@@ -393,7 +516,7 @@ def stage_report(
     sweep_src = REPO / cfg.run_dir / "eval" / "sweep.png"
     if sweep_src.is_file():
         shutil.copyfile(sweep_src, pics / "sweep.png")
-    sections = _report_sections(cfg, res, method_names, timings)
+    sections = _report_sections(cfg, res, method_names, timings, real)
     return write_html_page(root / "report.html", "dtof-studio demo", sections)
 
 
@@ -419,6 +542,8 @@ class DemoResult:
 
     headline: str
     """Model vs nearest fill per protocol (:func:`headline`)."""
+    real_headline: str
+    """Model vs linear interpolation on the real RGB-D frames (:func:`real_headline`; "" without them)."""
     timings_s: dict
     """Wall time per stage, seconds."""
     checkpoint: Path
@@ -443,5 +568,6 @@ def run_demo(cfg: DemoConfig = DemoConfig()) -> DemoResult:
     timed("simulate", stage_simulate, cfg, dirs)
     ckpt, losses = timed("train", stage_train, cfg, dirs)
     res, examples, _ = timed("eval", stage_eval, cfg, dirs, ckpt)
-    report = timed("report", stage_report, cfg, dirs, res, examples, losses, timings)
-    return DemoResult(headline(res["results"]), dict(timings), Path(ckpt), report)
+    real = timed("real", stage_real, cfg, ckpt)
+    report = timed("report", stage_report, cfg, dirs, res, examples, losses, timings, real)
+    return DemoResult(headline(res["results"]), real_headline(real), dict(timings), Path(ckpt), report)

@@ -136,11 +136,67 @@ def markdown_real(result: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+def evaluate_real_seeds(
+    methods: dict, frames: list[RealFrame], n_points: int = 500, seeds=(0, 1, 2, 3, 4)
+) -> dict:
+    """:func:`evaluate_real` once per point seed. Returns ``{"n_points", "frames", "seeds",
+    "per_seed": {seed: evaluate_real's result}, "methods": {m: {"mean": {...}, "min": {...},
+    "max": {...}}}}``: the mean, lowest and highest over the seeds of each method's per-seed mean
+    Rel and delta<1.025 (fractions, 0..1). JSON-able."""
+    seeds = [int(s) for s in seeds]
+    if not seeds:
+        raise ValueError("evaluate_real_seeds: no seeds given")
+    per_seed = {str(s): evaluate_real(methods, frames, n_points, s) for s in seeds}
+    out: dict = {
+        "n_points": n_points,
+        "frames": [f.name for f in frames],
+        "seeds": seeds,
+        "per_seed": per_seed,
+    }
+    out["methods"] = {}
+    for m in methods:
+        stats: dict = {"mean": {}, "min": {}, "max": {}}
+        for key in ("rel", "delta_1025"):
+            values = [r["methods"][m]["mean"][key] for r in per_seed.values()]
+            stats["mean"][key], stats["min"][key], stats["max"][key] = (
+                float(np.mean(values)),
+                float(np.min(values)),
+                float(np.max(values)),
+            )
+        out["methods"][m] = stats
+    return out
+
+
+def markdown_real_seeds(result: dict) -> str:
+    """Table of :func:`evaluate_real_seeds`: per method the mean Rel % and delta<1.025 % over the
+    seeds with their range, and per seed the mean Rel %."""
+    seeds = result["seeds"]
+    lines = [
+        f"Real RGB-D (rgbd-open3d: {', '.join(result['frames'])}), {result['n_points']} random sensor "
+        f"points per frame, point seeds {', '.join(map(str, seeds))}; scored on the other valid pixels.\n",
+        "| Method | Rel % (seed range) | δ<1.025 % (seed range) | "
+        + " | ".join(f"Rel % seed {s}" for s in seeds)
+        + " |",
+        "|---|---|---|" + "---|" * len(seeds),
+    ]
+    for m, e in result["methods"].items():
+        per = [100 * result["per_seed"][str(s)]["methods"][m]["mean"]["rel"] for s in seeds]
+        lines.append(
+            f"| {m} | {100 * e['mean']['rel']:.2f} "
+            f"({100 * e['min']['rel']:.2f}-{100 * e['max']['rel']:.2f}) | "
+            f"{100 * e['mean']['delta_1025']:.2f} ({100 * e['min']['delta_1025']:.2f}-"
+            f"{100 * e['max']['delta_1025']:.2f}) | " + " | ".join(f"{v:.2f}" for v in per) + " |"
+        )
+    return "\n".join(lines) + "\n"
+
+
 __all__ = [
     "DownscaledCompleter",
     "RealFrame",
     "evaluate_real",
+    "evaluate_real_seeds",
     "load_rgbd_open3d",
     "markdown_real",
+    "markdown_real_seeds",
     "random_points",
 ]
