@@ -28,6 +28,9 @@ ROOT = Path(__file__).resolve().parents[2]
 
 
 def test_first_signal_sets_the_flag_second_interrupts():
+    # what the process had before: a test run started in the background by a shell without job
+    # control inherits SIGINT ignored, so the handler to restore is not always Python's default
+    before = {s: signal.getsignal(s) for s in (signal.SIGTERM, signal.SIGINT)}
     with GracefulStop() as stop:
         assert not stop.requested
         os.kill(os.getpid(), signal.SIGTERM)
@@ -37,8 +40,7 @@ def test_first_signal_sets_the_flag_second_interrupts():
         with pytest.raises(KeyboardInterrupt, match="second signal"):
             os.kill(os.getpid(), signal.SIGINT)
             time.sleep(0.05)
-    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL or callable(signal.getsignal(signal.SIGTERM))
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    assert {s: signal.getsignal(s) for s in before} == before
 
 
 def _payload(step: int) -> dict:
