@@ -83,7 +83,8 @@ class DemoConfig:
     """Residual base of the depth head under ``residual_guided``: ``"linear"`` (Delaunay
     interpolation of the points, the base of ``models/small-cpu.pt``; with it the model's
     correction transfers to real images, docs/studies/transfer.md) or the paper's ``"nearest"``
-    fill (with it the demo model lost to linear interpolation on the real dev set)."""
+    fill (with it, since the furnished scenes, the demo model no longer beat even nearest fill on
+    real images: issue 26)."""
     real_root: str = "../shared/real-samples/rgbd-open3d"
     """Real RGB-D dev set (``trainer.real_eval`` layout), relative to the repository or absolute."""
     real_points: int = 500
@@ -198,17 +199,9 @@ def train_config(cfg: DemoConfig, dirs: list[Path]):
     )
 
 
-INFERENCE_ONLY_FIELDS = ("working_max_side",)
-"""``TrainConfig`` fields training never reads: a checkpoint that differs from the demo's
-configuration only in these is restamped with the new values, not trained again."""
-
-
-def _training_part(train_config: dict) -> dict:
-    return {k: v for k, v in train_config.items() if k not in INFERENCE_ONLY_FIELDS}
-
-
 def stage_train(cfg: DemoConfig, dirs: list[Path]):
     from trainer.checkpoint import load_checkpoint, save_checkpoint
+    from trainer.resume import RESUME_FREE_KEYS, config_differences
     from trainer.train import train
 
     tc = train_config(cfg, dirs)
@@ -216,22 +209,22 @@ def stage_train(cfg: DemoConfig, dirs: list[Path]):
     if ckpt.is_file():
         payload = load_checkpoint(ckpt)
         stored = payload.get("train_config") or {}
-        if _training_part(stored) != _training_part(tc.to_dict()):
+        # the settings a resume may not change (trainer.resume): with another value the run is another run
+        differ = config_differences(stored, tc.to_dict(), RESUME_FREE_KEYS)
+        if differ:
             stale = ckpt.with_name("checkpoint.stale.pt")
-            print(f"train: {ckpt} is from another training configuration; moved to {stale.name}")
+            print(
+                f"train: {ckpt} is from another training configuration ({differ[0]}); moved to {stale.name}"
+            )
             os.replace(ckpt, stale)
-        else:
-            if stored != tc.to_dict():
-                new = tc.to_dict()
-                changed = ", ".join(
-                    f"{k} {stored.get(k)} -> {v}" for k, v in new.items() if stored.get(k) != v
-                )
-                payload["train_config"] = new
+        elif payload.get("step", 0) >= tc.iterations:
+            if stored != tc.to_dict():  # e.g. working_max_side, which training never reads
+                changed = config_differences(stored, tc.to_dict())
+                payload["train_config"] = tc.to_dict()
                 save_checkpoint(ckpt, payload)
-                print(f"train: {ckpt}: restamped {changed} (training never reads it)")
-            if payload.get("step", 0) >= tc.iterations:
-                print(f"train: {ckpt} is complete ({payload['step']} steps), skipping")
-                return ckpt, [float(x) for x in payload.get("losses", [])]
+                print(f"train: {ckpt}: restamped ({'; '.join(changed)})")
+            print(f"train: {ckpt} is complete ({payload['step']} steps), skipping")
+            return ckpt, [float(x) for x in payload.get("losses", [])]
     result = train(tc, resume=True)
     print(f"train: {result.steps} steps, {result.seconds:.0f} s this run")
     return result.checkpoint, result.losses
