@@ -157,14 +157,16 @@ def evaluate_real_seeds(
     for m in methods:
         stats: dict = {"mean": {}, "min": {}, "max": {}}
         for key in ("rel", "delta_1025"):
-            values = [r["methods"][m]["mean"][key] for r in per_seed.values()]
-            stats["mean"][key], stats["min"][key], stats["max"][key] = (
-                float(np.mean(values)),
-                float(np.min(values)),
-                float(np.max(values)),
-            )
+            for stat, value in seed_range([r["methods"][m]["mean"][key] for r in per_seed.values()]).items():
+                stats[stat][key] = value
         out["methods"][m] = stats
     return out
+
+
+def seed_range(values) -> dict:
+    """``{"mean", "min", "max"}`` (floats) of one metric's per-seed values."""
+    v = np.asarray(values, np.float64)
+    return {"mean": float(v.mean()), "min": float(v.min()), "max": float(v.max())}
 
 
 def markdown_real_seeds(result: dict) -> str:
@@ -199,4 +201,5 @@ __all__ = [
     "markdown_real",
     "markdown_real_seeds",
     "random_points",
+    "seed_range",
 ]

@@ -194,16 +194,17 @@ def score_real(model_path: Path | None, frames, budget: Budget, max_side: int) -
         from trainer.infer import DepthCompleter
 
         method = real_eval.DownscaledCompleter(DepthCompleter.from_checkpoint(model_path), max_side)
-    per_seed = {}
-    for seed in budget.seeds:
-        result = real_eval.evaluate_real({"m": method}, frames, budget.points, seed)["methods"]["m"]
-        per_seed[str(seed)] = {"mean": result["mean"], "per_frame": result["per_frame"]}
-    return per_seed
+    result = real_eval.evaluate_real_seeds({"m": method}, frames, budget.points, budget.seeds)
+    return {
+        seed: {"mean": r["methods"]["m"]["mean"], "per_frame": r["methods"]["m"]["per_frame"]}
+        for seed, r in result["per_seed"].items()
+    }
 
 
 def _stats(per_seed: dict, key: str) -> dict:
-    values = np.array([s["mean"][key] for s in per_seed.values()], np.float64)
-    return {"mean": float(values.mean()), "min": float(values.min()), "max": float(values.max())}
+    from trainer.real_eval import seed_range
+
+    return seed_range([s["mean"][key] for s in per_seed.values()])
 
 
 def run_transfer_study(
