@@ -13,7 +13,8 @@ difference.
 
 Outputs, under ``--out`` (default ``runs/transfer``): ``<variant>/recipes/*.toml`` (the edited
 recipes), ``<variant>/renders/<recipe>/`` (frames), ``<variant>/run/`` (checkpoint, TensorBoard,
-``model.pt``), ``<variant>/real.json`` (per seed and frame); ``linear.json`` (linear
+``model.pt``), ``<variant>/real.json`` (per seed and frame), with ``--train-seeds`` also
+``<variant>/run-seed<S>/`` and ``real-seed<S>.json`` per further training seed; ``linear.json`` (linear
 interpolation's scores, once per budget); ``transfer.json`` (the summary); and
 with ``--docs DIR`` the table ``DIR/transfer-results.md`` and the plot ``DIR/transfer-results.png``.
 Every stage skips finished work (renders present are reused, training resumes, a variant's
@@ -201,6 +202,24 @@ def score_real(model_path: Path | None, frames, budget: Budget, max_side: int) -
     }
 
 
+def _mean_over_training(by_seed: dict) -> dict:
+    """Point seed -> ``{"mean": {rel, delta_1025}}``, the mean over the training seeds of
+    ``by_seed`` (training seed -> ``{"per_seed": ...}``); with one training seed, its own scores
+    (per-frame values included)."""
+    runs = [b["per_seed"] for b in by_seed.values()]
+    if len(runs) == 1:
+        return runs[0]
+    return {
+        point: {
+            "mean": {
+                key: float(np.mean([r[point]["mean"][key] for r in runs])) for key in ("rel", "delta_1025")
+            }
+        }
+        for point in runs[0]
+        if all(point in r for r in runs)
+    }
+
+
 def _stats(per_seed: dict, key: str) -> dict:
     from trainer.real_eval import seed_range
 
@@ -216,12 +235,24 @@ def run_transfer_study(
     real_frames: int | None = None,
     train_changes: dict | None = None,
     data_changes: dict | None = None,
+    train_seeds: Sequence[int] | None = None,
     progress: bool = True,
 ) -> dict:
     """Render, train and score each variant (in order, resuming finished work); returns the
     summary written to ``out/transfer.json``. ``train_changes``: ``TrainConfig`` fields over the
     recipe's (smoke tests shrink the batch), ``data_changes`` its ``DataConfig`` fields (the crop
-    size); ``real_frames``: only the first N real frames."""
+    size); ``real_frames``: only the first N real frames.
+
+    ``train_seeds``: training seeds (initialisation and batch order) to train each variant with,
+    on the same renders (default: the recipe's one seed). The recipe's seed trains in
+    ``<variant>/run/`` and is scored into ``<variant>/real.json``, any other seed ``S`` in
+    ``<variant>/run-seed<S>/`` and ``real-seed<S>.json``. A variant's ``per_seed`` is then the mean
+    over its training seeds, point seed by point seed; ``train_seeds`` holds each one's scores, so
+    a difference between two variants can be set against the spread of training alone.
+
+    Variants of an earlier run in the same folder (same budget, recipes, real frames, model and
+    training settings) that this call does not run are kept in the summary, so a second seed can
+    be added to two variants without training the other seven again."""
     from frameio import read_json, write_json
     from frameio.stop import Stopped
     from trainer import real_eval
@@ -241,6 +272,10 @@ def run_transfer_study(
         train={**recipe.train, **(train_changes or {})},
         data={**recipe.data, **(data_changes or {})},
     )
+    recipe_seed = int(recipe.train["seed"])
+    seeds = [recipe_seed] if train_seeds is None else [int(x) for x in train_seeds]
+    if not seeds or len(set(seeds)) != len(seeds) or min(seeds) < 0:
+        raise ConfigError(f"train_seeds {list(train_seeds)}: give distinct seeds >= 0")
     frames = real_eval.load_rgbd_open3d(real_root or real_eval.REAL_ROOT)[:real_frames]
     summary = {
         "budget": {**dataclasses.asdict(budget), "seeds": list(budget.seeds)},  # as JSON reads it back
@@ -264,36 +299,53 @@ def run_transfer_study(
     summary["linear"]["per_seed"] = linear["per_seed"]
     for key in ("rel", "delta_1025"):
         summary["linear"][key] = _stats(summary["linear"]["per_seed"], key)
+    earlier = read_json(out / "transfer.json") if (out / "transfer.json").is_file() else None
+    if earlier is not None and all(
+        earlier.get(k) == summary[k] for k in ("budget", "recipes", "real_frames", "model", "train")
+    ):
+        summary["variants"] = dict(earlier.get("variants", {}))  # kept; the ones run now are replaced
     # every variant's recipes now, so that an edit of scenes/ during a long study reaches none of them
     recipe_files = {v: write_variant_recipes(v, recipes, out / v / "recipes") for v in variants}
     for variant in variants:
         t0 = time.perf_counter()
         dirs = render_variant(variant, recipe_files[variant], budget, out)
         render_s = time.perf_counter() - t0
-        run = out / variant / "run"
-        cfg = train_config(recipe, dirs, run, budget.steps)
-        result = train(cfg, progress=progress)
-        if result.stopped_by is not None:  # Ctrl-C / SIGTERM in training: checkpointed, not scored
-            raise Stopped(
-                result.stopped_by,
-                f"transfer study {variant}: training stopped by signal "
-                f"{result.stopped_by} at step {result.steps}; rerun to resume",
-            )
-        weights = export_weights(result.checkpoint, run / "model.pt")
-        scores_path = out / variant / "real.json"
-        stamp = {"steps": result.steps, "budget": summary["budget"], "frames": summary["real_frames"]}
-        kept = read_json(scores_path) if scores_path.is_file() else None
-        if kept is None or kept.get("stamp") != stamp:
-            kept = {"stamp": stamp, "per_seed": score_real(weights, frames, budget, recipe.real_max_side)}
-            write_json(scores_path, kept)
+        by_seed = {}
+        for seed in seeds:
+            tag = "" if seed == recipe_seed else f"-seed{seed}"
+            run = out / variant / f"run{tag}"
+            seeded = dataclasses.replace(recipe, train={**recipe.train, "seed": seed})
+            cfg = train_config(seeded, dirs, run, budget.steps)
+            result = train(cfg, progress=progress)
+            if result.stopped_by is not None:  # Ctrl-C / SIGTERM in training: checkpointed, not scored
+                raise Stopped(
+                    result.stopped_by,
+                    f"transfer study {variant}: training stopped by signal "
+                    f"{result.stopped_by} at step {result.steps}; rerun to resume",
+                )
+            weights = export_weights(result.checkpoint, run / "model.pt")
+            scores_path = out / variant / f"real{tag}.json"
+            stamp = {"steps": result.steps, "budget": summary["budget"], "frames": summary["real_frames"]}
+            if tag:
+                stamp["train_seed"] = seed
+            kept = read_json(scores_path) if scores_path.is_file() else None
+            if kept is None or kept.get("stamp") != stamp:
+                kept = {"stamp": stamp, "per_seed": score_real(weights, frames, budget, recipe.real_max_side)}
+                write_json(scores_path, kept)
+            by_seed[str(seed)] = {
+                "per_seed": kept["per_seed"],
+                "train_seconds": round(result.seconds, 1),
+                **{key: _stats(kept["per_seed"], key) for key in ("rel", "delta_1025")},
+            }
         entry = {
             "title": VARIANTS[variant].title,
-            "per_seed": kept["per_seed"],
-            "train_seconds": round(result.seconds, 1),
+            "per_seed": _mean_over_training(by_seed),
+            "train_seconds": round(sum(b["train_seconds"] for b in by_seed.values()), 1),
             "render_seconds_this_run": round(render_s, 1),
+            "train_seeds": by_seed,
         }
         for key in ("rel", "delta_1025"):
-            entry[key] = _stats(kept["per_seed"], key)
+            entry[key] = _stats(entry["per_seed"], key)
         summary["variants"][variant] = entry
         write_json(out / "transfer.json", summary)
         lin = summary["linear"]
@@ -309,16 +361,24 @@ def run_transfer_study(
 def markdown_table(summary: dict, command: str = "") -> str:
     """The study's table: per variant, Rel and delta<1.025 (mean over seeds, with the range over
     seeds), the ratio of its Rel to linear interpolation's and, paired seed by seed against
-    ``default`` (the same points), the mean change of Rel and in how many seeds it was worse."""
+    ``default`` (the same points, and the default's run of the same training seed), the mean change
+    of Rel and in how many seeds it was worse.
+    Where a variant was trained with more than one training seed, its scores are the mean over
+    them, and a last column gives the change against the default training seed by training seed,
+    beside the default's own spread over its training seeds (what training alone moves)."""
     b = summary["budget"]
     lin = summary["linear"]
+    trained = {name: v.get("train_seeds", {}) for name, v in summary["variants"].items()}
+    several = any(len(t) > 1 for t in trained.values())
     lines = [
         "# Transfer study: results",
         "",
         f"Budget per variant: {b['frames']} frames at {b['width']}x{b['height']} ({b['samples']} spp) over "
         f"{', '.join(summary['recipes'])}; {b['steps']} training steps of `{summary['model']}` "
         f"(the `small-cpu` recipe, batch {summary['train']['batch_size']}, "
-        f"seed {summary['train']['seed']}). Scored on "
+        f"training seed {summary['train']['seed']}"
+        + (" and others where the last column says" if several else "")
+        + "). Scored on "
         f"{len(summary['real_frames'])} real RGB-D frames ({', '.join(summary['real_frames'])}), "
         f"{b['points']} random points, seeds {', '.join(map(str, b['seeds']))}; the other valid pixels. "
         f"Machine: {summary['machine']}.",
@@ -328,60 +388,98 @@ def markdown_table(summary: dict, command: str = "") -> str:
     lines += [
         "",
         "| variant | what differs | Rel % (seed range) | δ<1.025 % (seed range) | Rel / linear "
-        "| Rel − default's, points (seeds worse) |",
-        "|---|---|---|---|---|---|",
+        "| Rel − default's, points (seeds worse) |"
+        + (" per training seed: Rel − default's, points |" if several else ""),
+        "|---|---|---|---|---|---|" + ("---|" if several else ""),
     ]
     base = summary["variants"].get("default")
 
     def cell(s: dict) -> str:
         return f"{100 * s['mean']:.2f} ({100 * s['min']:.2f}-{100 * s['max']:.2f})"
 
+    def runs(v: dict) -> dict | None:
+        """Training seed -> point-seed scores of a variant (an entry written before training
+        seeds existed is the recipe's seed); None for linear interpolation, which trains nothing."""
+        if "train_seeds" in v:
+            return {k: t["per_seed"] for k, t in v["train_seeds"].items()}
+        return {str(summary["train"]["seed"]): v["per_seed"]} if "title" in v else None
+
     def paired(v: dict) -> str:
+        """Mean over point seeds of Rel minus the default's, each run against the default's run
+        of the same training seed (linear interpolation against every run of the default)."""
         if base is None or v is base:
             return ""
-        seeds = [k for k in v["per_seed"] if k in base["per_seed"]]
-        diff = [v["per_seed"][k]["mean"]["rel"] - base["per_seed"][k]["mean"]["rel"] for k in seeds]
+        mine, theirs = runs(v), runs(base)
+        pairs = (
+            [(v["per_seed"], b) for b in theirs.values()]
+            if mine is None
+            else [(a, theirs[k]) for k, a in mine.items() if k in theirs]
+        )
+        points = [k for k in v["per_seed"] if pairs and all(k in a and k in b for a, b in pairs)]
+        diff = [float(np.mean([a[k]["mean"]["rel"] - b[k]["mean"]["rel"] for a, b in pairs])) for k in points]
         worse = sum(d > 0 for d in diff)
         return f"{100 * float(np.mean(diff)):+.3f} ({worse}/{len(diff)})" if diff else ""
+
+    def per_training_seed(name: str) -> str:
+        """``seed k: change`` against the default trained with the same seed; for the default
+        itself, each seed's Rel against the mean over its seeds."""
+        if base is None or name not in trained:
+            return ""
+        mine, theirs = trained[name], base.get("train_seeds", {})
+        if name == "default":
+            return ", ".join(
+                f"seed {k}: {100 * (t['rel']['mean'] - base['rel']['mean']):+.3f} (vs mean)"
+                for k, t in mine.items()
+            )
+        return ", ".join(
+            f"seed {k}: {100 * (t['rel']['mean'] - theirs[k]['rel']['mean']):+.3f}"
+            for k, t in mine.items()
+            if k in theirs
+        )
 
     for name, v in list(summary["variants"].items()) + [("linear interpolation", lin)]:
         title = v.get("title", "the same points, no model")
         ratio = v["rel"]["mean"] / lin["rel"]["mean"]
-        lines.append(
-            f"| {name} | {title} | {cell(v['rel'])} | {cell(v['delta_1025'])} | {ratio:.3f} | {paired(v)} |"
-        )
+        row = f"| {name} | {title} | {cell(v['rel'])} | {cell(v['delta_1025'])} | {ratio:.3f} | {paired(v)} |"
+        lines.append(row + (f" {per_training_seed(name)} |" if several else ""))
     return "\n".join(lines) + "\n"
 
 
 def plot(summary: dict, path: Path) -> Path:
-    """Rel and delta<1.025 per variant: bars at the mean over seeds, a dot per seed, linear
-    interpolation as a dashed line."""
+    """Rel and delta<1.025 per variant: bars at the mean over seeds, a dot per point seed, linear
+    interpolation as a dashed line; a variant trained with several training seeds also gets an
+    orange diamond per training run (its mean over point seeds) and ``(N runs)`` in its label."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     names = list(summary["variants"])
-    fig, axes = plt.subplots(1, 2, figsize=(4 + 1.1 * len(names), 3.6))
+    runs = {n: summary["variants"][n].get("train_seeds", {}) for n in names}
+    labels = [f"{n} ({len(runs[n])} runs)" if len(runs[n]) > 1 else n for n in names]
+    fig, axes = plt.subplots(1, 2, figsize=(4 + 1.1 * len(names), 3.8))
     for ax, key, label in zip(
         axes, ("rel", "delta_1025"), ("Rel % (lower is better)", "δ<1.025 % (higher is better)")
     ):
+        values = [100 * summary["linear"][key]["min"], 100 * summary["linear"][key]["max"]]
         for i, name in enumerate(names):
             v = summary["variants"][name]
             ax.bar(i, 100 * v[key]["mean"], color="tab:blue" if name == "default" else "tab:grey", alpha=0.8)
             seeds = [100 * s["mean"][key] for s in v["per_seed"].values()]
             ax.plot([i] * len(seeds), seeds, "k.", ms=4)
+            values += [100 * v[key]["min"], 100 * v[key]["max"]]
+            if len(runs[name]) > 1:
+                per_run = [100 * r[key]["mean"] for r in runs[name].values()]
+                ax.plot([i + 0.25] * len(per_run), per_run, "D", color="tab:orange", ms=4, mfc="none")
+                values += per_run
         ax.axhline(
             100 * summary["linear"][key]["mean"], color="tab:red", ls="--", label="linear interpolation"
         )
-        ax.set_xticks(range(len(names)), names, rotation=30, ha="right")
+        if any(len(r) > 1 for r in runs.values()):
+            ax.plot([], [], "D", color="tab:orange", ms=4, mfc="none", label="one training run")
+        ax.set_xticks(range(len(names)), labels, rotation=30, ha="right")
         ax.set_ylabel(label)
-        lo = min(
-            100 * min(summary["variants"][n][key]["min"] for n in names), 100 * summary["linear"][key]["min"]
-        )
-        hi = max(
-            100 * max(summary["variants"][n][key]["max"] for n in names), 100 * summary["linear"][key]["max"]
-        )
+        lo, hi = min(values), max(values)
         ax.set_ylim(lo - 0.15 * (hi - lo + 1e-3), hi + 0.15 * (hi - lo + 1e-3))
     axes[0].legend(fontsize=8)
     fig.suptitle("Transfer to real RGB-D frames, per variant of the synthetic look", fontsize=10)
@@ -418,13 +516,21 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument(
         "--seeds", type=int, nargs="+", default=list(d.seeds), help="seeds of the real frames' points"
     )
+    p.add_argument(
+        "--train-seeds",
+        type=int,
+        nargs="+",
+        metavar="S",
+        help="training seeds per variant, on the same renders (default: the recipe's seed, 0); "
+        "variants of an earlier run in --out that are not listed stay in the table",
+    )
     p.add_argument("--docs", metavar="DIR", help="also write DIR/transfer-results.md and .png")
     args = p.parse_args(argv)
     for flag, value in (("--frames", args.frames), ("--steps", args.steps)):
         if value < 1:
             p.error(f"{flag} {value}: must be >= 1")
     budget = dataclasses.replace(d, frames=args.frames, steps=args.steps, seeds=tuple(args.seeds))
-    summary = run_transfer_study(args.out, args.variants, args.recipes, budget)
+    summary = run_transfer_study(args.out, args.variants, args.recipes, budget, train_seeds=args.train_seeds)
     command = "python -m trainer.transfer_study " + " ".join(argv if argv is not None else sys.argv[1:])
     table = markdown_table(summary, command.strip())
     print(table)

@@ -127,6 +127,28 @@ def test_a_toy_study_trains_and_scores_each_variant_on_the_same_scenes(tmp_path)
     again = run_transfer_study(tmp_path, ["default"], **toy)
     assert again["variants"]["default"]["per_seed"] == summary["variants"]["default"]["per_seed"]
     assert [p.stat().st_mtime_ns for p in kept] == stamps
+    # a second training seed for the default only: seed 0 reused, seed 1 trained on the same
+    # renders in run-seed1/, the variant's scores the mean of the two; no_photo kept from before
+    two = run_transfer_study(tmp_path, ["default"], train_seeds=(0, 1), **toy)
+    assert [p.stat().st_mtime_ns for p in kept] == stamps
+    assert list(two["variants"]) == ["default", "no_photo"]
+    assert two["variants"]["no_photo"] == summary["variants"]["no_photo"]
+    d = two["variants"]["default"]
+    assert set(d["train_seeds"]) == {"0", "1"}
+    assert d["train_seeds"]["0"]["per_seed"] == summary["variants"]["default"]["per_seed"]
+    assert (tmp_path / "default" / "run-seed1" / "model.pt").is_file()
+    assert read_json(tmp_path / "default" / "real-seed1.json")["stamp"]["train_seed"] == 1
+    one, other = (d["train_seeds"][k]["per_seed"]["0"]["mean"]["rel"] for k in ("0", "1"))
+    assert one != other  # another initialisation and batch order: another model
+    assert d["per_seed"]["0"]["mean"]["rel"] == pytest.approx((one + other) / 2)
+    table = markdown_table(two)
+    assert "per training seed" in table
+    # no_photo has only training seed 0: still paired with the default's seed-0 run, not the mean
+    assert f"| {100 * diff:+.3f} (" in table.split("| no_photo |")[1].splitlines()[0]
+    shift = 100 * (d["train_seeds"]["1"]["rel"]["mean"] - d["rel"]["mean"])
+    assert f"seed 1: {shift:+.3f} (vs mean)" in table.split("| default |")[1].splitlines()[0]
+    with pytest.raises(ConfigError, match="train_seeds"):
+        run_transfer_study(tmp_path, ["default"], train_seeds=(1, 1), **toy)
 
 
 def test_a_training_stopped_by_a_signal_stops_the_study_unscored(tmp_path, monkeypatch):
