@@ -7,11 +7,11 @@ resumes from ``<out>/checkpoint.pt`` (``trainer.train``), so an interrupted run 
 
 ``small-cpu``: a CPU-sized model trained from our renders only, in a few hours on 2 cores:
 
-- renders: ``indoor_room`` 800 frames at 160x120, 16 spp, seed 0, without the Mitsuba export
-  (training reads only the Cycles passes; 2.1 s per frame on 2 free cores, 3-4 s with other jobs:
-  30-50 min), the first 20 held out of training. Indoor only: the real frames it is measured on
-  are indoor, and one measured session had room for one set (tabletop and street frames
-  would add variety at the cost of render time);
+- renders: every shipped recipe (``indoor_room``, ``office``, ``kitchen``, ``tabletop``,
+  ``street``) with its defaults (camera pipeline on), 200 frames each at 160x120, 16 spp, seed 0,
+  without the Mitsuba export (training reads only the Cycles passes; 2-4.5 s per frame on 2 free
+  cores, about an hour for the 1000), the first 20 of each held out of training. Before
+  2026-12-24 it was 800 frames of ``indoor_room`` alone, of the look before the realism work;
 - model: ``dtof_tiny`` (1.65 M parameters) with ``residual_depth`` and ``guidance`` (the demo's
   from-scratch configuration, docs/model.md) and ``depth_fill = "linear"``: the head corrects a
   linear interpolation of the points instead of their nearest fill (with the nearest-fill base the
@@ -90,7 +90,10 @@ class Recipe:
 RECIPES: dict[str, Recipe] = {
     "small-cpu": Recipe(
         name="small-cpu",
-        renders=(RenderSpec("indoor_room", 800, seed=0),),
+        renders=tuple(
+            RenderSpec(name, 200, seed=0)
+            for name in ("indoor_room", "office", "kitchen", "tabletop", "street")
+        ),
         root="renders/small",
         out_dir="runs/small",
         held_out=20,
