@@ -124,11 +124,19 @@ class Budget:
     """Random sensor points per real frame."""
 
 
-def write_variant_recipes(variant: str, recipes: Sequence[str], folder: Path) -> list[Path]:
-    """``folder/<recipe>.toml`` for each recipe, edited for ``variant``; returns the paths."""
+def write_variant_recipes(
+    variant: str, recipes: Sequence[str], folder: Path, renders: Path | None = None
+) -> list[Path]:
+    """``folder/<recipe>.toml`` for each recipe, edited for ``variant``; returns the paths.
+
+    ``renders``: the variant's render folder. A recipe file whose dataset there already has
+    finished frames is kept as it is, even when ``scenes/`` has changed since: those frames were
+    rendered from it, a resumed render goes on with it, and the file keeps describing the frames
+    (a note says when it differs from today's recipe)."""
     if variant not in VARIANTS:
         raise ConfigError(f"unknown variant {variant!r}; known: {', '.join(VARIANTS)}")
     from frameio import atomic_write_text
+    from trainer.recipes import frames_done
 
     edit = VARIANTS[variant].edit
     folder.mkdir(parents=True, exist_ok=True)
@@ -143,7 +151,14 @@ def write_variant_recipes(variant: str, recipes: Sequence[str], folder: Path) ->
         except ConfigError as exc:
             raise ConfigError(f"{source}: {exc}") from None
         path = folder / f"{recipe}.toml"
-        if not path.is_file() or path.read_text(encoding="utf-8") != text:
+        old = path.read_text(encoding="utf-8") if path.is_file() else None
+        if old is not None and old != text and renders is not None and frames_done(renders / recipe) > 0:
+            print(
+                f"transfer study {variant}: {path} differs from today's {source.name}; kept, "
+                f"the frames in {renders / recipe} were rendered from it",
+                flush=True,
+            )
+        elif old != text:
             atomic_write_text(path, text)
         paths.append(path)
     return paths
@@ -305,7 +320,9 @@ def run_transfer_study(
     ):
         summary["variants"] = dict(earlier.get("variants", {}))  # kept; the ones run now are replaced
     # every variant's recipes now, so that an edit of scenes/ during a long study reaches none of them
-    recipe_files = {v: write_variant_recipes(v, recipes, out / v / "recipes") for v in variants}
+    recipe_files = {
+        v: write_variant_recipes(v, recipes, out / v / "recipes", out / v / "renders") for v in variants
+    }
     for variant in variants:
         t0 = time.perf_counter()
         dirs = render_variant(variant, recipe_files[variant], budget, out)

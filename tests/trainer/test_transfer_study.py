@@ -83,6 +83,28 @@ def test_an_edit_of_a_key_the_recipe_lacks_names_it():
         write_variant_recipes("sepia", RECIPES, None)
 
 
+def test_a_recipe_file_that_frames_were_rendered_from_is_kept(tmp_path, capsys):
+    """A later study call (after ``scenes/`` changed) must not rewrite the recipe files of a
+    dataset already rendered: the frames were made from them, and a resumed render must go on
+    with them. Without finished frames the file follows today's recipe."""
+    folder, renders = tmp_path / "recipes", tmp_path / "renders"
+    (path,) = write_variant_recipes("no_jpeg", ["tabletop"], folder, renders)
+    today = path.read_text(encoding="utf-8")
+    older = today.replace("[photo]", "# an older recipe\n[photo]", 1)
+    path.write_text(older, encoding="utf-8")
+    write_variant_recipes("no_jpeg", ["tabletop"], folder, renders)  # nothing rendered: rewritten
+    assert path.read_text(encoding="utf-8") == today
+    path.write_text(older, encoding="utf-8")
+    frame = renders / "tabletop" / "000000"
+    frame.mkdir(parents=True)
+    (frame / "camera.json").write_text("{}", encoding="utf-8")
+    write_variant_recipes("no_jpeg", ["tabletop"], folder, renders)
+    assert path.read_text(encoding="utf-8") == older
+    assert "kept, the frames in" in capsys.readouterr().out
+    write_variant_recipes("no_jpeg", ["tabletop"], folder)  # no render folder named: today's recipe
+    assert path.read_text(encoding="utf-8") == today
+
+
 @pytest.mark.skipif(not REAL_ROOT.is_dir(), reason="real samples not present")
 def test_a_toy_study_trains_and_scores_each_variant_on_the_same_scenes(tmp_path):
     from frameio import read_exr, read_image, read_json
