@@ -241,6 +241,52 @@ def _stats(per_seed: dict, key: str) -> dict:
     return seed_range([s["mean"][key] for s in per_seed.values()])
 
 
+def _train_and_score(
+    variant: str,
+    seed: int,
+    tagged: bool,
+    recipe,
+    dirs: list[Path],
+    budget: Budget,
+    out: Path,
+    stamp: dict,
+    frames,
+    progress: bool,
+) -> dict:
+    """Train ``variant`` with training ``seed`` on its renders ``dirs`` (resuming) and score it on
+    the real ``frames``, reusing kept scores whose ``stamp`` (budget, frames, steps) still holds.
+    ``tagged``: not the recipe's seed, so ``run-seed<S>/`` and ``real-seed<S>.json``. Returns its
+    per-point-seed scores, training seconds and their stats."""
+    from frameio import read_json, write_json
+    from frameio.stop import Stopped
+    from trainer.checkpoint import export_weights
+    from trainer.recipes import train_config
+    from trainer.train import train
+
+    tag = f"-seed{seed}" if tagged else ""
+    run = out / variant / f"run{tag}"
+    seeded = dataclasses.replace(recipe, train={**recipe.train, "seed": seed})
+    result = train(train_config(seeded, dirs, run, budget.steps), progress=progress)
+    if result.stopped_by is not None:  # Ctrl-C / SIGTERM in training: checkpointed, not scored
+        raise Stopped(
+            result.stopped_by,
+            f"transfer study {variant}: training stopped by signal "
+            f"{result.stopped_by} at step {result.steps}; rerun to resume",
+        )
+    weights = export_weights(result.checkpoint, run / "model.pt")
+    scores_path = out / variant / f"real{tag}.json"
+    stamp = {"steps": result.steps, **stamp, **({"train_seed": seed} if tagged else {})}
+    kept = read_json(scores_path) if scores_path.is_file() else None
+    if kept is None or kept.get("stamp") != stamp:
+        kept = {"stamp": stamp, "per_seed": score_real(weights, frames, budget, recipe.real_max_side)}
+        write_json(scores_path, kept)
+    return {
+        "per_seed": kept["per_seed"],
+        "train_seconds": round(result.seconds, 1),
+        **{key: _stats(kept["per_seed"], key) for key in ("rel", "delta_1025")},
+    }
+
+
 def run_transfer_study(
     out: str | Path = REPO / "runs" / "transfer",
     variants: Sequence[str] = tuple(VARIANTS),
@@ -269,12 +315,8 @@ def run_transfer_study(
     training settings) that this call does not run are kept in the summary, so a second seed can
     be added to two variants without training the other seven again."""
     from frameio import read_json, write_json
-    from frameio.stop import Stopped
     from trainer import real_eval
-    from trainer.checkpoint import export_weights
     from trainer.recipes import RECIPES as TRAIN_RECIPES
-    from trainer.recipes import train_config
-    from trainer.train import train
 
     unknown = [v for v in variants if v not in VARIANTS]
     if unknown:
@@ -327,33 +369,13 @@ def run_transfer_study(
         t0 = time.perf_counter()
         dirs = render_variant(variant, recipe_files[variant], budget, out)
         render_s = time.perf_counter() - t0
-        by_seed = {}
-        for seed in seeds:
-            tag = "" if seed == recipe_seed else f"-seed{seed}"
-            run = out / variant / f"run{tag}"
-            seeded = dataclasses.replace(recipe, train={**recipe.train, "seed": seed})
-            cfg = train_config(seeded, dirs, run, budget.steps)
-            result = train(cfg, progress=progress)
-            if result.stopped_by is not None:  # Ctrl-C / SIGTERM in training: checkpointed, not scored
-                raise Stopped(
-                    result.stopped_by,
-                    f"transfer study {variant}: training stopped by signal "
-                    f"{result.stopped_by} at step {result.steps}; rerun to resume",
-                )
-            weights = export_weights(result.checkpoint, run / "model.pt")
-            scores_path = out / variant / f"real{tag}.json"
-            stamp = {"steps": result.steps, "budget": summary["budget"], "frames": summary["real_frames"]}
-            if tag:
-                stamp["train_seed"] = seed
-            kept = read_json(scores_path) if scores_path.is_file() else None
-            if kept is None or kept.get("stamp") != stamp:
-                kept = {"stamp": stamp, "per_seed": score_real(weights, frames, budget, recipe.real_max_side)}
-                write_json(scores_path, kept)
-            by_seed[str(seed)] = {
-                "per_seed": kept["per_seed"],
-                "train_seconds": round(result.seconds, 1),
-                **{key: _stats(kept["per_seed"], key) for key in ("rel", "delta_1025")},
-            }
+        stamp = {"budget": summary["budget"], "frames": summary["real_frames"]}
+        by_seed = {
+            str(seed): _train_and_score(
+                variant, seed, seed != recipe_seed, recipe, dirs, budget, out, stamp, frames, progress
+            )
+            for seed in seeds
+        }
         entry = {
             "title": VARIANTS[variant].title,
             "per_seed": _mean_over_training(by_seed),
