@@ -407,8 +407,7 @@ def markdown_table(summary: dict, command: str = "") -> str:
     beside the default's own spread over its training seeds (what training alone moves)."""
     b = summary["budget"]
     lin = summary["linear"]
-    trained = {name: v.get("train_seeds", {}) for name, v in summary["variants"].items()}
-    several = any(len(t) > 1 for t in trained.values())
+    several = any(len(v.get("train_seeds", {})) > 1 for v in summary["variants"].values())
     lines = [
         "# Transfer study: results",
         "",
@@ -462,17 +461,17 @@ def markdown_table(summary: dict, command: str = "") -> str:
     def per_training_seed(name: str) -> str:
         """``seed k: change`` against the default trained with the same seed; for the default
         itself, each seed's Rel against the mean over its seeds."""
-        if base is None or name not in trained:
-            return ""
-        mine, theirs = trained[name], base.get("train_seeds", {})
+        if base is None or "train_seeds" not in summary["variants"].get(name, {}):
+            return ""  # linear interpolation, or an entry written before training seeds existed
+        rel = {k: _stats(r, "rel")["mean"] for k, r in runs(summary["variants"][name]).items()}
         if name == "default":
             return ", ".join(
-                f"seed {k}: {100 * (t['rel']['mean'] - base['rel']['mean']):+.3f} (vs mean)"
-                for k, t in mine.items()
+                f"seed {k}: {100 * (r - base['rel']['mean']):+.3f} (vs mean)" for k, r in rel.items()
             )
+        theirs = runs(base)
         return ", ".join(
-            f"seed {k}: {100 * (t['rel']['mean'] - theirs[k]['rel']['mean']):+.3f}"
-            for k, t in mine.items()
+            f"seed {k}: {100 * (r - _stats(theirs[k], 'rel')['mean']):+.3f}"
+            for k, r in rel.items()
             if k in theirs
         )
 
