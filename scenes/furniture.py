@@ -156,6 +156,11 @@ def fronts(b: Builder, f: Frame, w, h, z0, front_y, mat, handle_mat, kind: str) 
                 f.box(hx, hy, hz, hs, handle_mat, "handle", 0.002)
 
 
+SIDEBOARD_MAX_H_M = 1.3
+"""Cabinets up to this height (sideboards, dressers, chests of drawers; metres) are surfaces that
+clutter stands on, as tables and desks are; taller ones (wardrobes) are not."""
+
+
 def cabinet(b: Builder, f: Frame, w, d, h, mat, handle_mat, kind: str, z0: float = 0.0) -> None:
     """A closed cabinet: bevelled body (its back at local y = +d/2) with fronts (see :func:`fronts`)."""
     body_d = d - 0.018

@@ -195,6 +195,13 @@ COMMON: dict[str, dict[str, Field]] = {
             0.0, 0.1, 0.0, "camera shake: length of a straight motion streak, fraction of the image width"
         ),
         "motion_blur_angle_deg": F(0.0, 180.0, 0.0, "direction of the streak, degrees from +u towards +v"),
+        "sharpen_amount": F(
+            0.0,
+            4.0,
+            0.0,
+            "edge enhancement: gain of the unsharp mask on luma after the view transform (0 = none)",
+        ),
+        "sharpen_sigma_px": F(0.3, 5.0, 1.0, "std of the unsharp mask's Gaussian, pixels of rgb.png"),
     },
 }
 

@@ -106,6 +106,12 @@ def _sample_lens_photo(recipe: Recipe, camera: CameraSpec, rng: np.random.Genera
         motion_blur_frac=r9(ph["motion_blur_frac"].sample(rng)),
         motion_blur_angle_deg=r9(ph["motion_blur_angle_deg"].sample(rng)),
     )
+    # and after those, so that recipes without sharpening keep their lens draws too
+    photo = dataclasses.replace(
+        photo,
+        sharpen_amount=r9(ph["sharpen_amount"].sample(rng)),
+        sharpen_sigma_px=r9(ph["sharpen_sigma_px"].sample(rng)),
+    )
     return camera, photo
 
 

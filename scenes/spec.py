@@ -282,6 +282,13 @@ class PhotoSpec:
     width, 0..0.1 (0 = none; 0.005 = 3.2 px at 640 px)."""
     motion_blur_angle_deg: float = 0.0
     """Direction of the streak in the image, degrees from +u towards +v, 0..180."""
+    sharpen_amount: float = 0.0
+    """The camera's edge enhancement (unsharp mask on luma, after the view transform and before
+    JPEG): each pixel gains ``sharpen_amount`` times its luma minus a Gaussian blur of it, 0..4
+    (0 = none; phone and webcam ISPs sharpen by about 0.5-1.5)."""
+    sharpen_sigma_px: float = 1.0
+    """Std of that blur, pixels of rgb.png, 0.3..5 (the width of the halo the sharpening draws).
+    In pixels, not a fraction of the width: an ISP sharpens its output pixels."""
 
     @property
     def active(self) -> bool:
@@ -296,6 +303,7 @@ class PhotoSpec:
             or self.vignetting > 0
             or self.defocus_sigma_frac > 0
             or self.motion_blur_frac > 0
+            or self.sharpen_amount > 0
         )
 
 
@@ -420,6 +428,8 @@ _RANGES: dict[tuple[str, str], tuple[float, float]] = {
     ("PhotoSpec", "defocus_sigma_frac"): (0.0, 0.02),
     ("PhotoSpec", "motion_blur_frac"): (0.0, 0.1),
     ("PhotoSpec", "motion_blur_angle_deg"): (0.0, 180.0),
+    ("PhotoSpec", "sharpen_amount"): (0.0, 4.0),
+    ("PhotoSpec", "sharpen_sigma_px"): (0.3, 5.0),
     ("WorldSpec", "sky_color"): (0.0, 1.0),
     ("WorldSpec", "sky_strength"): (0.0, 1e3),
     ("WorldSpec", "nir_sky_radiance"): (0.0, 1e6),

@@ -68,6 +68,7 @@ from studio.imaging import (
     lens_map,
     render_camera,
     render_geometry,
+    sharpen,
     warp_bilinear,
     warp_ground_truth,
 )
@@ -220,15 +221,16 @@ def finish_rgb(scene, rgb_linear, photo, png: Path, camera=None, rays=None) -> d
     """rgb.png from a linear Rec.709 render (HxWx3, either renderer's): with [photo] effects on,
     optics, exposure, noise and white balance (:func:`studio.imaging.develop`; ``camera`` is the
     frame's ``CameraSpec``, for vignetting; ``rays`` its pixels' undistorted ``(x, y)`` when the
-    lens map has them) first and the JPEG round trip last; in between
-    Blender's view transform of ``scene``. Returns the photo record for
-    camera.json (None without photo effects)."""
+    lens map has them) first, then Blender's view transform of ``scene``, then the camera's
+    sharpening (:func:`studio.imaging.sharpen`) and the JPEG round trip last. Returns the photo
+    record for camera.json (None without photo effects)."""
     record = None
     if photo.active:
         rgb_linear, record = develop(rgb_linear, photo, camera, rays)
     save_view_transformed(scene, rgb_linear, png)
-    if photo.jpeg_quality:
-        write_rgb(png, jpeg_roundtrip(read_rgb(png), photo.jpeg_quality))
+    if photo.sharpen_amount > 0 or photo.jpeg_quality:
+        rgb = sharpen(read_rgb(png), photo.sharpen_amount, photo.sharpen_sigma_px)
+        write_rgb(png, jpeg_roundtrip(rgb, photo.jpeg_quality) if photo.jpeg_quality else rgb)
     return record
 
 

@@ -17,8 +17,8 @@ Photo pipeline (``PhotoSpec``, :func:`develop`), on linear Rec.709 radiance in t
 optics (:func:`optics`: residual vignetting, defocus and motion blur, all linear in the light),
 auto exposure (metered on the linear, distorted image the sensor sees), shot + read noise
 (seeded), white-balance error (per-channel gains), then Blender's view transform (done by the
-caller), then an optional JPEG
-round trip (:func:`jpeg_roundtrip`, a baseline JPEG codec in numpy: YCbCr 4:2:0, 8x8 DCT, IJG
+caller), then the camera's edge enhancement (:func:`sharpen`, on the 8-bit display image), then an
+optional JPEG round trip (:func:`jpeg_roundtrip`, a baseline JPEG codec in numpy: YCbCr 4:2:0, 8x8 DCT, IJG
 quality-scaled Annex K tables). numpy only: the studio runs inside Blender's own Python too.
 The ground truth is never touched by the photo pipeline.
 """
@@ -409,7 +409,29 @@ def develop(rgb_linear: np.ndarray, photo, camera=None, rays=None) -> tuple[np.n
         white_balance_gains=[float(g) for g in gains],
         jpeg_quality=photo.jpeg_quality,
     )
+    if photo.sharpen_amount > 0:  # applied by the caller, after the view transform (:func:`sharpen`)
+        record.update(sharpen_amount=photo.sharpen_amount, sharpen_sigma_px=photo.sharpen_sigma_px)
     return out, record
+
+
+def sharpen(rgb: np.ndarray, amount: float, sigma_px: float) -> np.ndarray:
+    """A camera ISP's edge enhancement of the display image ``rgb`` (H x W x 3 uint8, after the
+    view transform, before JPEG): an unsharp mask on luma, ``rgb + amount * (Y - G_sigma * Y)``
+    added to all three channels alike (so edges gain contrast without colour fringes), rounded and
+    clipped to 0..255; ``amount`` 0 returns ``rgb`` unchanged. Y is BT.601 luma (the JPEG's),
+    ``G_sigma`` a Gaussian of ``sigma_px`` pixels (:func:`gaussian_blur`, edge pixels repeated).
+
+    Every consumer camera pipeline has this stage between tone mapping and compression
+    (R. Ramanath et al., "Color image processing pipeline", IEEE Signal Processing Magazine 22(1),
+    2005; H. C. Karaimer and M. S. Brown, "A software platform for manipulating the camera imaging
+    pipeline", ECCV 2016): it is what lifts the sensor noise and the fine texture of walls and
+    floors in phone and RGB-D captures above the 8-bit steps."""
+    if amount <= 0:
+        return rgb
+    x = np.asarray(rgb, np.float64)
+    y = x @ np.array([0.299, 0.587, 0.114])
+    detail = amount * (y - gaussian_blur(y, sigma_px))
+    return np.clip(np.round(x + detail[..., None]), 0, 255).astype(np.uint8)
 
 
 # --------------------------------------------------------------------------- JPEG

@@ -87,6 +87,7 @@ VARIANTS: dict[str, Variant] = {
     "no_noise": Variant("no shot or read noise", set_photo_keys(noise_shot="0.0", noise_read="0.0")),
     "no_jpeg": Variant("no JPEG round trip", set_photo_keys(jpeg="false")),
     "no_vignetting": Variant("no vignetting", set_photo_keys(vignetting="0.0")),
+    "no_sharpen": Variant("no sharpening (edge enhancement)", set_photo_keys(sharpen_amount="0.0")),
     "no_exposure": Variant(
         "no auto exposure or metering error",
         set_photo_keys(auto_exposure="false", exposure_compensation_ev="0.0"),

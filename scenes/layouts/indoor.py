@@ -96,6 +96,15 @@ _OPEN_SIDE_OUTWARD_DEG = {0: -90.0, 1: 90.0, 2: 180.0, 3: 0.0}
 OPEN_SIDE_AVOID_DEG = 70.0
 """A view centred within this angle of an open side's outward direction is turned round: with a
 60-70 deg field of view it would frame mostly sky and the ground outside."""
+AIM_PITCH_DEG = (-30.0, 10.0)
+"""Pitch range (deg) of a camera aimed at a composition: the elevation of its centre from the
+camera, plus :data:`AIM_PITCH_SIGMA_DEG` of aiming error, clipped here (the phone capture model's
+"mostly -30..+10 deg"). People photograph things, so a capture aimed at a cabinet 0.5 m high looks
+down at it instead of at the bare wall above it (before 2026-12-24 the pitch came from the capture
+model's prior whatever the target: bare walls and ceiling were 0.48-0.50 of the room and office
+views by a 32x24 ray grid over seeds 0-99)."""
+AIM_PITCH_SIGMA_DEG = 6.0
+"""Aiming error of that pitch, deg (standard deviation)."""
 
 
 def indoor(b: Builder, contents):
@@ -122,16 +131,20 @@ def indoor(b: Builder, contents):
         margin = min(0.5, W / 4, D / 4)  # a person or robot stands clear of the walls
         x, y = rng.uniform(-W / 2 + margin, W / 2 - margin), rng.uniform(-D / 2 + margin, D / 2 - margin)
         z = min(b.recipe.draw("camera", "height_m", rng), H - 0.15)
+        aim = None
         if targets and rng.uniform() < 0.8:  # mostly look at furniture/clutter, not at bare walls
-            tx, ty, _ = targets[int(rng.integers(len(targets)))]
+            tx, ty, tz = targets[int(rng.integers(len(targets)))]
             yaw = math.degrees(math.atan2(ty - y, tx - x)) + rng.uniform(-20.0, 20.0)
+            elevation = math.degrees(math.atan2(tz - z, max(math.hypot(tx - x, ty - y), 0.3)))
+            aim = float(np.clip(elevation + rng.normal(0.0, AIM_PITCH_SIGMA_DEG), *AIM_PITCH_DEG))
         else:  # into the room: towards its far side, not at the nearest wall
             yaw = math.degrees(math.atan2(-y, -x)) + rng.uniform(-60.0, 60.0)
         if shell.open_side >= 0:  # cameras look into the room, not out of its open side at the sky
             outward = _OPEN_SIDE_OUTWARD_DEG[shell.open_side]
             if abs((yaw - outward + 180.0) % 360.0 - 180.0) < OPEN_SIDE_AVOID_DEG:
                 yaw += 180.0
-        return (x, y, z), yaw
+                aim = None  # turned away from its target: the capture model's pitch
+        return ((x, y, z), yaw) if aim is None else ((x, y, z), yaw, aim)
 
     return pose, world_spec(b), lights
 

@@ -6,7 +6,19 @@ mirrors and clutter on the floor and on tables (``[room]``, with the shell's key
 from __future__ import annotations
 
 from scenes.builder import Builder, Footprints, Frame
-from scenes.furniture import Shell, bed, cabinet, chair, desk, floor_lamp, shelf, sofa, table, wall_slot
+from scenes.furniture import (
+    SIDEBOARD_MAX_H_M,
+    Shell,
+    bed,
+    cabinet,
+    chair,
+    desk,
+    floor_lamp,
+    shelf,
+    sofa,
+    table,
+    wall_slot,
+)
 from scenes.layouts.indoor import SHELL, clutter_fields, indoor, surface_clutter
 from scenes.schema import SAME, F, Field, I, Layout, M, Table
 
@@ -51,8 +63,8 @@ def _room_contents(b: Builder, shell: Shell, foot: Footprints) -> list:
 
 
 def _room_furniture(b: Builder, shell: Shell, foot: Footprints):
-    """Tables, chairs, cabinets, sofas, beds, desks, shelves and floor lamps; returns the table
-    and desk tops (x, y, z, w, d, yaw) that clutter may be put on."""
+    """Tables, chairs, cabinets, sofas, beds, desks, shelves and floor lamps; returns the table,
+    desk and sideboard tops (x, y, z, w, d, yaw) that clutter may be put on."""
     W, D = shell.W, shell.D
     xlim, ylim = (-W / 2, W / 2), (-D / 2, D / 2)
     tops: list[tuple[float, float, float, float, float, float]] = []  # x, y, z, w, d, yaw
@@ -81,6 +93,8 @@ def _room_furniture(b: Builder, shell: Shell, foot: Footprints):
         kind = str(b.rng.choice(["doors", "drawers", "mixed"]))
         mat, handle = b.material("room", "furniture_material"), b.shared("room", "handle_material")
         cabinet(b, Frame(b, x, y, yaw, b.group("cabinet")), w, d, h, mat, handle, kind)
+        if h <= SIDEBOARD_MAX_H_M:
+            tops.append((x, y, h, w * 0.9, d * 0.8, yaw))
     for _ in range(b.draw("room", "sofas")):
         sofa(b, shell, foot)
     for _ in range(b.draw("room", "beds")):

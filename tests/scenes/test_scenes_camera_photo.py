@@ -40,6 +40,7 @@ def test_the_shipped_recipes_develop_their_frames_like_a_camera():
             assert 0.09 <= p.exposure_target <= 0.18, path.name
             assert 0 <= p.vignetting <= 0.5 and 0 <= p.defocus_sigma_frac <= 0.0012, path.name
             assert 0.0002 <= p.motion_blur_frac <= 0.005, path.name
+            assert 0.5 <= p.sharpen_amount <= 1.5 and 0.8 <= p.sharpen_sigma_px <= 1.5, path.name
         assert len({p.noise_seed for p in photos}) == 4 and len({p.jpeg_quality for p in photos}) > 1
 
 
@@ -136,3 +137,22 @@ def test_the_optics_are_drawn_last_so_recipes_without_them_keep_their_frames(tmp
         load_recipe(_recipe(tmp_path, "", "\n[photo]\nvignetting = 1.5\n", name="b2.toml"))
     with pytest.raises(ValueError, match="spec.photo.motion_blur_frac"):
         validate_spec(dataclasses.replace(after, photo=dataclasses.replace(p, motion_blur_frac=-1.0)))
+
+
+def test_sharpening_is_drawn_after_the_optics_so_recipes_without_it_keep_their_frames(tmp_path):
+    before = sample(_recipe(tmp_path, LENS, PHOTO + OPTICS, name="a.toml"), 4, 3)
+    sharp = "sharpen_amount = {uniform = [0.5, 1.5]}\nsharpen_sigma_px = {uniform = [0.8, 1.5]}\n"
+    after = sample(_recipe(tmp_path, LENS, PHOTO + OPTICS + sharp, name="b.toml"), 4, 3)
+    p = after.photo
+    assert 0.5 <= p.sharpen_amount <= 1.5 and 0.8 <= p.sharpen_sigma_px <= 1.5
+    assert dataclasses.replace(p, sharpen_amount=0.0, sharpen_sigma_px=1.0) == before.photo
+    assert after.camera == before.camera and after.objects == before.objects
+    assert spec_from_json(spec_to_json(after)) == after
+    for line, key in (
+        ("sharpen_amount = 4.5", "sharpen_amount"),
+        ("sharpen_sigma_px = 0.1", "sharpen_sigma_px"),
+    ):
+        with pytest.raises(RecipeError, match=rf"c\.toml: photo\.{key}.*out of range"):
+            load_recipe(_recipe(tmp_path, "", f"\n[photo]\n{line}\n", name="c.toml"))
+    with pytest.raises(ValueError, match="spec.photo.sharpen_amount"):
+        validate_spec(dataclasses.replace(after, photo=dataclasses.replace(p, sharpen_amount=-0.5)))

@@ -47,7 +47,8 @@ def test_capture_model_poses_stay_in_range_and_one_surface_views_are_rare(name):
     assert pitch.min() >= lo - 1e-6 and pitch.max() <= hi + 1e-6
     assert np.abs(roll).max() <= model["roll_deg"][1] + 1e-6
     if CAPTURE[name] == "phone":
-        assert np.mean((pitch >= -30) & (pitch <= 10)) >= 0.85  # "mostly -30..+10 deg"
+        # "mostly -30..+10 deg" (aimed cameras are clipped to that range: 1e-6 for the rounding)
+        assert np.mean((pitch >= -30 - 1e-6) & (pitch <= 10 + 1e-6)) >= 0.85
     assert np.mean(share > 0.6) <= 0.05
 
 

@@ -30,6 +30,7 @@ from scenes.spec import (
     spec_from_json,
     spec_to_json,
 )
+from studio.imaging import sharpen
 
 pytestmark = [pytest.mark.blender, pytest.mark.slow]
 
@@ -39,6 +40,7 @@ AUTO = PhotoSpec(auto_exposure=True, exposure_target=0.18)
 NOISY = dataclasses.replace(AUTO, noise_shot=0.03, noise_read=0.01, noise_seed=1234)
 JPEG = dataclasses.replace(AUTO, jpeg_quality=15)
 LENS = PhotoSpec(vignetting=0.8, defocus_sigma_frac=0.01, motion_blur_frac=0.02, motion_blur_angle_deg=30.0)
+SHARP = dataclasses.replace(AUTO, sharpen_amount=1.5, sharpen_sigma_px=1.0)
 
 
 def _spec(index: int, distortion=(0.0,) * 5, photo: PhotoSpec | None = None) -> SceneSpec:
@@ -81,6 +83,7 @@ SPECS = {
     3: _spec(3, photo=NOISY),
     4: _spec(4, photo=JPEG),
     5: _spec(5, DISTORTION, photo=LENS),
+    6: _spec(6, photo=SHARP),
 }
 ARGS = ["--samples", "8", "--no-denoise", "--threads", "2", "--view-transform", "Standard", "--no-mitsuba"]
 
@@ -199,6 +202,18 @@ def test_jpeg_adds_8x8_block_edges(frames):
     assert read_json(frames / "a" / "000004" / "camera.json")["photo"]["jpeg_quality"] == 15
 
 
+def test_sharpening_is_the_unsharp_mask_of_the_developed_frame(frames):
+    # frames 2 and 6 are the same render (same Cycles seed) and exposure; 6 is sharpened after
+    # the view transform, before any JPEG: exactly studio.imaging.sharpen of frame 2's rgb.png
+    plain, sharp = (read_rgb(frames / "a" / f / "rgb.png") for f in ("000002", "000006"))
+    np.testing.assert_array_equal(sharp, sharpen(plain, 1.5, 1.0))
+    assert _local_std(sharp) > 1.2 * _local_std(plain)
+    photo = read_json(frames / "a" / "000006" / "camera.json")["photo"]
+    assert photo["sharpen_amount"] == 1.5 and photo["sharpen_sigma_px"] == 1.0
+    gt = [read_exr(frames / "a" / f / "z_depth.exr") for f in ("000002", "000006")]
+    assert np.array_equal(*gt)  # ground truth untouched
+
+
 def test_mitsuba_renderer_renders_lens_distortion_like_cycles(tmp_path):
     """A distorted spec through ``--renderer mitsuba``: the frame has the frame's size and
     distortion, its z_depth agrees with Cycles' distorted render (the same wider pinhole render
@@ -237,7 +252,7 @@ def test_mitsuba_renderer_develops_photo_effects_like_cycles(tmp_path):
     on the same scene within 0.5 EV, and noise and JPEG change the developed image (all three
     frames share the Mitsuba sampler seed, so their difference is the photo effect alone)."""
     paths = []
-    for k in (2, 3, 4):
+    for k in (2, 3, 4, 6):
         p = tmp_path / f"spec{k}.json"
         p.write_text(spec_to_json(SPECS[k]))
         paths.append(str(p))
@@ -255,6 +270,9 @@ def test_mitsuba_renderer_develops_photo_effects_like_cycles(tmp_path):
     rgb = {k: read_rgb(mi / f"{k:06d}" / "rgb.png").astype(np.float64) for k in (2, 3, 4)}
     assert (rgb[3] - rgb[2]).std() > 2.0  # shot 0.03 + read 0.01: several code values
     assert 0.3 < np.abs(rgb[4] - rgb[2]).mean() < 10.0  # JPEG q15: blocks, same picture
+    sharp = read_rgb(mi / "000006" / "rgb.png")  # sharpening, after Mitsuba's frame is developed
+    np.testing.assert_array_equal(sharp, sharpen(rgb[2].astype(np.uint8), 1.5, 1.0))
+    assert read_json(mi / "000006" / "camera.json")["photo"]["sharpen_amount"] == 1.5
 
 
 def test_recipe_with_lens_and_photo_same_seed_same_frame(tmp_path):

@@ -18,6 +18,7 @@ from studio.imaging import (
     meter,
     render_camera,
     render_geometry,
+    sharpen,
     warp_ground_truth,
     white_balance_gains,
 )
@@ -291,3 +292,55 @@ def test_vignetting_takes_the_lens_maps_rays_when_given():
     np.testing.assert_array_equal(vignetting_gain(None, 64, 48, None, 0.4, on_axis), np.ones((48, 64)))
     with pytest.raises(ConfigError, match="a 32x24 image for a 64x48 camera"):
         develop(np.ones((24, 32, 3)), PhotoSpec(vignetting=0.2), cam)
+
+
+# --------------------------------------------------------------------------- sharpening
+
+
+@pytest.mark.parametrize("sigma", [0.8, 1.0, 2.0])
+def test_sharpening_is_an_unsharp_mask_on_luma_like_scipys_gaussian(sigma):
+    from scipy.ndimage import gaussian_filter
+
+    rgb = np.clip(RNG.normal(120.0, 25.0, (40, 56, 3)), 0, 255).astype(np.uint8)
+    rgb[:, 28:] //= 3  # an edge as well as texture
+    x = rgb.astype(np.float64)
+    y = x @ np.array([0.299, 0.587, 0.114])
+    # ours truncates at ceil(3 sigma) pixels and repeats the edge: scipy's kernel with that radius
+    blurred = gaussian_filter(y, sigma, mode="nearest", truncate=np.ceil(3.0 * sigma) / sigma)
+    expected = np.clip(np.round(x + 0.9 * (y - blurred)[..., None]), 0, 255)
+    out = sharpen(rgb, 0.9, sigma)
+    assert out.dtype == np.uint8 and out.shape == rgb.shape
+    assert np.abs(out.astype(np.float64) - expected).max() <= 1.0  # rounding ties only
+    assert np.mean(out != expected) < 0.01
+
+
+def test_sharpening_adds_the_same_to_every_channel_and_leaves_flat_images_alone():
+    flat = np.full((16, 24, 3), (90, 140, 200), np.uint8)
+    np.testing.assert_array_equal(sharpen(flat, 1.5, 1.2), flat)
+    img = (np.arange(16 * 24 * 3).reshape(16, 24, 3) % 97 + 60).astype(np.uint8)
+    assert sharpen(img, 0.0, 1.0) is img  # amount 0: untouched
+    d = sharpen(img, 1.2, 1.0).astype(np.int64) - img
+    assert np.abs(d[..., 0] - d[..., 1]).max() <= 1 and np.abs(d[..., 0] - d[..., 2]).max() <= 1  # luma only
+
+
+def test_sharpening_overshoots_a_step_by_its_amount_and_lifts_noise():
+    step = np.zeros((8, 40, 3), np.uint8)
+    step[:, :20], step[:, 20:] = 80, 160
+    out = sharpen(step, 1.0, 1.0)[4, :, 1].astype(np.float64)
+    # next to the edge the blur is 80 + 80 * Phi(-0.5) on the dark side: the dark pixel drops by
+    # 80 * 0.3085 (Phi(0.5) = 0.6915), mirrored on the bright side; far away nothing changes
+    assert out[19] == pytest.approx(80 - 80 * 0.3085, abs=1.5) and out[20] == pytest.approx(
+        160 + 80 * 0.3085, abs=1.5
+    )
+    assert out[0] == 80 and out[-1] == 160
+    noisy = np.clip(np.round(RNG.normal(128.0, 1.0, (64, 64, 3))), 0, 255).astype(np.uint8)
+    assert sharpen(noisy, 1.0, 1.2).std() > 1.4 * noisy.std()
+
+
+def test_develop_records_the_sharpening_it_leaves_to_the_caller():
+    img = _smooth_image()
+    out, record = develop(img, PhotoSpec(sharpen_amount=1.1, sharpen_sigma_px=0.9))
+    np.testing.assert_array_equal(out, img)  # applied after the view transform, not here
+    assert record["sharpen_amount"] == 1.1 and record["sharpen_sigma_px"] == 0.9
+    assert PhotoSpec(sharpen_amount=0.5).active and not PhotoSpec(sharpen_sigma_px=2.0).active
+    assert "sharpen_amount" not in develop(img, PhotoSpec(noise_shot=0.01))[1]

@@ -49,18 +49,20 @@ def test_each_variant_switches_off_its_feature_and_keeps_the_rest(tmp_path, vari
                 "white_balance_kelvin",
             }
             | {"noise_shot", "noise_read", "jpeg", "jpeg_quality", "vignetting"}
-            | {"defocus_sigma_frac", "motion_blur_frac", "motion_blur_angle_deg"},
+            | {"defocus_sigma_frac", "motion_blur_frac", "motion_blur_angle_deg"}
+            | {"sharpen_amount", "sharpen_sigma_px"},
             "no_exposure": {"auto_exposure", "exposure_compensation_ev"},
             "no_white_balance": {"white_balance_kelvin"},
             "no_noise": {"noise_shot", "noise_read"},
             "no_jpeg": {"jpeg"},
             "no_vignetting": {"vignetting"},
             "no_blur": {"defocus_sigma_frac", "motion_blur_frac"},
+            "no_sharpen": {"sharpen_amount"},
             "more_noise": {"noise_shot", "noise_read"},
         }[variant]
         assert changed <= expected and changed, (recipe, changed)
         off = {"auto_exposure": False, "jpeg": False, "noise_shot": 0.0, "noise_read": 0.0, "vignetting": 0.0}
-        off.update(defocus_sigma_frac=0.0, motion_blur_frac=0.0)
+        off.update(defocus_sigma_frac=0.0, motion_blur_frac=0.0, sharpen_amount=0.0)
         for key in changed & set(off):
             if variant == "more_noise":  # the same draw from ranges twice as wide: twice the noise
                 assert photo[key] == pytest.approx(2.0 * default[recipe][key], rel=1e-9), (recipe, key)
