@@ -96,13 +96,14 @@ VARIANTS: dict[str, Variant] = {
         "neutral white balance (6504 K)", set_photo_keys(white_balance_kelvin="6504.0")
     ),
     "more_noise": Variant(
-        "twice the shot and read noise",
+        "shot noise 0.01-0.06, read 0.001-0.006",
         set_photo_keys(noise_shot="{uniform = [0.01, 0.06]}", noise_read="{uniform = [0.001, 0.006]}"),
     ),
 }
 """The study's variants; ``default`` first. Each ``no_*`` switches one feature of the default off;
-``more_noise`` doubles the noise ranges of every shipped recipe (shot 0.005-0.03 and read
-0.0005-0.003 by default), a probe of whether the default noise is too weak."""
+``more_noise`` sets shot noise 0.01-0.06 and read noise 0.001-0.006 in every recipe: twice the
+ranges the recipes shipped with until they sharpened (2026-12-24: shot 0.005-0.03, read
+0.0005-0.003; now shot 0.008-0.018 with the sharpening), a probe of whether the noise was too weak."""
 
 
 @dataclass(frozen=True)

@@ -64,8 +64,9 @@ def test_each_variant_switches_off_its_feature_and_keeps_the_rest(tmp_path, vari
         off = {"auto_exposure": False, "jpeg": False, "noise_shot": 0.0, "noise_read": 0.0, "vignetting": 0.0}
         off.update(defocus_sigma_frac=0.0, motion_blur_frac=0.0, sharpen_amount=0.0)
         for key in changed & set(off):
-            if variant == "more_noise":  # the same draw from ranges twice as wide: twice the noise
-                assert photo[key] == pytest.approx(2.0 * default[recipe][key], rel=1e-9), (recipe, key)
+            if variant == "more_noise":  # its own ranges, whatever the shipped ones are
+                lo, hi = {"noise_shot": (0.01, 0.06), "noise_read": (0.001, 0.006)}[key]
+                assert lo <= photo[key] <= hi and photo[key] != default[recipe][key], (recipe, key)
             else:
                 assert photo[key] == off[key], (recipe, key)
         if "white_balance_kelvin" in changed:
