@@ -1,6 +1,7 @@
 """How flat are images? Block-uniformity and edge statistics of rendered frames and real photos.
 
-    python tools/measure_flatness.py renders/A renders/B ... [--real DIR/color] [--json out.json]
+    python tools/measure_flatness.py renders/A renders/B ... [--real DIR/color] [--real IMAGE] \
+        [--json out.json]
 
 Per image (grey = OpenCV's BT.601 luma of the 8-bit sRGB image, 0..255):
 
@@ -201,11 +202,30 @@ def rendered_images(dataset: Path):
         yield rgb, bgr, read_exr(z) if z.is_file() else None, extra
 
 
-def real_images(color_dir: Path):
-    for jpg in sorted(color_dir.glob("*.jpg")):
-        dpath = color_dir.parent / "depth" / (jpg.stem + ".png")
-        depth = cv2.imread(str(dpath), cv2.IMREAD_UNCHANGED) if dpath.is_file() else None
-        yield jpg, cv2.imread(str(jpg), cv2.IMREAD_COLOR), depth, {}
+REAL_SUFFIXES = (".jpg", ".jpeg", ".png", ".ppm")
+"""Colour image files ``--real`` takes (the dev set's JPEGs, TUM's PNG, NYU's PPM)."""
+
+
+def real_depth(color: Path) -> Path | None:
+    """The depth map beside a real colour image, if there is one: ``depth/<stem>.png`` next to a
+    ``color/`` folder (the Redwood layout), or the same name with ``color`` replaced by ``depth``
+    (``TUM_color.png`` -> ``TUM_depth.png``, ``NYU_color.ppm`` -> ``NYU_depth.pgm``)."""
+    candidates = [color.parent.parent / "depth" / (color.stem + ".png")]
+    if "color" in color.stem:
+        stem = color.stem.replace("color", "depth")
+        candidates += [color.with_name(stem + ext) for ext in (".png", ".pgm")]
+    return next((c for c in candidates if c.is_file()), None)
+
+
+def real_images(source: Path):
+    """Real colour images of ``source``: one image file, or every ``*.jpg`` of a folder."""
+    files = [source] if source.is_file() else sorted(source.glob("*.jpg"))
+    for color in files:
+        if color.suffix.lower() not in REAL_SUFFIXES:
+            raise SystemExit(f"{color}: not a colour image ({', '.join(REAL_SUFFIXES)})")
+        dpath = real_depth(color)
+        depth = cv2.imread(str(dpath), cv2.IMREAD_UNCHANGED) if dpath is not None else None
+        yield color, cv2.imread(str(color), cv2.IMREAD_COLOR), depth, {}
 
 
 def summarise(rows: list[dict]) -> dict:
@@ -225,7 +245,13 @@ def summarise(rows: list[dict]) -> dict:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("datasets", nargs="*", type=Path, help="rendered dataset folders")
-    ap.add_argument("--real", type=Path, action="append", default=[], help="folder of real colour JPEGs")
+    ap.add_argument(
+        "--real",
+        type=Path,
+        action="append",
+        default=[],
+        help="a real colour image, or a folder of real colour JPEGs (repeatable)",
+    )
     ap.add_argument("--json", type=Path, help="write the summary here")
     ap.add_argument(
         "--by-pattern",

@@ -150,3 +150,26 @@ def test_noise_estimate_recovers_the_noise_of_a_smooth_image():
     assert measure_flatness.noise_sigma(edges) < 0.5 * measure_flatness.noise_sigma(
         ramp + rng.normal(0, 3, ramp.shape)
     )
+
+
+@pytest.mark.core
+def test_real_images_are_a_folder_of_jpegs_or_single_files_with_their_depth_beside(tmp_path):
+    import cv2
+
+    img = np.full((16, 16, 3), 128, np.uint8)
+    (tmp_path / "color").mkdir()
+    (tmp_path / "depth").mkdir()
+    cv2.imwrite(str(tmp_path / "color" / "00000.jpg"), img)
+    cv2.imwrite(str(tmp_path / "depth" / "00000.png"), np.full((16, 16), 1000, np.uint16))
+    cv2.imwrite(str(tmp_path / "NYU_color.ppm"), img)
+    cv2.imwrite(str(tmp_path / "NYU_depth.pgm"), np.full((16, 16), 2000, np.uint16))
+    cv2.imwrite(str(tmp_path / "TUM_color.png"), img)
+    [(path, bgr, depth, _)] = list(measure_flatness.real_images(tmp_path / "color"))
+    assert path.name == "00000.jpg" and bgr.shape == (16, 16, 3) and depth.max() == 1000
+    [(_, _, depth, _)] = list(measure_flatness.real_images(tmp_path / "NYU_color.ppm"))
+    assert depth.max() == 2000
+    [(_, bgr, depth, _)] = list(measure_flatness.real_images(tmp_path / "TUM_color.png"))
+    assert bgr is not None and depth is None
+    (tmp_path / "notes.txt").write_text("x")
+    with pytest.raises(SystemExit, match="notes.txt: not a colour image"):
+        list(measure_flatness.real_images(tmp_path / "notes.txt"))
