@@ -161,6 +161,13 @@ SIDEBOARD_MAX_H_M = 1.3
 clutter stands on, as tables and desks are; taller ones (wardrobes) are not."""
 
 
+def sideboard_top(x, y, yaw, w, d, h) -> tuple[float, float, float, float, float, float] | None:
+    """The surface (x, y, z, w, d, yaw) that clutter may stand on of a cabinet of width ``w``,
+    depth ``d`` and height ``h`` (metres) placed at (x, y, yaw), inset from its edges; None for a
+    cabinet taller than :data:`SIDEBOARD_MAX_H_M`."""
+    return (x, y, h, w * 0.9, d * 0.8, yaw) if h <= SIDEBOARD_MAX_H_M else None
+
+
 def cabinet(b: Builder, f: Frame, w, d, h, mat, handle_mat, kind: str, z0: float = 0.0) -> None:
     """A closed cabinet: bevelled body (its back at local y = +d/2) with fronts (see :func:`fronts`)."""
     body_d = d - 0.018

@@ -47,6 +47,8 @@ SAME_SURFACE_DEPTH_RATIO = 1.05
 """Four render pixels count as one surface when max/min of their depths is at most this."""
 LUMA = np.array([0.2126, 0.7152, 0.0722])
 """Rec.709 luminance weights of linear RGB."""
+BT601_LUMA = np.array([0.299, 0.587, 0.114])
+"""BT.601 luma weights of 8-bit display RGB (JPEG's Y, and the luma the sharpening works on)."""
 NEUTRAL_KELVIN = 6504.0
 """The render's white point (D65): white balance for it changes nothing."""
 
@@ -429,7 +431,7 @@ def sharpen(rgb: np.ndarray, amount: float, sigma_px: float) -> np.ndarray:
     if amount <= 0:
         return rgb
     x = np.asarray(rgb, np.float64)
-    y = x @ np.array([0.299, 0.587, 0.114])
+    y = x @ BT601_LUMA
     detail = amount * (y - gaussian_blur(y, sigma_px))
     return np.clip(np.round(x + detail[..., None]), 0, 255).astype(np.uint8)
 

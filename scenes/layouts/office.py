@@ -6,13 +6,13 @@ from __future__ import annotations
 
 from scenes.builder import Builder, Footprints, Frame
 from scenes.furniture import (
-    SIDEBOARD_MAX_H_M,
     Shell,
     cabinet,
     desk,
     glass_partition,
     office_chair,
     shelf,
+    sideboard_top,
     wall_slot,
 )
 from scenes.layouts.indoor import SHELL, clutter_fields, indoor, surface_clutter
@@ -99,8 +99,9 @@ def _office_contents(b: Builder, shell: Shell, foot: Footprints) -> list:
             b.shared("office", "handle_material"),
             "drawers" if b.rng.uniform() < 0.7 else "doors",
         )
-        if h <= SIDEBOARD_MAX_H_M:  # low filing cabinets: trays, binders and plants on top
-            tops.append((x, y, h, w * 0.9, d * 0.8, yaw))
+        top = sideboard_top(x, y, yaw, w, d, h)  # low cabinets carry clutter
+        if top:
+            tops.append(top)
     for _ in range(b.draw("office", "shelves")):
         shelf(
             b,

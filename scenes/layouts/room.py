@@ -7,7 +7,6 @@ from __future__ import annotations
 
 from scenes.builder import Builder, Footprints, Frame
 from scenes.furniture import (
-    SIDEBOARD_MAX_H_M,
     Shell,
     bed,
     cabinet,
@@ -15,6 +14,7 @@ from scenes.furniture import (
     desk,
     floor_lamp,
     shelf,
+    sideboard_top,
     sofa,
     table,
     wall_slot,
@@ -93,8 +93,9 @@ def _room_furniture(b: Builder, shell: Shell, foot: Footprints):
         kind = str(b.rng.choice(["doors", "drawers", "mixed"]))
         mat, handle = b.material("room", "furniture_material"), b.shared("room", "handle_material")
         cabinet(b, Frame(b, x, y, yaw, b.group("cabinet")), w, d, h, mat, handle, kind)
-        if h <= SIDEBOARD_MAX_H_M:
-            tops.append((x, y, h, w * 0.9, d * 0.8, yaw))
+        top = sideboard_top(x, y, yaw, w, d, h)  # low cabinets carry clutter
+        if top:
+            tops.append(top)
     for _ in range(b.draw("room", "sofas")):
         sofa(b, shell, foot)
     for _ in range(b.draw("room", "beds")):
