@@ -138,12 +138,16 @@ def measure_memory(s: BenchSettings) -> dict:
     model = build_model(s.model).eval().to(device)
     gc.collect()
     _reset_peak_rss()  # forget the transients of building and initialising the model
+    # gc.collect and the allocator may hand pages of the process back (a long-lived process such
+    # as a test run holds many), so the resident size can fall below rss_before: the growth is
+    # taken over the lower of the two, which the reset high-water mark can never undershoot.
+    rss_floor = min(rss_before, _rss_mb())
     for _ in range(s.warmup + 1):
         _timed_forward(model, image, depth, s)
     if device.type == "cuda":
         peak_mb = (torch.cuda.max_memory_allocated(device) - mem_before) / 2**20
     else:
-        peak_mb = _peak_rss_mb() - rss_before
+        peak_mb = _peak_rss_mb() - rss_floor
     return {
         "peak_mem_mb": round(peak_mb, 1),
         "params_m": round(sum(p.numel() for p in model.parameters()) / 1e6, 2),
