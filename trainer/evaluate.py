@@ -146,7 +146,9 @@ class PeakMemory:
     thread every ``interval_s``, minus their number when the block began. The resident set size
     (the fallback where ``mallinfo2`` is missing) hides memory that malloc reuses from earlier
     calls: a 20 MB array allocated after a few others were freed grows it by 0.1 MB, so most
-    methods read 0.0 MB there.
+    methods read 0.0 MB there. The sampling thread runs when the interpreter switches to it (every
+    ``sys.getswitchinterval()``, 5 ms, at the most), so a peak that lasts less than that may be
+    missed: meant for methods that run tens of milliseconds or more.
     """
 
     def __init__(self, device: str = "cpu", interval_s: float = 0.001):

@@ -4,6 +4,8 @@ is served from pages earlier calls freed)."""
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pytest
 
@@ -21,6 +23,9 @@ def test_an_allocation_served_from_freed_memory_still_counts():
     with PeakMemory("cpu") as mem:
         b = np.ones(20 * MB // 8)
         b += 1.0
+        # the meter samples from a thread, which runs when the interpreter lets it (every 5 ms at
+        # the most, sys.getswitchinterval()): on a fast CPU the two lines above finish sooner
+        time.sleep(0.05)
         del b
     assert 19 * MB <= mem.peak_bytes <= 40 * MB, mem.peak_bytes / MB
 

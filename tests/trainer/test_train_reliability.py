@@ -7,9 +7,11 @@ from __future__ import annotations
 import errno
 import os
 import random
+import re
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -161,6 +163,35 @@ def uninterrupted(data_dir, tmp_path_factory) -> list[float]:
     return losses
 
 
+class _Progress:
+    """Reads a run's stderr in a thread and knows the last step its progress bar showed
+    (``n/STEPS``): the stops below land after a chosen step whatever the CPU's speed."""
+
+    def __init__(self, stream):
+        self.text, self._lock = "", threading.Lock()
+        self._thread = threading.Thread(target=self._read, args=(stream,), daemon=True)
+        self._thread.start()
+
+    def _read(self, stream) -> None:
+        for chunk in iter(lambda: stream.read(64), ""):
+            with self._lock:
+                self.text += chunk
+
+    def step(self) -> int:
+        with self._lock:
+            done = re.findall(rf"(\d+)/{STEPS} \[", self.text)
+        return int(done[-1]) if done else 0
+
+    def wait_for_step(self, proc: subprocess.Popen, step: int) -> None:
+        deadline = time.time() + 300
+        while time.time() < deadline and self.step() < step and proc.poll() is None:
+            time.sleep(0.005)
+
+    def finish(self) -> str:
+        self._thread.join(timeout=60)
+        return self.text
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
 def test_signal_at_random_moments_checkpoints_exits_0_and_resumes_exactly(
@@ -178,15 +209,16 @@ def test_signal_at_random_moments_checkpoints_exits_0_and_resumes_exactly(
             stderr=subprocess.PIPE,
             text=True,
         )
-        deadline = time.time() + 300
-        while time.time() < deadline and not (out / "config.json").is_file() and proc.poll() is None:
-            time.sleep(0.01)
-        time.sleep(rng.uniform(0.0, 1.5))
-        (out / "config.json").unlink(missing_ok=True)  # so that the next wait sees the resumed run
+        # a random moment: after a random step of what is left, then a random part of a step
+        progress = _Progress(proc.stderr)
+        first = min((stops[-1] if stops else 0) + 1, STEPS)
+        progress.wait_for_step(proc, rng.randint(first, max(first, STEPS - 8)))
+        time.sleep(rng.uniform(0.0, 0.05))
         proc.send_signal(sig)
         # (how fast it stops is a benchmark's figure, not a test's: the timeout only keeps a run
-        # that ignores the signal from hanging the suite)
-        stdout, stderr = proc.communicate(timeout=60)
+        # that ignores the signal from hanging the suite; its stdout is one line, so no pipe fills)
+        proc.wait(timeout=60)
+        stdout, stderr = proc.stdout.read(), progress.finish()
         assert proc.returncode == 0, stderr
         step = load_checkpoint(out / "checkpoint.pt")["step"]
         stops.append(step)
