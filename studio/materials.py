@@ -320,7 +320,18 @@ def _count(S: float, size: float, even: bool = False) -> int:
 
 
 # Each family returns (mask, height, tone): mask 0..1 of the secondary surface, height 0..1 of
-# the relief, tone = per-cell brightness offset (-0.5..0.5 scaled by variation) or 0.
+# the relief, tone = per-cell brightness offset in units of the variation (-0.5..0.5: +-half the
+# variation; wood's boards -1..1) or 0. Wood adds a fourth, grime 0..1 (its joints, darkened by
+# JOINT_GRIME); print adds two for its colour blocks (five).
+
+
+WOOD_JOINT_M = (0.0008, 0.002)
+"""Distance from a board's edge (m) over which its joint fades in: a joint band of 1.6-4 mm, the
+two boards' micro-bevels and the gap between them (flooring, panelling, furniture boards)."""
+JOINT_GRIME = 0.55
+"""How much darker the joint is than the board, both bands (0..1): dust and finish collect in the
+groove. Without it the joints, a latewood-coloured millimetre, vanished at room distances: wood
+floors read as one brown surface with no Canny edge inside (tools/measure_flatness.py)."""
 
 
 def _wood(p: Pattern):
@@ -332,7 +343,9 @@ def _wood(p: Pattern):
     late = n.smooth(0.55, 0.95, rings)
     gap = n.sub(1.0, n.smooth(0.0006, 0.0016, edge))
     mask = n.math("MAXIMUM", n.mul(late, 0.8), gap)
-    return mask, n.sub(1.0, n.mul(gap, 1.0)), n.sub(cell, 0.5)
+    grime = n.sub(1.0, n.smooth(*WOOD_JOINT_M, edge))
+    # boards cut from different trees differ in tone: the full +-variation per board, not half
+    return mask, n.sub(1.0, n.mul(gap, 1.0)), n.mul(n.sub(cell, 0.5), 2.0), grime
 
 
 def _tiles(p: Pattern, gap_m: float | None = None):
@@ -546,6 +559,9 @@ def pattern_sockets(nt, uv, m: MaterialSpec):
         color = n.rgb_mix(base_print, tuple(m.secondary_color), mask)
         paper_nir = n.mix(float(m.nir_reflectance), 0.92 * m.nir_reflectance, block)
         nir = n.mix(paper_nir, float(m.secondary_nir), mask)
+    if len(out) == 4:  # dirt in joints darkens both bands
+        dirt = n.sub(1.0, n.mul(n.clamp01(out[3]), JOINT_GRIME))
+        color, nir = n.rgb_scale(color, dirt), n.mul(nir, dirt)
     color = n.rgb_scale(color, n.add(1.0, var))
     # Stains, wear and the per-cell tone change how much of the substance is there, which darkens
     # or brightens both bands alike: the NIR reflectance takes the colour's relative variation.

@@ -10,7 +10,7 @@ import math
 import numpy as np
 
 from scenes.builder import Builder, Footprints, asset_models, r9, sun_lights, v9, world_spec
-from scenes.schema import F, Field, I, Layout, M, S, Table
+from scenes.schema import SAME, F, Field, I, Layout, M, S, Table
 from scenes.spec import LightSpec
 
 TABLETOP: dict[str, Field] = {
@@ -18,7 +18,8 @@ TABLETOP: dict[str, Field] = {
     "table_depth_m": F(0.3, 5.0, doc="table extent along y, metres"),
     "table_material": M(doc="class of the table top"),
     "back_wall": Field("bool", default=True, doc="a wall behind the table"),
-    "wall_material": M(doc="class of the wall and floor"),
+    "wall_material": M(doc="class of the wall (and of the floor unless floor_material says otherwise)"),
+    "floor_material": SAME("wall_material", "class of the floor under the table"),
     "objects": I(0, 200, doc="objects on the table"),
     "object_size_m": F(0.005, 1.0, doc="object size, metres"),
     "object_shapes": S("primitive of each object (box/cylinder/sphere/cone/torus/blob)"),
@@ -40,7 +41,7 @@ def generate(b: Builder):
     top = b.u(0.70, 0.78)
     g = "table"
     wall_mat = b.material("tabletop", "wall_material")
-    b.add("box", (0, 0, -0.05), (8.0, 8.0, 0.1), wall_mat, g, "floor")
+    b.add("box", (0, 0, -0.05), (8.0, 8.0, 0.1), b.material("tabletop", "floor_material"), g, "floor")
     b.add(
         "box",
         (0, 0, top - 0.02),

@@ -58,6 +58,21 @@ def test_tabletop_views_are_not_one_surface_either():
     assert np.mean(share > 0.6) <= 0.05
 
 
+def _floor_class(spec) -> str:
+    floor = next(o for o in spec.objects if o.role == "floor")
+    name = next(m.name for m in spec.materials if m.material_id == floor.material_id)
+    return name.split("_", 1)[1]  # m<id>_<class>
+
+
+def test_the_table_stands_on_a_floor_not_on_the_walls_paint():
+    recipe = load_recipe(ROOT / "scenes" / "tabletop.toml")
+    classes = [_floor_class(sample(recipe, 0, i)) for i in SEEDS]
+    assert set(classes) == {"wood", "tile", "carpet"}, classes
+    # a recipe without floor_material keeps the wall's class for the floor (SAME)
+    plain = load_recipe(ROOT / "tests" / "data" / "tabletop_diffuse.toml")
+    assert {_floor_class(sample(plain, 0, i)) for i in range(5)} == {"paint"}
+
+
 def _room(tmp_path, camera: str) -> Path:
     text = (ROOT / "scenes" / "indoor_room.toml").read_text()
     text = text.replace('capture = "phone"', camera, 1)

@@ -408,3 +408,30 @@ def test_replayed_materials_equal_freshly_built_ones(recipe):
     assert report["changed_from_template"] >= 5, report  # the replays did write their own constants
     assert report["math_constants"] >= 20, report  # and the Math nodes hold them (not Blender's 0.5)
     assert report["differ"] == [], report
+
+
+@pytest.mark.blender
+def test_wood_joints_read_darker_than_the_boards(tmp_path):
+    """Dust in the joints of wood boards (studio.materials.JOINT_GRIME): a wood tile seen at about
+    1 mm a pixel has albedo pixels far darker than its boards and their latewood (without the
+    grime the darkest were the latewood's 0.45-0.7 of the board, joints included: 0.68 of the
+    median here against 0.31 with it)."""
+    from studio.materials import JOINT_GRIME
+
+    spec = swatch_spec(160, 160, families=("wood",), seed=1, tile_m=0.15)
+    spec_path = tmp_path / "wood.json"
+    spec_path.write_text(spec_to_json(spec))
+    args = ["--spec", str(spec_path), "--out", str(tmp_path / "out"), "--samples", "2", "--no-denoise"]
+    proc = run_render([*args, "--threads", "2", "--no-mitsuba"])
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    frame = load_frame(tmp_path / "out" / "000000", fields=("albedo", "nir_reflectance", "instance"))
+    from scipy.ndimage import binary_erosion
+
+    sel = binary_erosion(frame.instance == 1, iterations=2)
+    luma = frame.albedo[sel] @ np.array([0.2126, 0.7152, 0.0722])
+    m = spec.material(1)
+    darkest_board = min(1.0, m.secondary_color[0] / m.base_color[0]) * (1 - m.variation)
+    assert np.percentile(luma, 0.5) / np.median(luma) < darkest_board * (1 - 0.5 * JOINT_GRIME)
+    nir = frame.nir_reflectance[sel]  # the same dirt in the NIR band
+    darkest_board_nir = min(1.0, m.secondary_nir / m.nir_reflectance) * (1 - m.variation)
+    assert np.percentile(nir, 0.5) / np.median(nir) < darkest_board_nir * (1 - 0.5 * JOINT_GRIME)
