@@ -27,7 +27,10 @@ Per image (grey = OpenCV's BT.601 luma of the 8-bit sRGB image, 0..255):
   ``--by-pattern``, that CV per material pattern family (from each frame's spec.json);
   with ``--by-surface``, where the flat blocks are: per object role and material pattern
   (``wall:plaster``, ``floor:wood``; from spec.json, by the instance at each block's centre), its
-  share of all blocks, the share of its blocks that are flat, and its share of all flat blocks.
+  share of all blocks, the share of its blocks that are flat, and its share of all flat blocks;
+  ``instance_edge_share``, the share of the Canny edges within 2 px of an instance boundary (the
+  objects' outlines), and with ``--by-surface`` the Canny edge density inside each surface, away
+  from the outlines (which surfaces have texture a camera's edge detector sees).
 
 Frames are the folders under each dataset with an ``rgb.png``. Figures are means over images
 (with the per-image spread). This script lives in tools/ because it uses OpenCV, which studio/
@@ -159,6 +162,39 @@ def flat_by_surface(g: np.ndarray, instance: np.ndarray, names: dict[int, str]) 
     return out
 
 
+INSTANCE_EDGE_PX = 2
+"""Canny edges within this many pixels of an instance boundary count as the objects' outlines."""
+
+
+def instance_boundaries(instance: np.ndarray) -> np.ndarray:
+    """Pixels within ``INSTANCE_EDGE_PX`` of a change of instance id (HxW bool)."""
+    change = np.zeros(instance.shape, bool)
+    change[:, 1:] |= instance[:, 1:] != instance[:, :-1]
+    change[1:, :] |= instance[1:, :] != instance[:-1, :]
+    k = 2 * INSTANCE_EDGE_PX + 1
+    return cv2.dilate(change.astype(np.uint8), np.ones((k, k), np.uint8)) > 0
+
+
+def edges_by_surface(edges: np.ndarray, instance: np.ndarray, names: dict[int, str]) -> dict:
+    """Where a frame's Canny edges are: ``instance_edge_share`` (share of the edges on the
+    objects' outlines, :func:`instance_boundaries`) and ``_edges_by_surface``, ``{surface:
+    [interior pixels, interior edge pixels]}`` (interior: away from the outlines; surface names as
+    in :func:`flat_by_surface`)."""
+    outline = instance_boundaries(instance)
+    out: dict = {}
+    if edges.any():
+        out["instance_edge_share"] = float((edges & outline).sum() / edges.sum())
+    inside = ~outline
+    by: dict[str, list[int]] = {}
+    for i in np.unique(instance):
+        sel = (instance == i) & inside
+        counts = by.setdefault("background" if i == 0 else names.get(int(i), "?"), [0, 0])
+        counts[0] += int(sel.sum())
+        counts[1] += int((edges & sel).sum())
+    out["_edges_by_surface"] = by
+    return out
+
+
 def patterns_of(surfaces_by_id: dict[int, str]) -> dict[int, str]:
     """Instance id -> the pattern family, from :func:`instance_surfaces`' ``<role>:<pattern>``."""
     return {i: name.rsplit(":", 1)[1] for i, name in surfaces_by_id.items()}
@@ -199,6 +235,7 @@ def rendered_images(dataset: Path):
             extra = surfaces(ids, nir_map, patterns_of(named))
             if bgr is not None and ids.shape == bgr.shape[:2]:
                 extra["_flat_by_surface"] = flat_by_surface(grey(bgr), ids, named)
+                extra.update(edges_by_surface(canny(grey(bgr)), ids, named))
         yield rgb, bgr, read_exr(z) if z.is_file() else None, extra
 
 
@@ -261,11 +298,12 @@ def main(argv=None) -> int:
     ap.add_argument(
         "--by-surface",
         action="store_true",
-        help="also print where the flat 8x8 blocks are, per object role and material pattern",
+        help="also print where the flat 8x8 blocks and the Canny edges are, per object role and pattern",
     )
     args = ap.parse_args(argv)
     by_pattern: dict[str, list[float]] = {}
     by_surface: dict[str, list[int]] = {}
+    edges_by: dict[str, list[int]] = {}
     result = {"settings": {"block": BLOCK, "flat_std": FLAT_STD, "canny": CANNY, "depth_step": DEPTH_STEP}}
     sources = [(str(d), rendered_images(d)) for d in args.datasets]
     sources += [(str(r), real_images(r)) for r in args.real]
@@ -281,6 +319,10 @@ def main(argv=None) -> int:
                 counts = by_surface.setdefault(surface, [0, 0])
                 counts[0] += blocks
                 counts[1] += flat
+            for surface, (pixels, edge_pixels) in extra.get("_edges_by_surface", {}).items():
+                counts = edges_by.setdefault(surface, [0, 0])
+                counts[0] += pixels
+                counts[1] += edge_pixels
         if not rows:
             raise SystemExit(f"{name}: no images found")
         result[name] = summarise(rows)
@@ -292,6 +334,8 @@ def main(argv=None) -> int:
         line += f", median luminance {s['luminance_median']['median']:.2f}"
         line += f", contrast {s['contrast']['median']:.3f}"
         line += f", noise {s['noise_sigma']['median']:.2f}"
+        if "instance_edge_share" in s:
+            line += f", edges on outlines {s['instance_edge_share']['mean']:.3f}"
         if "one_surface" in s:
             line += f", one-surface frames {s['one_surface']['mean']:.2f}"
         if "nir_cv" in s:
@@ -317,6 +361,15 @@ def main(argv=None) -> int:
             result["flat_by_surface"][surface] = {k: round(v, 4) for k, v in row.items()}
             cells = f"{row['share_of_blocks']:9.3f} {row['flat_within']:11.2f} {row['share_of_flat']:7.3f}"
             print(f"  {surface:28s} {cells}")
+    if args.by_surface and edges_by:
+        pixels = max(1, sum(n for n, _ in edges_by.values()))
+        result["edges_by_surface"] = {}
+        print("Canny edges inside surfaces (away from the outlines), over every dataset's frames:")
+        print(f"  {'surface':28s} {'of pixels':>9s} {'edge density':>12s}")
+        for surface, (n, e) in sorted(edges_by.items(), key=lambda kv: -kv[1][0]):
+            row = {"share_of_pixels": n / pixels, "edge_density": e / max(n, 1)}
+            result["edges_by_surface"][surface] = {k: round(v, 4) for k, v in row.items()}
+            print(f"  {surface:28s} {row['share_of_pixels']:9.3f} {row['edge_density']:12.4f}")
     if args.json:
         args.json.write_text(json.dumps(result, indent=1) + "\n")
     return 0

@@ -138,6 +138,24 @@ def test_flat_blocks_are_counted_for_the_surface_at_their_centre(tmp_path):
 
 
 @pytest.mark.core
+def test_edges_are_split_into_outlines_and_the_texture_inside_each_surface():
+    g = np.full((40, 60), 100, np.uint8)
+    g[:, 30:] = 220  # a wall (left) meets a bright door (right) at x = 30: the door's outline
+    g[:, 44:46] = 20  # a dark joint of two boards inside the door, 14 px from its outline
+    instance = np.ones((40, 60), np.uint16)
+    instance[:, 30:] = 2
+    edges = measure_flatness.canny(g)
+    out = measure_flatness.edges_by_surface(edges, instance, {1: "wall:plaster", 2: "door:wood"})
+    outline = measure_flatness.instance_boundaries(instance)
+    assert outline[:, 28:32].all() and not outline[:, :27].any() and not outline[:, 33:].any()
+    joint = int(edges[:, 40:50].sum())
+    assert joint > 0 and out["instance_edge_share"] == pytest.approx(1 - joint / edges.sum())
+    wall, door = out["_edges_by_surface"]["wall:plaster"], out["_edges_by_surface"]["door:wood"]
+    assert wall == [40 * 28, 0]  # no texture on the wall
+    assert door == [40 * 27, joint]
+
+
+@pytest.mark.core
 def test_noise_estimate_recovers_the_noise_of_a_smooth_image():
     rng = np.random.default_rng(0)
     ramp = np.tile(np.linspace(60.0, 180.0, 320), (240, 1))  # a smooth gradient: no noise of its own
