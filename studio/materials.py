@@ -334,6 +334,16 @@ groove. Without it the joints, a latewood-coloured millimetre, vanished at room 
 floors read as one brown surface with no Canny edge inside (tools/measure_flatness.py)."""
 
 
+def nir_range(pattern: str, nir: float, secondary_nir: float, variation: float) -> tuple[float, float]:
+    """The range (0..1) a textured material's NIR reflectance stays in: between its two surfaces,
+    each darkened or brightened by up to ``variation``, and for wood down to its dusty joints
+    (``JOINT_GRIME``)."""
+    lo = min(nir, secondary_nir) * (1.0 - variation)
+    if pattern == "wood":
+        lo *= 1.0 - JOINT_GRIME
+    return lo, min(1.0, max(nir, secondary_nir) * (1.0 + variation))
+
+
 def _wood(p: Pattern):
     n = p.n
     cols, rows = _count(p.S, p.F), _count(p.S, p.F * 8, even=True)

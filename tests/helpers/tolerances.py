@@ -21,6 +21,14 @@ GEOMETRY_ATOL_M = 1e-6
 UNIT_ATOL = 1e-5
 """Float32 maps in 0..1 (normals, albedo, NIR reflectance): Cycles' multi-threaded normals differ
 by a float32 rounding in a few pixels between runs (measured < 1e-6)."""
+PHOTO_RTOL = 1e-5
+"""What the photo pipeline measured on a render of the same frame in another process (metered
+luminance, and with :data:`EXPOSURE_ATOL_EV` the exposure it chose): Cycles' float render differs
+in its last bits between processes (measured: 3.6e-10 to 1.7e-7 relative in the metered mean),
+while one code value of rgb.png is 4e-3 of full scale."""
+EXPOSURE_ATOL_EV = 1e-5
+"""Exposures are logarithms, so near 0 EV a relative tolerance means nothing: 1e-5 EV is a gain
+7e-6 apart (measured between processes: 2.4e-7 EV)."""
 LOSS_RTOL = 1e-5
 """Training losses and weights of two runs of the same steps (torch's CPU kernels)."""
 

@@ -18,6 +18,7 @@ from scenes.materials import PATTERNS, sample_pattern
 from scenes.recipe import Dist, load_recipe
 from scenes.sample import sample
 from scenes.spec import spec_from_json, spec_to_json
+from studio.materials import nir_range
 
 RECIPES = {path.stem: path for path in sorted((ROOT / "scenes").glob("*.toml"))}
 """Every shipped recipe (scenes/*.toml): each test below runs on all of them, new ones included."""
@@ -161,8 +162,8 @@ def test_every_family_renders_with_nir_varying_inside_its_surface(swatches, rend
         nir = frame.nir_reflectance[sel]
         assert nir.max() - nir.min() > 1e-3, (renderer, fam)  # NIR varies inside the surface
         m = spec.material(k)
-        lo = min(m.nir_reflectance, m.secondary_nir) * (1 - m.variation) - 0.02
-        hi = max(m.nir_reflectance, m.secondary_nir) * (1 + m.variation) + 0.02
+        lo, hi = nir_range(m.pattern, m.nir_reflectance, m.secondary_nir, m.variation)
+        lo, hi = lo - 0.02, hi + 0.02
         assert lo <= nir.min() and nir.max() <= hi, (renderer, fam, nir.min(), nir.max(), lo, hi)
         assert frame.rgb[sel].std() > 0.3 or fam in ("brushed_metal", "asphalt"), (renderer, fam)
         # ground-truth normals are the tile's geometric normal (bump maps are off for them)

@@ -34,6 +34,7 @@ from scenes.spec import (
     rotation_matrix_deg,
     spec_to_json,
 )
+from studio.materials import nir_range
 
 pytestmark = pytest.mark.blender
 
@@ -329,8 +330,8 @@ def test_frame_contract(dataset_a):
             if mm["pattern"] == "none":
                 assert np.allclose(f.nir_reflectance[sel], mm["nir_reflectance"], atol=1e-6)
             else:
-                lo = min(mm["nir_reflectance"], mm["secondary_nir"]) * (1 - mm["variation"]) - 1e-4
-                hi = max(mm["nir_reflectance"], mm["secondary_nir"]) * (1 + mm["variation"]) + 1e-4
+                lo, hi = nir_range(mm["pattern"], mm["nir_reflectance"], mm["secondary_nir"], mm["variation"])
+                lo, hi = lo - 1e-4, hi + 1e-4
                 assert lo <= f.nir_reflectance[sel].min() and f.nir_reflectance[sel].max() <= hi, mm["name"]
 
 

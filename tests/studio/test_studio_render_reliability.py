@@ -21,7 +21,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 from studio_runs import ROOT, dataset_args, render_command, run_render
-from tolerances import GEOMETRY_ATOL_M, UNIT_ATOL, assert_codes_close, assert_maps_close
+from tolerances import (
+    EXPOSURE_ATOL_EV,
+    GEOMETRY_ATOL_M,
+    PHOTO_RTOL,
+    UNIT_ATOL,
+    assert_codes_close,
+    assert_maps_close,
+)
 
 from frameio import is_finished_frame, read_camera, read_exr, read_json, read_png16, read_rgb
 
@@ -41,8 +48,8 @@ def _frames(folder: Path) -> list[str]:
 def _assert_camera_equal(a: dict, b: dict, name: str) -> None:
     """camera.json of two renders of one frame: equal, except that what the photo pipeline measured
     on the render (metered luminance, the exposure it chose) may differ in the last digits between
-    processes (measured: 3.6e-10 relative), as Cycles' float render does; the 8-bit rgb.png is held
-    to one code value below."""
+    processes, as Cycles' float render does (tolerances.PHOTO_RTOL, EXPOSURE_ATOL_EV); the 8-bit
+    rgb.png is held to one code value below."""
     photo_a, photo_b = a.pop("photo", None), b.pop("photo", None)
     assert a == b, name
     assert (photo_a is None) == (photo_b is None), name
@@ -50,7 +57,8 @@ def _assert_camera_equal(a: dict, b: dict, name: str) -> None:
         assert photo_a.keys() == photo_b.keys(), name
         for key, value in photo_a.items():
             if isinstance(value, float):
-                assert value == pytest.approx(photo_b[key], rel=1e-6, abs=1e-9), (name, key)
+                atol = EXPOSURE_ATOL_EV if key.endswith("_ev") else 1e-9
+                assert value == pytest.approx(photo_b[key], rel=PHOTO_RTOL, abs=atol), (name, key)
             else:
                 assert value == photo_b[key], (name, key)
 
