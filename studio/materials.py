@@ -21,6 +21,7 @@ see ``scenes/materials.py`` for the physics of each pair; colour and NIR follow 
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 from frameio.errors import ConfigError, FrameError
 from scenes.spec import MaterialSpec
@@ -319,10 +320,22 @@ def _count(S: float, size: float, even: bool = False) -> int:
     return k + (k % 2) if even else k
 
 
-# Each family returns (mask, height, tone): mask 0..1 of the secondary surface, height 0..1 of
-# the relief, tone = per-cell brightness offset in units of the variation (-0.5..0.5: +-half the
-# variation; wood's boards -1..1) or 0. Wood adds a fourth, grime 0..1 (its joints, darkened by
-# JOINT_GRIME); print adds two for its colour blocks (five).
+class Texture(NamedTuple):
+    """What a family builds (node sockets, or a constant): most return only the first three."""
+
+    mask: object
+    """0..1: the secondary surface (latewood, grout, mortar, ink...)."""
+    height: object
+    """0..1: the relief."""
+    tone: object
+    """Per-cell brightness offset in units of the variation (-0.5..0.5: +-half the variation;
+    wood's boards -1..1), or 0."""
+    grime: object = None
+    """0..1: dirt in joints, darkening both bands by :data:`JOINT_GRIME` (wood)."""
+    block_color: object = None
+    """Colour of printed blocks (print), under the ink of ``mask``."""
+    block: object = None
+    """0..1: where the printed blocks are (print): dye inks, NIR-transparent."""
 
 
 WOOD_JOINT_M = (0.0008, 0.002)
@@ -355,7 +368,7 @@ def _wood(p: Pattern):
     mask = n.math("MAXIMUM", n.mul(late, 0.8), gap)
     grime = n.sub(1.0, n.smooth(*WOOD_JOINT_M, edge))
     # boards cut from different trees differ in tone: the full +-variation per board, not half
-    return mask, n.sub(1.0, n.mul(gap, 1.0)), n.mul(n.sub(cell, 0.5), 2.0), grime
+    return Texture(mask, n.sub(1.0, n.mul(gap, 1.0)), n.mul(n.sub(cell, 0.5), 2.0), grime=grime)
 
 
 def _tiles(p: Pattern, gap_m: float | None = None):
@@ -430,9 +443,7 @@ def _fibres(p: Pattern, strength: float):
 
 
 def _print(p: Pattern):
-    """Blocks of colour and lines of black text.
-
-    Returns (text mask, height, tone, block colour, block mask)."""
+    """Blocks of colour and lines of black text (the text is the mask)."""
     n = p.n
     cols, rows = _count(p.S, p.F * 2.0), _count(p.S, p.F)
     cell, edge, fx = p.grid(cols, rows)
@@ -449,7 +460,7 @@ def _print(p: Pattern):
     hsv.mode = "HSV"
     n.nt.links.new(hue, hsv.inputs[0])
     hsv.inputs[1].default_value, hsv.inputs[2].default_value = 0.75, 0.6
-    return text, n.sub(1.0, text), 0.0, hsv.outputs[0], block
+    return Texture(text, n.sub(1.0, text), 0.0, block_color=hsv.outputs[0], block=block)
 
 
 def _marble(p: Pattern):
@@ -554,8 +565,8 @@ def pattern_sockets(nt, uv, m: MaterialSpec):
         raise ConfigError(f"material {m.name}: unknown pattern {m.pattern!r} (valid: {valid}, none)")
     n = Nodes(nt)
     p = Pattern(n, uv, m)
-    out = FAMILIES[m.pattern](p)
-    mask, height, tone = out[:3]
+    out = Texture(*FAMILIES[m.pattern](p))
+    mask, height, tone = out.mask, out.height, out.tone
     mask = n.clamp01(mask)
     low = p.noise(min(p.S / 2.0, max(p.F * 4.0, 0.3)), detail=0.0)
     # relative variation in [-variation, variation]: low-frequency stains plus the per-cell tone
@@ -563,14 +574,13 @@ def pattern_sockets(nt, uv, m: MaterialSpec):
     var = n.mul(n.math("MINIMUM", n.math("MAXIMUM", var, -1.0), 1.0), float(m.variation))
     color = n.rgb_mix(tuple(m.base_color), tuple(m.secondary_color), mask)
     nir = n.mix(float(m.nir_reflectance), float(m.secondary_nir), mask)
-    if len(out) == 5:  # printed colour blocks: dye inks, NIR-transparent (paper NIR, scenes/materials.py)
-        block_col, block = out[3], out[4]
-        base_print = n.rgb_mix(tuple(m.base_color), block_col, block)
+    if out.block is not None:  # printed colour blocks: dye inks, NIR-transparent (scenes/materials.py)
+        base_print = n.rgb_mix(tuple(m.base_color), out.block_color, out.block)
         color = n.rgb_mix(base_print, tuple(m.secondary_color), mask)
-        paper_nir = n.mix(float(m.nir_reflectance), 0.92 * m.nir_reflectance, block)
+        paper_nir = n.mix(float(m.nir_reflectance), 0.92 * m.nir_reflectance, out.block)
         nir = n.mix(paper_nir, float(m.secondary_nir), mask)
-    if len(out) == 4:  # dirt in joints darkens both bands
-        dirt = n.sub(1.0, n.mul(n.clamp01(out[3]), JOINT_GRIME))
+    if out.grime is not None:  # dirt in joints darkens both bands
+        dirt = n.sub(1.0, n.mul(n.clamp01(out.grime), JOINT_GRIME))
         color, nir = n.rgb_scale(color, dirt), n.mul(nir, dirt)
     color = n.rgb_scale(color, n.add(1.0, var))
     # Stains, wear and the per-cell tone change how much of the substance is there, which darkens

@@ -99,8 +99,13 @@ def depth_edges(depth: np.ndarray) -> np.ndarray:
         e |= np.pad(step, pad)
         pad[axis] = (1, 0)
         e |= np.pad(step, pad)
+    return near(e)
+
+
+def near(mask: np.ndarray) -> np.ndarray:
+    """Pixels within ``EDGE_RADIUS_PX`` of a True pixel of ``mask`` (HxW bool)."""
     k = 2 * EDGE_RADIUS_PX + 1
-    return cv2.dilate(e.astype(np.uint8), np.ones((k, k), np.uint8)) > 0
+    return cv2.dilate(mask.astype(np.uint8), np.ones((k, k), np.uint8)) > 0
 
 
 ONE_SURFACE_SHARE = 0.6
@@ -144,6 +149,19 @@ def instance_surfaces(spec_path: Path) -> dict[int, str]:
     }
 
 
+def surface_name(instance_id: int, names: dict[int, str]) -> str:
+    """The surface an instance id counts for: its ``names`` entry, ``background`` for 0, ``?`` else."""
+    return "background" if instance_id == 0 else names.get(instance_id, "?")
+
+
+def add_counts(into: dict[str, list[int]], frame: dict[str, list[int]]) -> None:
+    """Sum a frame's ``{surface: [count, count]}`` into the dataset's."""
+    for surface, (a, b) in frame.items():
+        counts = into.setdefault(surface, [0, 0])
+        counts[0] += a
+        counts[1] += b
+
+
 def flat_by_surface(g: np.ndarray, instance: np.ndarray, names: dict[int, str]) -> dict[str, list[int]]:
     """``{surface: [blocks, flat blocks]}`` of a frame: each 8x8 block counts for the instance at its
     centre pixel (``background`` for id 0, ``?`` for ids not in ``names``)."""
@@ -154,25 +172,19 @@ def flat_by_surface(g: np.ndarray, instance: np.ndarray, names: dict[int, str]) 
     centre = instance[BLOCK // 2 : h : BLOCK, BLOCK // 2 : w : BLOCK]
     out: dict[str, list[int]] = {}
     for i in np.unique(centre):
-        key = "background" if i == 0 else names.get(int(i), "?")
         sel = centre == i
-        counts = out.setdefault(key, [0, 0])
+        counts = out.setdefault(surface_name(int(i), names), [0, 0])
         counts[0] += int(sel.sum())
         counts[1] += int(flat[sel].sum())
     return out
 
 
-INSTANCE_EDGE_PX = 2
-"""Canny edges within this many pixels of an instance boundary count as the objects' outlines."""
-
-
 def instance_boundaries(instance: np.ndarray) -> np.ndarray:
-    """Pixels within ``INSTANCE_EDGE_PX`` of a change of instance id (HxW bool)."""
+    """Pixels within ``EDGE_RADIUS_PX`` of a change of instance id (HxW bool): the objects' outlines."""
     change = np.zeros(instance.shape, bool)
     change[:, 1:] |= instance[:, 1:] != instance[:, :-1]
     change[1:, :] |= instance[1:, :] != instance[:-1, :]
-    k = 2 * INSTANCE_EDGE_PX + 1
-    return cv2.dilate(change.astype(np.uint8), np.ones((k, k), np.uint8)) > 0
+    return near(change)
 
 
 def edges_by_surface(edges: np.ndarray, instance: np.ndarray, names: dict[int, str]) -> dict:
@@ -188,7 +200,7 @@ def edges_by_surface(edges: np.ndarray, instance: np.ndarray, names: dict[int, s
     by: dict[str, list[int]] = {}
     for i in np.unique(instance):
         sel = (instance == i) & inside
-        counts = by.setdefault("background" if i == 0 else names.get(int(i), "?"), [0, 0])
+        counts = by.setdefault(surface_name(int(i), names), [0, 0])
         counts[0] += int(sel.sum())
         counts[1] += int((edges & sel).sum())
     out["_edges_by_surface"] = by
@@ -234,8 +246,9 @@ def rendered_images(dataset: Path):
             named = instance_surfaces(folder / "spec.json")  # the frame's spec.json, read once
             extra = surfaces(ids, nir_map, patterns_of(named))
             if bgr is not None and ids.shape == bgr.shape[:2]:
-                extra["_flat_by_surface"] = flat_by_surface(grey(bgr), ids, named)
-                extra.update(edges_by_surface(canny(grey(bgr)), ids, named))
+                g = grey(bgr)
+                extra["_flat_by_surface"] = flat_by_surface(g, ids, named)
+                extra.update(edges_by_surface(canny(g), ids, named))
         yield rgb, bgr, read_exr(z) if z.is_file() else None, extra
 
 
@@ -315,14 +328,8 @@ def main(argv=None) -> int:
             rows.append({"image": str(path), **measure(bgr, depth, extra)})
             for pattern, cv in extra.get("_nir_by_pattern", []):
                 by_pattern.setdefault(pattern, []).append(cv)
-            for surface, (blocks, flat) in extra.get("_flat_by_surface", {}).items():
-                counts = by_surface.setdefault(surface, [0, 0])
-                counts[0] += blocks
-                counts[1] += flat
-            for surface, (pixels, edge_pixels) in extra.get("_edges_by_surface", {}).items():
-                counts = edges_by.setdefault(surface, [0, 0])
-                counts[0] += pixels
-                counts[1] += edge_pixels
+            add_counts(by_surface, extra.get("_flat_by_surface", {}))
+            add_counts(edges_by, extra.get("_edges_by_surface", {}))
         if not rows:
             raise SystemExit(f"{name}: no images found")
         result[name] = summarise(rows)

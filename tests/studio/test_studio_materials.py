@@ -417,6 +417,7 @@ def test_wood_joints_read_darker_than_the_boards(tmp_path):
     1 mm a pixel has albedo pixels far darker than its boards and their latewood (without the
     grime the darkest were the latewood's 0.45-0.7 of the board, joints included: 0.68 of the
     median here against 0.31 with it)."""
+    from studio.imaging import LUMA
     from studio.materials import JOINT_GRIME
 
     spec = swatch_spec(160, 160, families=("wood",), seed=1, tile_m=0.15)
@@ -429,7 +430,7 @@ def test_wood_joints_read_darker_than_the_boards(tmp_path):
     from scipy.ndimage import binary_erosion
 
     sel = binary_erosion(frame.instance == 1, iterations=2)
-    luma = frame.albedo[sel] @ np.array([0.2126, 0.7152, 0.0722])
+    luma = frame.albedo[sel] @ LUMA
     m = spec.material(1)
     darkest_board = min(1.0, m.secondary_color[0] / m.base_color[0]) * (1 - m.variation)
     assert np.percentile(luma, 0.5) / np.median(luma) < darkest_board * (1 - 0.5 * JOINT_GRIME)
