@@ -3,7 +3,7 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 export MPLBACKEND ?= Agg
 
-.PHONY: setup demo test bench bench-throughput lint train-small transfer-study clean-venv
+.PHONY: setup demo test bench bench-throughput bench-route lint train-small transfer-study clean-venv
 
 setup:
 	@bash tools/bootstrap.sh
@@ -31,6 +31,11 @@ bench: setup
 # local two-worker Ray cluster, render and simulate (about an hour on 2 cores; resumable).
 bench-throughput: setup
 	$(PY) -m bench.throughput --out renders/throughput
+
+# Issue 30's fastest CPU route: Cycles + OIDN against Mitsuba (raw and with OIDN) at equal noise,
+# each recipe at 320x240 against its own 512-spp frame (about 40 minutes on 2 cores; resumable).
+bench-route: setup
+	$(PY) -m bench.renderer_route --out renders/route
 
 lint: setup
 	$(PY) -m ruff check .

@@ -53,15 +53,17 @@ CONFIGS = {
 """Configuration label -> extra ``studio/render.py`` arguments."""
 
 
-def render(recipe: str, frame: int, out: Path, extra: list[str], args) -> dict:
-    """The manifest record of frame ``frame`` of ``recipe`` rendered into ``out`` (reused if there)."""
+def render(recipe: str, frame: int, out: Path, extra: list[str], args, export: bool = False) -> dict:
+    """The manifest record of frame ``frame`` of ``recipe`` rendered into ``out`` (reused if there);
+    with ``export`` the frame is also exported for Mitsuba (the default of ``dtof render``, and
+    what ``--renderer mitsuba`` needs), else ``--no-mitsuba``."""
     if not manifest_path(out).is_file():
         proc = run_render(
             [
                 *batch_args(ROOT / "scenes" / f"{recipe}.toml", out, frame + 1, 0, args.width, args.height),
                 "--frames",
                 str(frame),
-                "--no-mitsuba",
+                *([] if export else ["--no-mitsuba"]),
                 *extra,
             ],
             timeout_s=3600,

@@ -325,7 +325,10 @@ def _render_frame_mitsuba(
     t["mitsuba_ground_truth"] = mt.get("ground_truth", 0.0)
     t["mitsuba_startup"] = mt["load_variant"]
     t["mitsuba_write"] = mt["write"]
-    t["_mitsuba"] = {k: result[k] for k in ("variant", "spp", "max_depth", "view_transform", "versions")}
+    t["mitsuba_denoise"] = mt.get("denoise", 0.0)
+    t["_mitsuba"] = {
+        k: result.get(k) for k in ("variant", "spp", "max_depth", "denoise", "view_transform", "versions")
+    }
     return t
 
 
@@ -425,16 +428,7 @@ def run_batch(
     with _stop:
         _render_all(
             todo,
-            out,
-            recipe,
-            replay,
-            base_dirs,
-            spec_paths,
-            cfg,
-            scene,
-            versions,
-            counts,
-            log,
+            _Batch(out, recipe, replay, base_dirs, spec_paths, cfg, scene, versions, counts, log),
             t_batch,
         )
     busy = f", {counts['busy']} left to other processes" if counts["busy"] else ""
@@ -455,7 +449,8 @@ CYCLES_ONLY = {
 }
 """Cycles settings with no Mitsuba counterpart -> their flag. (``--max-bounces`` maps to Mitsuba's
 ``max_depth``, ``--view-transform`` to the same tone mapping, ``--samples`` to ``--mitsuba-spp``
-in the command line; ``--threads`` still sets Blender's threads for building the scene.)"""
+in the command line; the Mitsuba renderer's own denoiser is ``--mitsuba-denoise``; ``--threads``
+still sets Blender's threads for building the scene.)"""
 
 
 def _refuse_cycles_only(render: RenderSettings) -> None:
@@ -503,19 +498,29 @@ def _read_replay(spec_paths: list[str], recipe: Recipe | None, cfg: BatchConfig)
     return replay, base_dirs
 
 
-def _render_all(todo, out, recipe, replay, base_dirs, spec_paths, cfg, scene, versions, counts, log, t_batch):
-    ctx = dict(
-        out=out,
-        recipe=recipe,
-        replay=replay,
-        base_dirs=base_dirs,
-        spec_paths=spec_paths,
-        cfg=cfg,
-        scene=scene,
-        versions=versions,
-        counts=counts,
-        log=log,
-    )
+@dataclasses.dataclass(frozen=True)
+class _Batch:
+    """What every frame of one :func:`run_batch` call shares."""
+
+    out: Path
+    recipe: object
+    """The loaded recipe (None when spec files are replayed)."""
+    replay: dict
+    """Frame index -> replayed SceneSpec."""
+    base_dirs: dict
+    """Frame index -> folder that relative asset paths of a replayed spec resolve against."""
+    spec_paths: list[str] | None
+    cfg: BatchConfig
+    scene: object
+    """The Blender scene frames are built in."""
+    versions: dict
+    counts: dict
+    """ok / failed / skipped / busy, updated as frames finish."""
+    log: Callable[[str], None]
+
+
+def _render_all(todo: list[int], b: _Batch, t_batch: float) -> None:
+    out, counts, log = b.out, b.counts, b.log
     for n, index in enumerate(todo, 1):
         name = frame_name(index)
         claim = claim_frame(out, index)
@@ -530,7 +535,7 @@ def _render_all(todo, out, recipe, replay, base_dirs, spec_paths, cfg, scene, ve
                 counts["skipped"] += 1
                 log(f"[{n}/{len(todo)}] frame {name} was finished by another process; skipped")
                 continue
-            record = _render_claimed(index, **ctx)
+            record = _render_claimed(index, b)
         finally:
             claim.release()
         elapsed = time.perf_counter() - t_batch
@@ -542,20 +547,18 @@ def _render_all(todo, out, recipe, replay, base_dirs, spec_paths, cfg, scene, ve
         )
 
 
-def _render_claimed(
-    index, out, recipe, replay, base_dirs, spec_paths, cfg, scene, versions, counts, log
-) -> dict:
+def _render_claimed(index: int, b: _Batch) -> dict:
     """Render frame ``index``, whose lock this process holds (so its temporary folders are stale);
     returns its manifest record (already appended)."""
-    name = frame_name(index)
+    name, out, cfg, replay, spec_paths = frame_name(index), b.out, b.cfg, b.replay, b.spec_paths
     record = {
         "frame": name,
         "index": index,
-        "recipe": replay[index].recipe if spec_paths else recipe.name,
+        "recipe": replay[index].recipe if spec_paths else b.recipe.name,
         "recipe_path": str(cfg.recipe_path),
         "seed": replay[index].dataset_seed if spec_paths else cfg.seed,
         "shard": f"{cfg.shard[0]}/{cfg.shard[1]}",
-        "versions": versions,
+        "versions": b.versions,
         "render": dataclasses.asdict(cfg.render),
         "renderer": cfg.renderer,
         "pid": os.getpid(),
@@ -565,34 +568,34 @@ def _render_claimed(
         # The frame is assembled in a temporary folder (earlier, killed runs' ones removed: ours is
         # the claim) and renamed when complete; on any exception the folder is removed.
         with commit_frame_dir(out, index) as tmp:
-            spec = replay[index] if spec_paths else sample(recipe, cfg.seed, index)
+            spec = replay[index] if spec_paths else sample(b.recipe, cfg.seed, index)
             t_sample = time.perf_counter() - t0
             record["frame_entropy"] = list(spec.frame_entropy)
             record["width"], record["height"] = spec.camera.width, spec.camera.height
-            base_dir = base_dirs[index] if spec_paths else Path(recipe.path).parent
-            timings = render_frame(scene, spec, base_dir, tmp, cfg, versions)
+            base_dir = b.base_dirs[index] if spec_paths else Path(b.recipe.path).parent
+            timings = render_frame(b.scene, spec, base_dir, tmp, cfg, b.versions)
             timings["sample"] = t_sample
             if "_mitsuba" in timings:
                 record["mitsuba"] = timings.pop("_mitsuba")
             _check_stop()
         timings["total"] = time.perf_counter() - t0
         record.update(status="ok", timings_s={k: round(v, 4) for k, v in timings.items()})
-        counts["ok"] += 1
+        b.counts["ok"] += 1
     except KeyboardInterrupt:
         record.update(status="interrupted", timings_s={"total": round(time.perf_counter() - t0, 4)})
         with contextlib.suppress(OutputError):
             append_record(out, record)
-        log(f"interrupted at frame {name}; it was not written")
+        b.log(f"interrupted at frame {name}; it was not written")
         raise
     except Exception as exc:  # a failed frame is recorded and the batch goes on
-        _stop_if_unwritable(exc, out, name, counts)
+        _stop_if_unwritable(exc, out, name, b.counts)
         record.update(
             status="failed",
             error=f"{type(exc).__name__}: {exc}",
             traceback=traceback.format_exc(limit=6),
             timings_s={"total": round(time.perf_counter() - t0, 4)},
         )
-        counts["failed"] += 1
+        b.counts["failed"] += 1
     append_record(out, record)
     return record
 

@@ -21,7 +21,7 @@ import sys
 from frameio.command import FRAMES_HELP, frames_type, non_negative_int, positive_int
 
 MITSUBA_SPP = 64
-"""Default samples per pixel of ``--renderer mitsuba`` (no denoiser there)."""
+"""Default samples per pixel of ``--renderer mitsuba`` (no denoiser unless ``--mitsuba-denoise``)."""
 
 
 def shard_type(text: str) -> tuple[int, int]:
@@ -128,7 +128,7 @@ def _add_quality_arguments(parser: argparse.ArgumentParser) -> None:
 
 def _add_mitsuba_arguments(parser: argparse.ArgumentParser) -> None:
     """The Mitsuba export's and the Mitsuba renderer's flags."""
-    from studio.passes_defaults import DEFAULTS
+    from studio.passes_defaults import DEFAULTS, DENOISE_QUALITIES
 
     parser.add_argument("--no-mitsuba", action="store_true", help="do not write scene/ (Mitsuba export)")
     parser.add_argument(
@@ -166,8 +166,17 @@ def _add_mitsuba_arguments(parser: argparse.ArgumentParser) -> None:
         "--mitsuba-spp",
         type=positive_int,
         default=None,
-        help=f"samples per pixel of the Mitsuba RGB render (no denoiser; default --samples if given, "
-        f"else {MITSUBA_SPP})",
+        help=f"samples per pixel of the Mitsuba RGB render (default --samples if given, else {MITSUBA_SPP})",
+    )
+    parser.add_argument(
+        "--mitsuba-denoise",
+        type=str.upper,
+        choices=DENOISE_QUALITIES,
+        default=None,
+        metavar="QUALITY",
+        help="denoise the Mitsuba render with Open Image Denoise at this quality: "
+        f"{', '.join(DENOISE_QUALITIES)} (default: none; measured +1.3-2.5 dB PSNR at 16-64 spp, "
+        "docs/benchmarks.md)",
     )
 
 
@@ -243,6 +252,7 @@ def config_from_args(args: argparse.Namespace):
             python=resolve_mitsuba_python(args.mitsuba_python),
             variant=args.mitsuba_variant,
             spp=spp,
+            denoise_quality=args.mitsuba_denoise,
             max_depth=args.max_bounces + 2,  # Cycles 0 bounces = Mitsuba max_depth 2 (direct light)
         )
     return BatchConfig(

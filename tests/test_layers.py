@@ -47,20 +47,21 @@ OUTSIDE = ("bench", "tools", "tests")
 """May import anything; library code never imports them."""
 
 FORBIDDEN: dict[str, set[str]] = {
-    "frameio": {"bpy", "torch", "mitsuba", "drjit", "mitransient"},
-    "scenes": {"bpy", "torch", "mitsuba", "drjit", "mitransient", "cv2"},
-    "viz": {"bpy", "torch", "mitsuba", "drjit", "mitransient"},
-    "studio": {"torch", "cv2", "mitsuba", "drjit", "mitransient"},
+    "frameio": {"bpy", "torch", "mitsuba", "drjit", "mitransient", "pyoidn"},
+    "scenes": {"bpy", "torch", "mitsuba", "drjit", "mitransient", "cv2", "pyoidn"},
+    "viz": {"bpy", "torch", "mitsuba", "drjit", "mitransient", "pyoidn"},
+    "studio": {"torch", "cv2", "mitsuba", "drjit", "mitransient", "pyoidn"},
     "studio.mitsuba": {"torch", "mitransient"},
-    "sensors": {"bpy", "torch", "mitsuba", "drjit", "mitransient"},
-    "sensors.mitsuba": {"bpy", "torch"},
-    "datasets": {"bpy", "torch", "mitsuba", "drjit", "mitransient"},
-    "trainer": {"bpy", "mitsuba", "drjit", "mitransient"},
+    "sensors": {"bpy", "torch", "mitsuba", "drjit", "mitransient", "pyoidn"},
+    "sensors.mitsuba": {"bpy", "torch", "pyoidn"},
+    "datasets": {"bpy", "torch", "mitsuba", "drjit", "mitransient", "pyoidn"},
+    "trainer": {"bpy", "mitsuba", "drjit", "mitransient", "pyoidn"},
 }
 """Third-party modules each room must not import (anywhere in it). A room is a package or a
-subpackage with its own rules (``studio.mitsuba`` may use Mitsuba and OpenCV, the rest of the
-studio may not; only ``sensors.mitsuba`` of the sensors may use Mitsuba); a module belongs to the
-longest room that contains it."""
+subpackage with its own rules (``studio.mitsuba`` may use Mitsuba, OpenCV and Open Image Denoise;
+the rest of the studio, which runs beside Blender's own OIDN libraries, may not; only
+``sensors.mitsuba`` of the sensors may use Mitsuba); a module belongs to the longest room that
+contains it."""
 
 
 def room_of(module: str) -> str:

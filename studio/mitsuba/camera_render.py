@@ -9,7 +9,9 @@ Given a frame folder written by the studio (``camera.json``, ``scene/scene.xml``
   through Blender into a 41^3 LUT (``studio/bake_view_lut.py``, shipped in ``data/view_agx.npz``)
   and applied with a log2 shaper and trilinear interpolation (the published analytic AgX fit,
   :func:`agx_approx`, only if the LUT file is missing);
-  ``Raw`` writes the clipped linear values. No denoiser runs on CPU: noise is set by ``spp``.
+  ``Raw`` writes the clipped linear values. With ``denoise`` Open Image Denoise cleans the linear
+  render first, guided by the first hit's albedo and normal (:mod:`studio.mitsuba.oidn`), as Cycles'
+  denoiser does; without it the noise is set by ``spp`` alone.
 - ground truth from Mitsuba ray intersections at exact pixel centres, one ray per pixel (no sampling,
   no pixel filter): ``z_depth.exr``, ``ray_distance.exr``, ``normal.exr`` (shading normal, camera
   frame OpenCV, facing the camera), ``albedo.exr`` (the material's linear base colour),
@@ -48,6 +50,7 @@ from frameio import (
 )
 from frameio.camera import refuse_distorted
 from frameio.errors import ConfigError
+from studio.passes_defaults import DENOISE_PREFILTERS, DENOISE_QUALITIES
 
 VIEW_TRANSFORMS = ("Standard", "AgX", "Raw")
 DEFAULT_MAX_DEPTH = 14
@@ -188,22 +191,52 @@ def _cuda_available() -> bool:
         return False
 
 
-def renderer_versions() -> dict[str, str]:
-    """Versions of the renderer stack, for the frame's provenance."""
+def renderer_versions(denoised: bool = False) -> dict[str, str]:
+    """Versions of the renderer stack, for the frame's provenance (with ``denoised``, Open Image
+    Denoise's too)."""
     import drjit as dr
     import mitsuba as mi
 
-    return {"mitsuba": mi.__version__, "drjit": dr.__version__}
+    versions = {"mitsuba": mi.__version__, "drjit": dr.__version__}
+    if denoised:
+        from studio.mitsuba.oidn import oidn_version
+
+        versions["oidn"] = oidn_version()
+    return versions
 
 
 # ----------------------------------------------------------------------------- rendering
 
 
-def render_linear_rgb(mi, scene_xml: Path, spp: int, max_depth: int, seed: int) -> np.ndarray:
-    """Path-traced HxWx3 float32 linear RGB of ``scene_rgb.xml`` (its own sensor and film)."""
+GUIDE_AOVS = "albedo:albedo,normal:sh_normal"
+"""The denoiser's guides, rendered by Mitsuba's ``aov`` integrator: the first hit's albedo and
+shading normal (world space)."""
+GUIDE_MAX_SPP = 16
+"""Samples per pixel of the guide pass at most: first hits only, so they converge quickly."""
+
+
+def render_linear_rgb(
+    mi, scene_xml: Path, spp: int, max_depth: int, seed: int, denoise: dict | None = None
+) -> tuple[np.ndarray, float]:
+    """Path-traced HxWx3 float32 linear RGB of ``scene_rgb.xml`` (its own sensor and film) and the
+    seconds the denoising took. ``denoise`` (``{"quality", "prefilter"}``, see
+    :func:`studio.mitsuba.oidn.denoise`): a second pass of ``min(spp, GUIDE_MAX_SPP)`` samples
+    renders the guides (an ``aov`` integrator alone; wrapping the path tracer in it instead makes
+    the render twice as slow: 3.4 against 1.6 s for a 320x240 room at 16 spp, the guide pass
+    0.15 s) and OIDN denoises the colour; None = the raw render."""
     scene = mi.load_file(str(scene_xml), spp=int(spp), max_depth=int(max_depth))
-    img = np.array(mi.render(scene, spp=int(spp), seed=int(seed)), dtype=np.float32)
-    return img[..., :3]
+    img = np.array(mi.render(scene, spp=int(spp), seed=int(seed)), dtype=np.float32)[..., :3]
+    if denoise is None:
+        return img, 0.0
+    from studio.mitsuba.oidn import denoise as oidn_denoise
+
+    t0 = time.perf_counter()
+    guides = mi.load_dict({"type": "aov", "aovs": GUIDE_AOVS})
+    aux = np.array(mi.render(scene, integrator=guides, spp=min(int(spp), GUIDE_MAX_SPP), seed=int(seed)))
+    if aux.shape[:2] != img.shape[:2] or aux.shape[2] != 6:
+        raise RuntimeError(f"{scene_xml}: the guide pass gave shape {aux.shape}, expected HxWx6")
+    out = oidn_denoise(img, aux[..., :3], aux[..., 3:], denoise["quality"], denoise["prefilter"])
+    return out, time.perf_counter() - t0
 
 
 def ground_truth_maps(mi, folder: Path, cam: dict) -> dict[str, np.ndarray]:
@@ -328,12 +361,16 @@ def render_frame_folder(
     seed: int = 0,
     ground_truth: bool = True,
     linear_exr: bool = False,
+    denoise: dict | None = None,
 ) -> dict:
     """Render ``rgb.png`` (and the ground-truth maps) of one frame folder in place.
 
     ``spp`` 1..65536 samples per pixel; ``max_depth`` Mitsuba path length (1 = emitters only);
-    ``seed`` the sampler seed (>= 0); ``linear_exr`` also writes ``rgb_linear.exr`` (HxWx3 linear).
-    Returns ``{"variant", "timings_s": {"load_variant", "render", "ground_truth", "write"}, ...}``.
+    ``seed`` the sampler seed (>= 0); ``linear_exr`` also writes ``rgb_linear.exr`` (HxWx3 linear,
+    denoised when the render is); ``denoise`` ``{"quality": HIGH/BALANCED/FAST, "prefilter":
+    ACCURATE/FAST/NONE}`` runs Open Image Denoise on the render (:mod:`studio.mitsuba.oidn`), None =
+    none. Returns ``{"variant", "denoise", "timings_s": {"load_variant", "render", "denoise",
+    "ground_truth", "write"}, ...}`` (``render`` includes ``denoise``).
     """
     folder = Path(folder)
     if view_transform not in VIEW_TRANSFORMS:
@@ -357,7 +394,7 @@ def render_frame_folder(
 
     t["load_variant"] = time.perf_counter() - t0
     t0 = time.perf_counter()
-    linear = render_linear_rgb(mi, scene_rgb, spp, max_depth, seed)
+    linear, t["denoise"] = render_linear_rgb(mi, scene_rgb, spp, max_depth, seed, denoise)
     if linear.shape[:2] != (int(cam["height"]), int(cam["width"])):
         raise FrameError(f"{scene_rgb}: film {linear.shape[1]}x{linear.shape[0]} differs from camera.json")
     t["render"] = time.perf_counter() - t0
@@ -377,10 +414,11 @@ def render_frame_folder(
         "variant": name,
         "spp": int(spp),
         "max_depth": int(max_depth),
+        "denoise": dict(denoise) if denoise else None,
         "view_transform": view_transform,
         "view_lut": (load_view_lut(view_transform) or {}).get("path", "") if view_transform == "AgX" else "",
         "seed": int(seed),
-        "versions": renderer_versions(),
+        "versions": renderer_versions(denoised=bool(denoise)),
         "timings_s": {k: round(v, 4) for k, v in t.items()},
     }
 
@@ -405,6 +443,19 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--no-ground-truth", action="store_true", help="only write rgb.png")
     parser.add_argument("--linear-exr", action="store_true", help="also write rgb_linear.exr (linear RGB)")
     parser.add_argument("--timings-json", help="write the result record (timings, variant) to this file")
+    parser.add_argument(
+        "--denoise-quality",
+        type=str.upper,
+        choices=DENOISE_QUALITIES,
+        help="denoise the render with Open Image Denoise at this quality (default: no denoiser)",
+    )
+    parser.add_argument(
+        "--denoise-prefilter",
+        type=str.upper,
+        choices=DENOISE_PREFILTERS,
+        default="ACCURATE",
+        help="how the denoiser's albedo and normal guides are cleaned (default ACCURATE)",
+    )
     args = parser.parse_args(argv)
     try:
         result = render_frame_folder(
@@ -416,6 +467,11 @@ def main(argv: list[str] | None = None) -> int:
             seed=args.seed,
             ground_truth=not args.no_ground_truth,
             linear_exr=args.linear_exr,
+            denoise=(
+                {"quality": args.denoise_quality, "prefilter": args.denoise_prefilter}
+                if args.denoise_quality
+                else None
+            ),
         )
     except (FrameError, ValueError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)

@@ -130,6 +130,30 @@ def test_mitsuba_frame_keeps_the_contract_and_manifest(diffuse):
         assert t["render"] >= t["mitsuba_render"] > 0 and t["mitsuba_ground_truth"] > 0
 
 
+def test_mitsuba_denoise_brings_a_few_samples_closer_to_the_converged_frame(diffuse, tmp_path):
+    """``--mitsuba-denoise``: Open Image Denoise on the Mitsuba render (studio/mitsuba/oidn.py),
+    against the fixture's 128-spp frames (same scenes and seeds, no denoiser)."""
+    raw = _render(tmp_path / "raw", DIFFUSE_RECIPE, "mitsuba", count=2, seed=3, extra=("--mitsuba-spp", "4"))
+    den = _render(
+        tmp_path / "den",
+        DIFFUSE_RECIPE,
+        "mitsuba",
+        count=2,
+        seed=3,
+        extra=("--mitsuba-spp", "4", "--mitsuba-denoise", "high"),
+    )
+    for ref_dir, raw_dir, den_dir in zip(list_frames(diffuse["mitsuba"]), list_frames(raw), list_frames(den)):
+        ref = load_frame(ref_dir, fields=("rgb",)).rgb.astype(np.float64)
+        err_raw = np.abs(load_frame(raw_dir, fields=("rgb",)).rgb - ref).mean()
+        err_den = np.abs(load_frame(den_dir, fields=("rgb",)).rgb - ref).mean()
+        assert err_den < 0.7 * err_raw, (err_den, err_raw)
+    (rec_raw, *_), (rec_den, *_) = (list(read_manifest(d).values()) for d in (raw, den))
+    assert rec_raw["mitsuba"]["denoise"] is None and rec_raw["timings_s"]["mitsuba_denoise"] == 0
+    assert rec_den["mitsuba"]["denoise"] == {"quality": "HIGH", "prefilter": "FAST"}
+    assert rec_den["timings_s"]["mitsuba_denoise"] > 0
+    assert "oidn" in rec_den["mitsuba"]["versions"] and "oidn" not in rec_raw["mitsuba"]["versions"]
+
+
 def test_resume_skips_finished_mitsuba_frames(diffuse):
     out = diffuse["mitsuba"]
     before = {p.name: p.stat().st_mtime_ns for p in list_frames(out)}
@@ -196,6 +220,7 @@ def test_camera_render_module_rerenders_a_frame_in_place(diffuse, tmp_path):
     seed = (spec["frame_entropy"][0] ^ spec["index"]) % 2**31
     cmd = [sys.executable, "-m", "studio.mitsuba.camera_render", str(frame), "--spp", "128",
            "--max-depth", str(record["mitsuba"]["max_depth"]), "--seed", str(seed)]  # fmt: skip
+    assert record["mitsuba"]["denoise"] is None  # the default: the raw render, re-rendered as such
     proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
     a = load_frame(src, fields=("rgb", "z_depth"))

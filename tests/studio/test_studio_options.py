@@ -80,3 +80,27 @@ def test_a_renderer_the_recipe_misspells_is_refused_naming_the_key(tmp_path):
     bad = _recipe_with(tmp_path, 'renderer = "mitsubaa"')
     with pytest.raises(RecipeError, match=r"tabletop\.toml.*recipe\.renderer.*mitsubaa"):
         config_from_args(_parsed("--recipe", bad, "--count", "1", "--out", str(tmp_path / "o")))
+
+
+def test_mitsuba_denoise_reaches_the_render_process(tmp_path, monkeypatch):
+    from studio.mitsuba import renderer as mitsuba_renderer
+
+    monkeypatch.setattr(mitsuba_renderer, "resolve_mitsuba_python", lambda requested: "python3")
+    base = [
+        "--recipe",
+        "scenes/tabletop.toml",
+        "--count",
+        "1",
+        "--out",
+        str(tmp_path / "o"),
+        "--renderer",
+        "mitsuba",
+    ]
+    assert config_from_args(_parsed(*base)).mitsuba.denoise_quality is None  # off by default
+    cfg = config_from_args(_parsed(*base, "--mitsuba-denoise", "balanced"))
+    assert cfg.mitsuba.denoise_quality == "BALANCED" and cfg.mitsuba.denoise_prefilter == "FAST"
+    cmd = mitsuba_renderer.camera_render_command(tmp_path, cfg.mitsuba, "AgX", 0, tmp_path / "t.json")
+    i = cmd.index("--denoise-quality")
+    assert cmd[i : i + 4] == ["--denoise-quality", "BALANCED", "--denoise-prefilter", "FAST"]
+    with pytest.raises(SystemExit):
+        _parsed(*base, "--mitsuba-denoise", "ultra")
