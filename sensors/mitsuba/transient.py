@@ -112,12 +112,24 @@ def footprint_rays(
     sy = s // sub
     sx = s - sy * sub
 
-    def gather3(a):
-        a = np.ascontiguousarray(a, dtype=np.float32)
+    # Every vector in world coordinates, rotated here in float64: the pose reaches the kernels as
+    # per-footprint arrays, not as scalars, so the same scene seen from another pose runs the very
+    # kernels it compiled before (Dr.Jit's cache is keyed by the code; a pose of literals changes
+    # it, and so does a one-element array, which a kernel loads as a scalar with an alignment
+    # that follows its memory: such arrays are padded to two entries).
+    m = np.asarray(world_from_sensor, dtype=np.float64)
+    rot, t = m[:3, :3], m[:3, 3]
+
+    def padded(a: np.ndarray) -> np.ndarray:
+        return np.ascontiguousarray(np.concatenate([a, a]) if len(a) == 1 else a, dtype=np.float32)
+
+    def gather3(a, to_world: bool = True):
+        a = np.asarray(a, dtype=np.float64)
+        a = padded(a @ rot.T if to_world else a)
         return dr.gather(mi.Vector3f, mi.Vector3f(a[:, 0], a[:, 1], a[:, 2]), n)
 
     def gather1(a):
-        return dr.gather(mi.Float, mi.Float(np.ascontiguousarray(a, dtype=np.float32)), n)
+        return dr.gather(mi.Float, mi.Float(padded(np.asarray(a, dtype=np.float64))), n)
 
     anchor, au, av = gather3(footprints.anchor), gather3(footprints.axis_u), gather3(footprints.axis_v)
     normal, apn = gather3(footprints.normal), gather3(footprints.aperture_normal)
@@ -125,19 +137,15 @@ def footprint_rays(
     jitter = sampler.next_2d()
     u = (2.0 * (mi.Float(sx) + jitter.x) / sub - 1.0) * hu
     v = (2.0 * (mi.Float(sy) + jitter.y) / sub - 1.0) * hv
-    p = anchor + u * au + v * av
+    p = anchor + u * au + v * av  # from the receiver to the footprint point, world axes
     r = dr.norm(p)
-    d_sensor = p / r
+    d_world = p / r
     h = dr.dot(anchor, normal)
-    cos_ap = dr.maximum(dr.dot(d_sensor, apn), 0.0)
+    cos_ap = dr.maximum(dr.dot(d_world, apn), 0.0)
     weight = (4.0 * hu * hv / (sub * sub * spp)) * h / (r * r * r) * cos_ap
-    m = np.asarray(world_from_sensor, dtype=np.float64)
-    rot = mi.Matrix3f(m[:3, :3].astype(np.float32).tolist())
-    d_world = dr.normalize(rot @ d_sensor)
-    origin = mi.Point3f(*[float(x) for x in m[:3, 3]])
-    if footprints.origin is not None:
-        origin = origin + rot @ gather3(footprints.origin)
-    ray = mi.Ray3f(origin, d_world)
+    offsets = np.zeros((footprints.count, 3)) if footprints.origin is None else footprints.origin @ rot.T
+    origin = gather3(t[None, :] + offsets, to_world=False)
+    ray = mi.Ray3f(mi.Point3f(origin), d_world)
     row = n // cols
     col = n - row * cols
     pos = mi.Vector2f(mi.Float(col * sub + sx) + 0.5, mi.Float(row * sub + sy) + 0.5)
