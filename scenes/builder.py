@@ -22,6 +22,8 @@ from scenes.materials import (
     texture_family,
     texture_nir_relation,
 )
+from scenes.objects import OBJECTS
+from scenes.objects import parts as object_parts
 from scenes.palettes import sample_palette
 from scenes.schema import PRIMITIVES, Dist, Recipe, RecipeError
 from scenes.spec import LightSpec, MaterialSpec, ObjectSpec, WorldSpec
@@ -201,8 +203,11 @@ class Builder:
         mesh_probability: float = 0.0,
         on_surface_z: float | None = None,
         shapes: Dist | None = None,
+        max_height_m: float = math.inf,
     ):
-        """A random clutter primitive of overall size ``size_m`` resting on ``on_surface_z``."""
+        """A random clutter primitive of overall size ``size_m`` resting on ``on_surface_z``, or one
+        of the objects of :mod:`scenes.objects` (its footprint at most ``size_m``, its height at
+        most ``max_height_m``)."""
         rng = self.rng
         if mesh_dir and rng.uniform() < mesh_probability:
             files = sorted(p for p in Path(mesh_dir).iterdir() if p.suffix.lower() in MESH_SUFFIXES)
@@ -222,6 +227,10 @@ class Builder:
                 yaw=self.u(0, 360),
             )
         shape = shapes.sample(rng) if shapes is not None else str(rng.choice(list(PRIMITIVES)))
+        if shape in OBJECTS:
+            return self.small_object(
+                shape, location, size_m, material_id, group, role, on_surface_z, max_height_m
+            )
         kw: dict = {}
         if shape == "box":
             size = (size_m * self.u(0.4, 1.0), size_m * self.u(0.4, 1.0), size_m * self.u(0.3, 1.0))
@@ -243,6 +252,44 @@ class Builder:
         return self._rest(
             shape, location, size, material_id, group, role, on_surface_z, yaw=self.u(0, 360), **kw
         )
+
+    def small_object(
+        self,
+        kind: str,
+        location,
+        cap_m: float,
+        material_id: int,
+        group: str,
+        role: str,
+        on_surface_z=None,
+        max_height_m: float = math.inf,
+    ) -> ObjectSpec:
+        """A believable object of ``kind`` (:data:`scenes.objects.OBJECTS`) at ``location``, its
+        footprint at most ``cap_m`` and its height at most ``max_height_m``, standing on
+        ``on_surface_z`` (else on ``location``'s z), at a random yaw: its parts
+        (:func:`scenes.objects.parts`) as instances of ``group``, all of ``material_id``. Returns
+        its first part."""
+        yaw = self.u(0, 360)
+        c, s = math.cos(math.radians(yaw)), math.sin(math.radians(yaw))
+        x, y, z = location
+        base = z if on_surface_z is None else on_surface_z
+        first = None
+        for part in object_parts(kind, self.rng, cap_m, max_height_m):
+            px, py, pz = part.centre_m
+            rx, ry, rz = part.rotation_deg
+            kw = {"bevel_m": r9(part.bevel_m)} if part.bevel_m > 0 else {}
+            o = self.add(
+                part.shape,
+                (x + c * px - s * py, y + s * px + c * py, base + pz),
+                part.size_m,
+                material_id,
+                group,
+                role,
+                rotation=(rx, ry, yaw + rz),
+                **kw,
+            )
+            first = first or o
+        return first
 
     def _rest(self, shape, location, size, mid, group, role, on_surface_z, yaw=0.0, **kw):
         x, y, z = location

@@ -215,6 +215,7 @@ def _shelf_fill(b: Builder, f: Frame, x0, x1, z, gap, d, books, item_mat, shapes
                     "shelf_item",
                     on_surface_z=z,
                     shapes=shapes,
+                    max_height_m=gap * 0.9,
                 )
             x += size + b.u(0.02, 0.1)
         x += b.u(0.0, 0.15) if b.rng.uniform() < 0.3 else 0.0

@@ -30,6 +30,7 @@ from scenes.assets import AssetError, AssetLibrary, scan_library
 from scenes.camera_pose import CAPTURE_MODELS
 from scenes.layouts import LAYOUTS
 from scenes.materials import PATTERNS
+from scenes.objects import OBJECTS
 from scenes.palettes import PALETTES, albedo_problem
 from scenes.schema import CHOICE, PRIMITIVES, C, Dist, F, Field, I, Layout, M, Recipe, RecipeError
 
@@ -480,7 +481,7 @@ def _validate_plain(value, field: Field, kp: str, fail):
 def _validate_name(value, kind: str, kp: str, fail, materials):
     """A shape / material class / pattern family name, or ``{choice = [...]}`` of them."""
     if kind == "shape":
-        valid, what = PRIMITIVES, "shape"
+        valid, what = PRIMITIVES + OBJECTS, "shape"
     elif kind == "pattern":
         valid, what = PATTERNS, "pattern"
     else:

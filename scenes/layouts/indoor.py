@@ -525,8 +525,15 @@ def clutter_fields(where: str, count: int | None = None, size_m=None) -> dict[st
     return {
         "clutter": I(0, 200, count, f"loose objects on {where}"),
         "clutter_size_m": F(0.02, 2.0, size_m, "clutter object size, metres"),
-        "clutter_shapes": S("primitive of each clutter object (box/cylinder/sphere/cone/torus/blob)"),
+        "clutter_shapes": S(
+            "shape of each clutter object: a primitive (box/cylinder/sphere/cone/torus/blob) "
+            "or an object of scenes/objects.py (mug/bottle/can/book/papers/cable/ball)"
+        ),
     }
+
+
+TOP_PLACEMENT_TRIES = 12
+"""Positions tried on a top for one clutter object before it is left out (the top is full)."""
 
 
 def surface_clutter(
@@ -545,6 +552,7 @@ def surface_clutter(
     xlim, ylim = (-shell.W / 2, shell.W / 2), (-shell.D / 2, shell.D / 2)
     shapes = b.recipe.get(section, "clutter_shapes")
     mesh = (b.draw(section, "mesh_dir"), b.draw(section, "mesh_probability")) if meshes else ("", 0.0)
+    placed: list[tuple[float, float, float, float]] = []  # (x, y, radius, top z) of what stands on tops
     for _ in range(b.draw(section, "clutter")):
         size = b.draw(section, "clutter_size_m")
         mat = b.material(section, "clutter_material")
@@ -552,7 +560,13 @@ def surface_clutter(
             x, y, z, w, d, yaw = tops[int(b.rng.integers(len(tops)))]
             s = min(size, 0.9 * w, 0.9 * d)  # desk tops leave a strip in front of the monitors
             f = Frame(b, x, y, yaw, "")
-            loc = f.at(b.u(-w / 2 + s / 2, w / 2 - s / 2), b.u(-d / 2 + s / 2, d / 2 - s / 2), 0.0)
+            for _try in range(TOP_PLACEMENT_TRIES):  # a free spot: clutter does not stand inside clutter
+                loc = f.at(b.u(-w / 2 + s / 2, w / 2 - s / 2), b.u(-d / 2 + s / 2, d / 2 - s / 2), 0.0)
+                if all(math.dist(loc[:2], q[:2]) >= s / 2 + q[2] for q in placed if abs(q[3] - z) < 0.05):
+                    break
+            else:
+                continue
+            placed.append((loc[0], loc[1], s / 2, z))
             b.primitive(loc, s, mat, b.group("clutter"), "clutter", *mesh, on_surface_z=z, shapes=shapes)
         else:
             p = foot.place(size * 0.75, xlim, ylim)

@@ -22,7 +22,10 @@ TABLETOP: dict[str, Field] = {
     "floor_material": SAME("wall_material", "class of the floor under the table"),
     "objects": I(0, 200, doc="objects on the table"),
     "object_size_m": F(0.005, 1.0, doc="object size, metres"),
-    "object_shapes": S("primitive of each object (box/cylinder/sphere/cone/torus/blob)"),
+    "object_shapes": S(
+        "shape of each object: a primitive (box/cylinder/sphere/cone/torus/blob) "
+        "or an object of scenes/objects.py (mug/bottle/can/book/papers/cable/ball)"
+    ),
     "object_material": M(doc="class of the objects"),
     "thin_objects": I(0, 50, 2, "pens, wires and sticks (radius below 5 mm)"),
     "mesh_dir": Field("path", default="", doc="optional folder of OBJ/PLY/glTF meshes"),

@@ -408,7 +408,7 @@ def test_doors_stand_on_the_floor_against_a_wall_clear_of_windows():
     from scenes.layouts.indoor import DOOR_HEIGHT_M, DOOR_WIDTH_M
 
     doors = 0
-    for spec in _specs("indoor_room", 20) + _specs("office", 10) + _specs("kitchen", 10):
+    for spec in _specs("indoor_room", 30) + _specs("office", 15) + _specs("kitchen", 15):
         walls = [o for o in spec.objects if o.role == "wall"]
         groups = _groups(spec)
         panes = [o for o in spec.objects if o.role == "window"]

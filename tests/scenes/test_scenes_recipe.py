@@ -184,7 +184,7 @@ def _base_text():
         ("metallic = 1.0", "metallic = 1.0\nshininess = 3", "materials.metal.shininess", "unknown key"),
         ("back_wall = true", "back_wall = 1", "tabletop.back_wall", "expected true/false"),
         (
-            'object_shapes = {choice = ["box"',
+            'object_shapes = {choice = ["mug"',
             'object_shapes = {choice = ["cube"',
             "tabletop.object_shapes.choice[0]",
             "unknown shape",
