@@ -277,7 +277,6 @@ class Builder:
         for part in object_parts(kind, self.rng, cap_m, max_height_m):
             px, py, pz = part.centre_m
             rx, ry, rz = part.rotation_deg
-            kw = {"bevel_m": r9(part.bevel_m)} if part.bevel_m > 0 else {}
             o = self.add(
                 part.shape,
                 (x + c * px - s * py, y + s * px + c * py, base + pz),
@@ -286,7 +285,6 @@ class Builder:
                 group,
                 role,
                 rotation=(rx, ry, yaw + rz),
-                **kw,
             )
             first = first or o
         return first

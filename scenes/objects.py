@@ -32,7 +32,6 @@ class Part(NamedTuple):
     size_m: tuple[float, float, float]
     rotation_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)
     """Its own XYZ rotation, before the object's yaw."""
-    bevel_m: float = 0.0
 
 
 def _mug(rng) -> list[Part]:
@@ -180,9 +179,7 @@ def parts(kind: str, rng: np.random.Generator, cap_m: float, max_height_m: float
     if scale < 1.0:
         out = [
             p._replace(
-                centre_m=tuple(c * scale for c in p.centre_m),
-                size_m=tuple(s * scale for s in p.size_m),
-                bevel_m=p.bevel_m * scale,
+                centre_m=tuple(c * scale for c in p.centre_m), size_m=tuple(s * scale for s in p.size_m)
             )
             for p in out
         ]
