@@ -68,7 +68,9 @@ def _can(rng) -> list[Part]:
 
 
 def _book(rng, z0: float = 0.0, dx: float = 0.0, dy: float = 0.0, yaw: float = 0.0) -> list[Part]:
-    """A closed book lying flat: two boards and a spine around a slightly smaller page block."""
+    """A closed book lying flat: a spine of the full thickness on its left edge, two boards from the
+    spine to the fore-edge, and a page block between them set back 3-5 mm (no two outer faces are
+    coplanar: a ray tracer would pick either surface of a coplanar pair by rounding)."""
     w, length, t = rng.uniform(0.13, 0.21), rng.uniform(0.19, 0.30), rng.uniform(0.012, 0.05)
     board = min(0.0025, t / 6)
     c, s = math.cos(math.radians(yaw)), math.sin(math.radians(yaw))
@@ -77,12 +79,18 @@ def _book(rng, z0: float = 0.0, dx: float = 0.0, dy: float = 0.0, yaw: float = 0
         return (dx + c * x - s * y, dy + s * x + c * y)
 
     rot = (0.0, 0.0, yaw)
+    cover_x = board / 2  # the boards run from the spine's inner face to the fore-edge
+    pages_w = w - board - 0.005
     return [
-        Part("box", (*at(0.0, 0.0), z0 + board / 2), (w, length, board), rot),
-        Part("box", (*at(0.0, 0.0), z0 + t - board / 2), (w, length, board), rot),
+        Part("box", (*at(cover_x, 0.0), z0 + board / 2), (w - board, length, board), rot),
+        Part("box", (*at(cover_x, 0.0), z0 + t - board / 2), (w - board, length, board), rot),
         Part("box", (*at(-w / 2 + board / 2, 0.0), z0 + t / 2), (board, length, t), rot),
-        # the pages, set back 2-3 mm from the boards' edges
-        Part("box", (*at(0.0, 0.0), z0 + t / 2), (w - 0.005, length - 0.006, t - 2 * board), rot),
+        Part(
+            "box",
+            (*at(-w / 2 + board + pages_w / 2, 0.0), z0 + t / 2),
+            (pages_w, length - 0.006, t - 2 * board),
+            rot,
+        ),
     ]
 
 
