@@ -38,6 +38,7 @@ if str(ROOT) not in sys.path:
 
 from bench.bench_studio import psnr  # noqa: E402
 from bench.studio_quality_time import render  # noqa: E402
+from studio.passes_defaults import DEFAULTS  # noqa: E402
 
 RECIPES = ("indoor_room", "office", "kitchen", "tabletop", "street")
 SPP = {"cycles": (4, 8, 16, 32), "mitsuba": (16, 64, 256), "mitsuba_oidn": (4, 16, 64)}
@@ -45,7 +46,14 @@ SPP = {"cycles": (4, 8, 16, 32), "mitsuba": (16, 64, 256), "mitsuba_oidn": (4, 1
 without a denoiser (its default) and Mitsuba with Open Image Denoise (``--mitsuba-denoise HIGH``)."""
 REFERENCE = {"cycles": "cycles", "mitsuba": "mitsuba", "mitsuba_oidn": "mitsuba"}
 """Route -> the renderer whose reference it is scored against."""
-CYCLES_DEFAULT_SPP = 16
+LABELS = {"cycles": "Cycles + OIDN", "mitsuba": "Mitsuba", "mitsuba_oidn": "Mitsuba + OIDN"}
+"""Route -> its name in the table and the plot."""
+CYCLES_DEFAULT_SPP = DEFAULTS["samples"]
+
+
+def cycles_default(rows: dict) -> dict:
+    """The Cycles point at ``dtof render``'s default sample count."""
+    return next(p for p in rows["cycles"] if p["spp"] == CYCLES_DEFAULT_SPP)
 
 
 def _flags(route: str, spp: int, reference: bool = False) -> list[str]:
@@ -115,8 +123,7 @@ def measure(args) -> dict:
                     }
                 )
             rows[renderer] = points
-        default = next(p for p in rows["cycles"] if p["spp"] == CYCLES_DEFAULT_SPP)
-        rows["mitsuba_at_cycles_default_psnr"] = equal_noise(rows["mitsuba"], default["psnr_db"])
+        rows["mitsuba_at_cycles_default_psnr"] = equal_noise(rows["mitsuba"], cycles_default(rows)["psnr_db"])
         results[recipe] = rows
     return results
 
@@ -124,15 +131,14 @@ def measure(args) -> dict:
 def table(results: dict) -> str:
     """Markdown: per recipe, Cycles' default (s / dB), each Mitsuba point, and raw Mitsuba at equal noise."""
     m_routes = [(r, n) for r in ("mitsuba", "mitsuba_oidn") for n in SPP[r]]
-    names = {"mitsuba": "Mitsuba", "mitsuba_oidn": "Mitsuba + OIDN"}
     lines = [
-        f"| recipe | Cycles {CYCLES_DEFAULT_SPP} spp + OIDN: s / dB | "
-        + " | ".join(f"{names[r]} {n} spp: s / dB" for r, n in m_routes)
+        f"| recipe | {LABELS['cycles']} {CYCLES_DEFAULT_SPP} spp: s / dB | "
+        + " | ".join(f"{LABELS[r]} {n} spp: s / dB" for r, n in m_routes)
         + " | Mitsuba at Cycles' PSNR: spp, s |",
         "|---|---|" + "---|" * len(m_routes) + "---|",
     ]
     for recipe, rows in results.items():
-        c = next(p for p in rows["cycles"] if p["spp"] == CYCLES_DEFAULT_SPP)
+        c = cycles_default(rows)
         eq = rows["mitsuba_at_cycles_default_psnr"]
         cells = []
         for r, n in m_routes:
@@ -157,14 +163,9 @@ def plot(results: dict, path: Path, width: int, height: int) -> None:
 
     fig, axes = plt.subplots(1, len(results), figsize=(4.2 * len(results), 3.8), squeeze=False)
     for ax, (recipe, rows) in zip(axes[0], results.items()):
-        routes = (
-            ("cycles", "C0", "Cycles + OIDN"),
-            ("mitsuba", "C1", "Mitsuba"),
-            ("mitsuba_oidn", "C2", "Mitsuba + OIDN"),
-        )
-        for renderer, colour, label in routes:
-            pts = rows[renderer]
-            ax.plot([p["total_s"] for p in pts], [p["psnr_db"] for p in pts], "o-", c=colour, label=label)
+        for i, (route, label) in enumerate(LABELS.items()):
+            pts = rows[route]
+            ax.plot([p["total_s"] for p in pts], [p["psnr_db"] for p in pts], "o-", c=f"C{i}", label=label)
             for p in pts:
                 ax.annotate(
                     f"{p['spp']}",
@@ -174,7 +175,7 @@ def plot(results: dict, path: Path, width: int, height: int) -> None:
                     textcoords="offset points",
                 )
         eq = rows["mitsuba_at_cycles_default_psnr"]
-        c = next(p for p in rows["cycles"] if p["spp"] == CYCLES_DEFAULT_SPP)
+        c = cycles_default(rows)
         ax.axhline(c["psnr_db"], color="0.6", lw=0.8, ls="--")
         if eq["total_s"] is not None:
             ax.plot([eq["total_s"]], [c["psnr_db"]], "x", c="C1", ms=8, label="Mitsuba, equal noise (fit)")

@@ -325,9 +325,9 @@ def _render_frame_mitsuba(
     t["mitsuba_ground_truth"] = mt.get("ground_truth", 0.0)
     t["mitsuba_startup"] = mt["load_variant"]
     t["mitsuba_write"] = mt["write"]
-    t["mitsuba_denoise"] = mt.get("denoise", 0.0)
+    t["mitsuba_denoise"] = mt["denoise"]
     t["_mitsuba"] = {
-        k: result.get(k) for k in ("variant", "spp", "max_depth", "denoise", "view_transform", "versions")
+        k: result[k] for k in ("variant", "spp", "max_depth", "denoise", "view_transform", "versions")
     }
     return t
 
