@@ -175,7 +175,7 @@ def _add_mitsuba_arguments(parser: argparse.ArgumentParser) -> None:
         default=None,
         metavar="QUALITY",
         help="denoise the Mitsuba render with Open Image Denoise at this quality: "
-        f"{', '.join(DENOISE_QUALITIES)} (default: none; measured +1.3-2.5 dB PSNR at 16-64 spp, "
+        f"{', '.join(DENOISE_QUALITIES)} (default: none; measured +1.7-3.5 dB PSNR at 16-64 spp, "
         "docs/benchmarks.md)",
     )
 
