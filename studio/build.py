@@ -141,6 +141,7 @@ def _material(m: MaterialSpec, bump: bool = False):
 def _fill_material(mat, nt, m: MaterialSpec, bump: bool) -> None:
     mat.pass_index = m.material_id
     bsdf = next(n for n in nt.nodes if n.type == "BSDF_PRINCIPLED")
+    surface = bsdf
     color = (*m.base_color, 1.0)
     _principled(bsdf, color, m)
     aov_c = nt.nodes.new("ShaderNodeOutputAOV")
@@ -162,9 +163,7 @@ def _fill_material(mat, nt, m: MaterialSpec, bump: bool) -> None:
         ):
             nt.links.new(sock, target)
         if not image:  # an image lookup is cheap: every ray sees the texture
-            mixed = _diffuse_rays_plain(nt, bsdf, m)
-            out = next(node for node in nt.nodes if node.type == "OUTPUT_MATERIAL")
-            nt.links.new(mixed.outputs[0], out.inputs["Surface"])
+            surface = _diffuse_rays_plain(nt, bsdf, m)
         # where studio/bake.py finds the pattern's outputs in a copy of this material
         mat[PATTERN_SOCKETS] = [[s.node.name, s.identifier] for s in (col, rough, nir, height)]
         if bump and m.bump > 0 and image and m.texture_normal:
@@ -176,6 +175,11 @@ def _fill_material(mat, nt, m: MaterialSpec, bump: bool) -> None:
             node.inputs["Distance"].default_value = BUMP_DISTANCE_M
             nt.links.new(height, node.inputs["Height"])
             nt.links.new(node.outputs["Normal"], compat.principled_input(bsdf, "Normal"))
+    if m.transmission >= 0.5:
+        surface = _shadow_transparent(nt, surface, m)
+    if surface is not bsdf:
+        out = next(node for node in nt.nodes if node.type == "OUTPUT_MATERIAL")
+        nt.links.new(surface.outputs[0], out.inputs["Surface"])
     mat.diffuse_color = color
     for key in ("nir_reflectance", "roughness", "metallic", "transmission", "ior"):
         mat[f"dtof_{key}"] = float(getattr(m, key))
@@ -220,6 +224,27 @@ def _diffuse_rays_plain(nt, textured, m: MaterialSpec):
     nt.links.new(direct, mix.inputs[0])
     nt.links.new(plain.outputs[0], mix.inputs[1])
     nt.links.new(textured.outputs[0], mix.inputs[2])
+    return mix
+
+
+GLASS_SHADOW_TRANSMITTANCE = 0.92
+"""Share of light a transmissive surface (a window pane, a glass) passes to a shadow ray: clear
+float glass at normal incidence reflects about 4 % at each face (Fresnel at n = 1.5)."""
+
+
+def _shadow_transparent(nt, surface, m: MaterialSpec):
+    """``surface`` for every ray but shadow rays, which pass through as through a clear filter of
+    the base colour times :data:`GLASS_SHADOW_TRANSMITTANCE`. With refractive caustics off (as the
+    studio renders, studio/passes.py) Cycles blocks the light sampled through glass, so no sun
+    or sky reached a room through its windows: the sun patches and window shadows of real rooms
+    were missing, and daylight came in only through an open side."""
+    path = nt.nodes.new("ShaderNodeLightPath")
+    clear = nt.nodes.new("ShaderNodeBsdfTransparent")
+    write_socket(clear.inputs["Color"], (*(c * GLASS_SHADOW_TRANSMITTANCE for c in m.base_color), 1.0))
+    mix = nt.nodes.new("ShaderNodeMixShader")
+    nt.links.new(path.outputs["Is Shadow Ray"], mix.inputs[0])
+    nt.links.new(surface.outputs[0], mix.inputs[1])
+    nt.links.new(clear.outputs[0], mix.inputs[2])
     return mix
 
 

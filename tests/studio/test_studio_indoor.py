@@ -132,3 +132,56 @@ def test_bevel_is_in_the_exported_mesh(tmp_path):
     edge = local[(local[:, 0] > half[0] - BEVEL_M) & (local[:, 2] > half[2] - BEVEL_M)]
     d = np.hypot(half[0] - BEVEL_M - edge[:, 0], half[2] - BEVEL_M - edge[:, 2])
     assert d.max() == pytest.approx(BEVEL_M, rel=0.05), "the bevel profile is an arc of radius bevel_m"
+
+
+def _glass_spec() -> SceneSpec:
+    """A grey floor under a sun straight overhead, a clear glass pane 0.5 m above the floor's
+    y > 0.2 m and a camera 3 m up looking straight down (it sees y -1.7..1.7 m across its width)."""
+    M = np.eye(4)
+    M[:3, :3], M[:3, 3] = look_rotation(0.0, -90.0, 0.0), (0.0, 0.0, 3.0)
+    mats = (
+        MaterialSpec(1, "m001_floor", "test", (0.5, 0.5, 0.5), 0.5, 0.9, 0.0, 0.0, 1.5),
+        MaterialSpec(2, "m002_glass", "test", (1.0, 1.0, 1.0), 0.06, 0.0, 0.0, 1.0, 1.5),
+    )
+    objs = (
+        ObjectSpec(
+            1, "o0001_floor", "box", (0.0, 0.0, -0.05), (0.0, 0.0, 0.0), (6.0, 6.0, 0.1), 1, "room", "floor"
+        ),
+        ObjectSpec(
+            2, "o0002_window", "box", (0.0, 1.0, 0.5), (0.0, 0.0, 0.0), (3.0, 1.6, 0.006), 2, "w", "window"
+        ),
+    )
+    return SceneSpec(
+        spec_version=SPEC_VERSION,
+        recipe="test_glass",
+        recipe_sha256="",
+        dataset_seed=0,
+        index=0,
+        frame_entropy=(0, 0),
+        camera_attempts=1,
+        camera=CameraSpec(W, H, 60.0, tuple(tuple(r) for r in M.tolist()), 0.01, 50.0),
+        world=WorldSpec((0.5, 0.6, 0.8), 0.02, 0.0),
+        materials=mats,
+        objects=objs,
+        lights=(LightSpec("sun", "sun", (0, 0, 10), (0.0, 0.0, 0.0), 3.0, (1, 1, 1), 0.5, 0.5),),
+    )
+
+
+def test_sunlight_passes_through_window_glass(tmp_path):
+    """Cycles renders with refractive caustics off, and then a glass BSDF blocks the light sampled
+    through it: rooms got no sun or sky through their windows. Shadow rays now pass glass as a
+    clear filter (92 %, two Fresnel faces' worth), so the floor under a pane is sunlit."""
+    spec_path = tmp_path / "glass.json"
+    spec_path.write_text(spec_to_json(_glass_spec()))
+    out = tmp_path / "ds"
+    proc = run_render(
+        ["--spec", str(spec_path), "--out", str(out), "--samples", "8", "--no-denoise", "--threads", "2"]
+    )
+    assert proc.returncode == 0, proc.stderr
+    (folder,) = list_frames(out)
+    grey = load_frame(folder).rgb.astype(np.float64).mean(axis=2)
+    # the outer thirds of the image: one is the floor under the pane (which side is the camera's
+    # business), the other open floor; both sunlit (the pane cast a shadow: 5 against 169)
+    sides = sorted((grey[8:-8, 2 : W // 3].mean(), grey[8:-8, -W // 3 : -2].mean()))
+    assert sides[1] > 120, sides  # sunlit
+    assert sides[0] > 0.8 * sides[1], sides  # 0.93: what the glass passes twice
