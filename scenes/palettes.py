@@ -17,6 +17,11 @@ Sources of the ranges (values read from them and rounded; not copied tables):
   Williams, PPG as summarised by e.g. e-designcompany.com/what-is-light-reflectance-value-of-colour,
   villepaintersinc.com/light-reflective-value-of-paint). Chroma of real surface colours is bounded
   by Pointer's gamut (Pointer 1980, Color Res. Appl. 5:145); muted tones are C* < 25.
+- Ceiling paint: ceilings are painted white or off-white ("ceiling white", LRV 80-93), and
+  lighting design asks them to be: the IES (ANSI/IES RP-1, office lighting) recommends ceiling
+  reflectances of 80 % or more and CIBSE (SLL Code for Lighting) 0.7-0.9, against 0.5-0.7 for
+  walls. So the ceiling palette is the wall palette's whites and light greys, with muted tones a
+  small share and no deep or saturated colours.
 - Concrete, asphalt, stone, soil: the DONTNOD albedo chart (linear albedo; reproduced at
   docs.studio-397.com "PBR authoring"): new asphalt 0.04-0.05, aged 0.10-0.18, new concrete
   0.40-0.55, aged concrete 0.20-0.30, white cement 0.70-0.80, rock 0.30-0.40, red/brown roof
@@ -202,6 +207,17 @@ PALETTES: dict[str, Palette] = {
             Swatch("muted colour", (55.0, 88.0), (8.0, 25.0), ANY, 0.09),
             Swatch("deep muted", (30.0, 55.0), (5.0, 25.0), ANY, 0.01),
             Swatch("saturated accent", (35.0, 75.0), (30.0, 60.0), ANY, 0.02),
+        ),
+    ),
+    "ceiling_paint": Palette(
+        "ceiling_paint",
+        "plaster",
+        (
+            Swatch("white", (93.0, 97.0), (0.0, 3.0), ANY, 0.62),  # LRV 83-93
+            Swatch("warm off-white", (91.0, 95.0), (3.0, 8.0), (60.0, 100.0), 0.2),  # LRV 79-88
+            Swatch("cool off-white", (91.0, 95.0), (2.0, 6.0), (180.0, 280.0), 0.06),
+            Swatch("light grey", (88.0, 92.0), (0.0, 4.0), ANY, 0.08),  # LRV 72-80
+            Swatch("muted colour", (86.0, 91.0), (5.0, 15.0), ANY, 0.04),  # LRV 68-78
         ),
     ),
     "wood": Palette(

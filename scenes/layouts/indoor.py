@@ -23,7 +23,7 @@ from scenes.builder import (
 )
 from scenes.furniture import Shell, bevel, wall_point
 from scenes.schema import SAME, F, Field, I, M, S, Table
-from scenes.spec import LightSpec
+from scenes.spec import LightSpec, rotation_matrix_deg
 
 ROOM_SHELL: dict[str, Field] = {
     "width_m": F(1.5, 30.0, doc="room extent along x, metres"),
@@ -57,9 +57,15 @@ ROOM_SHELL: dict[str, Field] = {
     "radiator_material": SAME("window_frame_material", "class of radiators (e.g. a white paint class)"),
     "rugs": I(0, 10, 0, "rugs on the floor (thin bevelled slabs)"),
     "rug_material": SAME("floor_material", "class of rugs"),
+    "wall_shelves": I(0, 10, 0, "wall shelves (a board, floating or on two brackets) with objects on them"),
+    "wall_shelf_material": SAME("door_material", "class of wall shelf boards and brackets"),
+    "wall_shelf_items": I(0, 20, 3, "objects tried on each wall shelf (fewer where it is full)"),
+    "wall_shelf_item_shapes": S("shape of each wall shelf object (as clutter_shapes)"),
+    "wall_shelf_item_material": SAME("pot_material", "class of the objects on wall shelves"),
     "plants": I(0, 20, 0, "potted plants (pot, soil, displaced foliage)"),
     "plant_material": SAME("floor_material", "class of foliage (e.g. a foliage class)"),
     "pot_material": SAME("wall_material", "class of plant pots"),
+    "plant_trunk_material": SAME("plant_material", "class of potted trees' trunks (e.g. a wood class)"),
     "bevel_m": F(0.0, 0.05, {"uniform": [0.002, 0.008]}, "edge bevel of furniture boxes, metres"),
     "ceiling_lights": I(0, 20, 2, "area lights under the ceiling"),
     "lamp_fixture_probability": F(0.0, 1.0, 0.0, "chance that a ceiling light has a fixture (disc/pendant)"),
@@ -89,6 +95,13 @@ _NOT_TARGETS = (
     "socket",
     "radiator",
 )
+
+
+_WALL_HUNG = ("picture_", "wall_shelf_")
+"""Groups a camera does not aim at: pictures and wall shelves are seen in passing; aimed at, a
+picture or a shelf 15 cm deep frames mostly the bare wall round it (with them as targets, frames
+0-19 of indoor_room at 640x480 had flat blocks 0.362, two of them a shelf on a bare wall; without,
+0.309, the same scenes with sunlight through glass added: tools/measure_flatness.py, 2026-12-25)."""
 
 
 _OPEN_SIDE_OUTWARD_DEG = {0: -90.0, 1: 90.0, 2: 180.0, 3: 0.0}
@@ -123,7 +136,7 @@ def indoor(b: Builder, contents):
     # one look-at point per composition (a bookcase of 60 books is one target, like a chair)
     members: dict[str, list] = {}
     for o in b.objects:
-        if o.group not in _SHELL_GROUPS and o.role not in _NOT_TARGETS:
+        if o.group not in _SHELL_GROUPS and o.role not in _NOT_TARGETS and not o.group.startswith(_WALL_HUNG):
             members.setdefault(o.group, []).append(o.location_m)
     targets = [tuple(np.mean(locs, axis=0)) for locs in members.values()]
 
@@ -281,9 +294,9 @@ def _wall_free(shell: Shell, taken: list, side: int, a: float, w: float, gap: fl
 
 
 def _room_decor(b: Builder, shell: Shell, foot: Footprints) -> None:
-    """Skirting boards, doors, radiators, switches and sockets, framed pictures, rugs and potted
-    plants (``[room]`` decoration keys)."""
-    W, D, H = shell.W, shell.D, shell.H
+    """Skirting boards, doors, radiators, switches and sockets, rugs, potted plants, framed pictures
+    and wall shelves with objects (``[room]`` decoration keys)."""
+    W, D = shell.W, shell.D
     if b.rng.uniform() < b.draw("room", "skirting_probability"):
         mat, sh, sd = b.material("room", "skirting_material"), b.draw("room", "skirting_height_m"), 0.015
         for side in shell.sides():
@@ -292,19 +305,6 @@ def _room_decor(b: Builder, shell: Shell, foot: Footprints) -> None:
     doors = _doors(b, shell, foot)
     _radiators(b, shell)
     _wall_fixtures(b, shell, doors)
-    for _ in range(b.draw("room", "pictures")):
-        w, h = b.u(0.25, 1.2), b.u(0.25, 0.9)
-        side = int(b.rng.choice(shell.sides()))
-        half = shell.length(side) / 2 - w / 2 - 0.1
-        a = b.u(-half, half) if half > 0 else 0.0
-        if not _wall_free(shell, doors, side, a, w, 0.05):
-            continue
-        fd, fw = b.u(0.015, 0.04), b.u(0.015, 0.07)
-        f = Frame(b, *wall_point(side, a, fd / 2, W, D), b.group("picture"))
-        z = b.u(min(1.0 + h / 2, H - h / 2 - 0.1), max(min(1.0 + h / 2, H - h / 2 - 0.1), H - h / 2 - 0.3))
-        f.box(0, 0, z, (w, fd, h), b.shared("room", "window_frame_material", 2), "picture_frame", bevel(b))
-        art = (w - 2 * fw, 0.004, h - 2 * fw)
-        f.box(0, -fd / 2 - 0.001, z, art, b.shared("room", "picture_material", 3), "picture")
     for _ in range(b.draw("room", "rugs")):
         w, d, th = b.u(1.0, min(3.0, W * 0.7)), b.u(0.7, min(2.2, D * 0.7)), b.u(0.006, 0.015)
         x, y = b.u(-W / 2 + w / 2, W / 2 - w / 2), b.u(-D / 2 + d / 2, D / 2 - d / 2)
@@ -321,6 +321,118 @@ def _room_decor(b: Builder, shell: Shell, foot: Footprints) -> None:
         )
     for _ in range(b.draw("room", "plants")):
         _plant(b, shell, foot)
+    _pictures(b, shell, doors)  # wall things last: they keep clear of everything placed before
+    _wall_shelves(b, shell, doors)
+
+
+def _pictures(b: Builder, shell: Shell, doors: list[tuple[int, float, float]]) -> None:
+    """``room.pictures`` framed pictures (25-120 x 25-90 cm, their lower edge about 1 m
+    up or higher) on the walls where no window, door or object already placed is in the way."""
+    W, D, H = shell.W, shell.D, shell.H
+    for _ in range(b.draw("room", "pictures")):
+        w, h = b.u(0.25, 1.2), b.u(0.25, 0.9)
+        side = int(b.rng.choice(shell.sides()))
+        half = shell.length(side) / 2 - w / 2 - 0.1
+        a = b.u(-half, half) if half > 0 else 0.0
+        fd, fw = b.u(0.015, 0.04), b.u(0.015, 0.07)
+        z = b.u(min(1.0 + h / 2, H - h / 2 - 0.1), max(min(1.0 + h / 2, H - h / 2 - 0.1), H - h / 2 - 0.3))
+        if not _wall_free(shell, doors, side, a, w, 0.05) or not _wall_clear(
+            b, shell, side, a, w, fd + 0.004, z - h / 2, z + h / 2
+        ):
+            continue  # a window, a door or furniture against the wall (wall units, bookcases) is there
+        f = Frame(b, *wall_point(side, a, fd / 2, W, D), b.group("picture"))
+        f.box(0, 0, z, (w, fd, h), b.shared("room", "window_frame_material", 2), "picture_frame", bevel(b))
+        art = (w - 2 * fw, 0.004, h - 2 * fw)
+        f.box(0, -fd / 2 - 0.001, z, art, b.shared("room", "picture_material", 3), "picture")
+
+
+def _world_box(o) -> tuple[np.ndarray, np.ndarray]:
+    """The axis-aligned world bounding box (lo, hi corners, metres) of object ``o``'s rotated box."""
+    half = np.abs(np.array(rotation_matrix_deg(o.rotation_deg))) @ (np.asarray(o.size_m) / 2.0)
+    centre = np.asarray(o.location_m)
+    return centre - half, centre + half
+
+
+def _wall_clear(
+    b: Builder, shell: Shell, side: int, a: float, w: float, d: float, z0: float, z1: float
+) -> bool:
+    """Whether the slab of wall ``side`` ``w`` metres wide centred at ``a``, ``d`` metres deep from
+    the wall's face and from ``z0`` to ``z1`` metres high meets no object already placed (their
+    rotated boxes' world bounding boxes; the shell itself and its skirting do not count)."""
+    x0, y0, _ = wall_point(side, a - w / 2, 0.0, shell.W, shell.D)
+    x1, y1, _ = wall_point(side, a + w / 2, d, shell.W, shell.D)
+    lo = np.array([min(x0, x1), min(y0, y1), z0])
+    hi = np.array([max(x0, x1), max(y0, y1), z1])
+    for o in b.objects:
+        if o.group in _SHELL_GROUPS:
+            continue
+        olo, ohi = _world_box(o)
+        if np.all(olo < hi) and np.all(ohi > lo):
+            return False
+    return True
+
+
+WALL_SHELF_LENGTH_M = (0.5, 1.2)
+"""Wall shelf board lengths (furniture catalogues' floating shelves: 40-120 cm, most 60-100)."""
+WALL_SHELF_DEPTH_M = (0.15, 0.26)
+"""Wall shelf board depths, metres (catalogues: 15-25 cm; 25-26 cm for spice and book shelves)."""
+WALL_SHELF_HEIGHT_M = (1.1, 1.9)
+"""Height of a wall shelf's top face above the floor, metres (above worktops and desks)."""
+
+
+def _wall_shelves(b: Builder, shell: Shell, doors: list[tuple[int, float, float]]) -> None:
+    """``room.wall_shelves`` shelves on the walls where no window, door or object already placed is
+    in the way (:func:`_wall_clear` of the board, its brackets and the room above it): a board,
+    floating or on two bracket arms, with up to ``wall_shelf_items`` objects standing on it, side
+    by side along it (``wall_shelf_item_shapes``; the objects of :mod:`scenes.objects` are scaled to
+    the board's depth and the clearance above)."""
+    n = b.draw("room", "wall_shelves")
+    if not n:
+        return
+    shapes = b.recipe.get("room", "wall_shelf_item_shapes")
+    for _ in range(n):
+        w, d, t = b.u(*WALL_SHELF_LENGTH_M), b.u(*WALL_SHELF_DEPTH_M), b.u(0.018, 0.04)
+        side = int(b.rng.choice(shell.sides()))
+        half = shell.length(side) / 2 - w / 2 - 0.1
+        a = b.u(-half, half) if half > 0 else 0.0
+        z = b.u(WALL_SHELF_HEIGHT_M[0], min(WALL_SHELF_HEIGHT_M[1], shell.H - 0.5))  # the board's top
+        clearance = b.u(0.25, 0.4)
+        arm = b.u(0.1, 0.16) if b.rng.uniform() < 0.5 else 0.0  # bracket height below the board; 0: floating
+        if (
+            half <= 0
+            or not _wall_free(shell, doors, side, a, w, 0.05)
+            or not _wall_clear(b, shell, side, a, w, d, z - t - arm, z + clearance)
+        ):
+            continue
+        mat = b.shared("room", "wall_shelf_material")
+        f = Frame(b, *wall_point(side, a, 0.0, shell.W, shell.D), b.group("wall_shelf"))
+        f.box(0, -d / 2, z - t / 2, (w, d, t), mat, "wall_shelf", bevel(b))
+        if arm:  # L brackets: a plate on the wall and an arm under the board, 10-15 cm in from its ends
+            for sx in (-1.0, 1.0):
+                bx = sx * (w / 2 - b.u(0.1, 0.15))
+                f.box(bx, -0.002, z - t - arm / 2, (0.025, 0.004, arm), mat, "wall_shelf_bracket")
+                f.box(bx, -0.002 - 0.4 * d, z - t - 0.002, (0.025, 0.8 * d, 0.004), mat, "wall_shelf_bracket")
+        cap = 0.9 * d
+        taken: list[tuple[float, float]] = []  # (centre, half width) along the board
+        for _ in range(b.draw("room", "wall_shelf_items")):
+            s = cap * b.u(0.55, 1.0)
+            for _try in range(TOP_PLACEMENT_TRIES):
+                lx = b.u(-w / 2 + s / 2, w / 2 - s / 2)
+                if all(abs(lx - c) >= s / 2 + r for c, r in taken):
+                    break
+            else:
+                continue
+            taken.append((lx, s / 2))
+            b.primitive(
+                f.at(lx, -d / 2, 0.0),
+                s,
+                b.shared("room", "wall_shelf_item_material", 4),
+                f.g,
+                "shelf_item",
+                on_surface_z=z,
+                shapes=shapes,
+                max_height_m=0.9 * clearance,
+            )
 
 
 DOOR_WIDTH_M = (0.7, 0.95)
@@ -439,8 +551,17 @@ def _wall_fixtures(b: Builder, shell: Shell, doors: list[tuple[int, float, float
         f.box(0, 0, z, (pw, 0.012, 0.08), mat, role, 0.002)
 
 
+PLANT_TREE_PROBABILITY = 0.3
+"""Share of potted plants that are trees (a trunk with a crown: ficus, palms, olive trees in tubs);
+the rest are bushes whose foliage rises from the pot (most house plants)."""
+
+
 def _plant(b: Builder, shell: Shell, foot: Footprints) -> None:
-    """A pot on the floor with a stem and one to three displaced foliage blobs."""
+    """A pot (radius 0.1-0.25 m, 0.2-0.5 m tall) on the floor with displaced foliage blobs: a bush
+    of two to six blobs rising from inside the rim, each overlapping the one below and smaller, or
+    (with :data:`PLANT_TREE_PROBABILITY`) a trunk (``plant_trunk_material``) of 0.3-1.2 m running
+    into a crown of one to three blobs. The foliage stays within the footprint disc claimed (1.6 pot
+    radii; displacement aside)."""
     r = b.u(0.1, 0.25)
     p = foot.place(r * 1.6, (-shell.W / 2, shell.W / 2), (-shell.D / 2, shell.D / 2))
     if not p:
@@ -457,14 +578,30 @@ def _plant(b: Builder, shell: Shell, foot: Footprints) -> None:
         bevel_m=0.004,
     )
     leaves = b.shared("room", "plant_material")
-    stem_h = b.u(0.05, 0.9)
-    b.add("cylinder", (p[0], p[1], ph + stem_h / 2), (0.02, 0.02, stem_h), leaves, g, "stem")
-    for _ in range(int(b.rng.integers(1, 4))):
-        s = r * b.u(1.3, 2.6)
-        lx, ly = b.u(-r, r) * 0.6, b.u(-r, r) * 0.6
+    if b.rng.uniform() < PLANT_TREE_PROBABILITY:
+        trunk_h, trunk_d = b.u(0.3, 1.2), b.u(0.025, 0.06)
+        bark = b.shared("room", "plant_trunk_material")
+        b.add("cylinder", (p[0], p[1], ph + trunk_h / 2), (trunk_d, trunk_d, trunk_h), bark, g, "stem")
+        blobs = []
+        for _ in range(int(b.rng.integers(1, 4))):  # the crown round the trunk's top: no gap under it
+            s = r * b.u(1.5, 2.2)
+            blobs.append((s, 0.4, ph + trunk_h - 0.5 * s))
+    else:
+        k = int(b.rng.integers(2, 7))
+        blobs, z = [], ph
+        for i in range(
+            k
+        ):  # from inside the rim upwards, each well into the one below, smaller, nearer the axis
+            f = i / max(k - 1, 1)
+            s = r * b.u(1.1, 1.6) * (1.0 - 0.35 * f)
+            blobs.append((s, 0.5 * (1.0 - 0.5 * f), z - 0.3 * s))
+            z += 0.45 * s * b.u(0.7, 1.0)
+    for s, spread, z in blobs:  # a blob's centre at most spread * r off the axis, its radius s / 2
+        off, turn = b.u(0.0, spread * r), b.u(0.0, 2.0 * math.pi)
+        lx, ly = off * math.cos(turn), off * math.sin(turn)
         b.add(
             "blob",
-            (p[0] + lx, p[1] + ly, ph + stem_h + s * b.u(0.1, 0.4)),
+            (p[0] + lx, p[1] + ly, z + s * b.u(0.3, 0.45)),
             (s, s * b.u(0.7, 1.0), s * b.u(0.6, 1.1)),
             leaves,
             g,

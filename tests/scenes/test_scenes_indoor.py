@@ -119,7 +119,7 @@ def test_furniture_has_its_parts():
             if g.startswith("desk_"):
                 assert {"desk_top", "monitor", "screen", "keyboard", "mouse", "monitor_neck"} <= r
             if g.startswith("plant_"):
-                assert {"pot", "stem", "foliage"} <= r
+                assert {"pot", "foliage"} <= r <= {"pot", "stem", "foliage"}
             if g.startswith("picture_"):
                 assert r == {"picture_frame", "picture"}
         roles.update(o.role for o in spec.objects)
@@ -462,3 +462,103 @@ def test_switches_sockets_and_radiators_sit_where_installers_put_them():
             assert max(p.location_m[2] + p.size_m[2] / 2 for p in parts) < sill
             assert min(p.location_m[2] - p.size_m[2] / 2 for p in parts) >= 0.09  # off the floor
     assert seen["switch"] >= 10 and seen["socket"] >= 10 and seen["radiator"] >= 5, seen
+
+
+def _aabb(o) -> tuple[np.ndarray, np.ndarray]:
+    """World axis-aligned bounds of an object's rotated box, computed here from its corners."""
+    R = np.array(rotation_matrix_deg(o.rotation_deg))
+    corners = (
+        np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
+        * np.array(o.size_m)
+        / 2
+    )
+    world = corners @ R.T + np.array(o.location_m)
+    return world.min(axis=0), world.max(axis=0)
+
+
+def _meets(a, b, tol=1e-6) -> bool:
+    return bool(np.all(a[0] < b[1] - tol) and np.all(b[0] < a[1] - tol))
+
+
+def test_wall_shelves_hang_on_a_wall_with_their_objects_on_the_board():
+    from scenes.layouts.indoor import WALL_SHELF_DEPTH_M, WALL_SHELF_HEIGHT_M, WALL_SHELF_LENGTH_M
+
+    shelves = items = 0
+    for spec in _specs("indoor_room", 20) + _specs("office", 15) + _specs("kitchen", 15):
+        walls = [o for o in spec.objects if o.role == "wall"]
+        for group, parts in _groups(spec).items():
+            if not group.startswith("wall_shelf"):
+                continue
+            (board,) = [o for o in parts if o.role == "wall_shelf"]
+            shelves += 1
+            w, d, t = board.size_m
+            top = board.location_m[2] + t / 2
+            assert WALL_SHELF_LENGTH_M[0] <= w <= WALL_SHELF_LENGTH_M[1]
+            assert WALL_SHELF_DEPTH_M[0] <= d <= WALL_SHELF_DEPTH_M[1]
+            assert WALL_SHELF_HEIGHT_M[0] <= top <= WALL_SHELF_HEIGHT_M[1] + 1e-9
+            assert _wall_gap(board, walls) == pytest.approx(d / 2, abs=1e-6)  # its back on the wall
+            for o in parts:
+                if o.role != "shelf_item":
+                    continue
+                items += 1
+                lo, hi = _aabb(o)
+                local = [_local_point(p, board) for p in (lo, hi)]
+                assert lo[2] >= top - 1e-6, (spec.index, o.name)  # standing on the board, not in it
+                # within the board's length and depth (1 cm slack for the rotated box's bounds)
+                for p in local:
+                    assert abs(p[0]) <= w / 2 + 0.01 and abs(p[1]) <= d / 2 + 0.01, (spec.index, o.name, p)
+    assert shelves >= 8 and items >= 3 * shelves, (shelves, items)
+
+
+def _local_point(p, parent):
+    R = np.array(rotation_matrix_deg(parent.rotation_deg))
+    return R.T @ (np.asarray(p) - np.array(parent.location_m))
+
+
+def test_pictures_and_wall_shelves_keep_clear_of_everything_else():
+    """Against the outside of the layout code: no picture or wall shelf (board, brackets, objects)
+    overlaps any object of another composition (kitchen wall units, bookcases, plants, doors,
+    switches), by bounding boxes computed here from each object's corners."""
+    checked = 0
+    for spec in _specs("indoor_room", 20) + _specs("office", 15) + _specs("kitchen", 15):
+        others = [(o, _aabb(o)) for o in spec.objects if o.group not in ("room", "exterior")]
+        for o, box in others:
+            if not (o.group.startswith("picture") or o.group.startswith("wall_shelf")):
+                continue
+            checked += 1
+            hits = [p.name for p, pbox in others if p.group != o.group and _meets(box, pbox)]
+            assert not hits, (spec.index, o.name, hits)
+    assert checked >= 30
+
+
+def test_potted_plants_are_bushes_or_trees_within_their_footprint():
+    """Foliage rises from the pot (a bush) or crowns a trunk (a tree), never floats on a thin stick
+    above a bare pot; its blobs stay within the 1.6 pot radii the plant claimed on the floor."""
+    kinds = collections.Counter()
+    for spec in _specs("indoor_room", 30) + _specs("office", 15):
+        for g, parts in _groups(spec).items():
+            if not g.startswith("plant_"):
+                continue
+            (pot,) = [o for o in parts if o.role == "pot"]
+            r, rim = pot.size_m[0] / 2, pot.location_m[2] + pot.size_m[2] / 2
+            leaves = [o for o in parts if o.role == "foliage"]
+            stems = [o for o in parts if o.role == "stem"]
+            lowest = min(o.location_m[2] - o.size_m[2] / 2 for o in leaves)
+            if stems:
+                kinds["tree"] += 1
+                (trunk,) = stems
+                assert trunk.location_m[2] - trunk.size_m[2] / 2 == pytest.approx(rim)
+                assert 0.3 <= trunk.size_m[2] <= 1.2 and trunk.size_m[0] >= 0.02
+                top = trunk.location_m[2] + trunk.size_m[2] / 2
+                assert lowest < top, (spec.index, g)  # the crown sits on the trunk, not above it
+                assert trunk.material_id not in {o.material_id for o in leaves}  # bark, not leaves
+            else:
+                kinds["bush"] += 1
+                assert lowest <= rim, (spec.index, g)  # foliage from the rim, not a lollipop
+                zs = sorted((o.location_m[2], o.size_m[2] / 2) for o in leaves)
+                for (z0, h0), (z1, h1) in zip(zs, zs[1:]):
+                    assert z1 - h1 < z0 + h0, (spec.index, g)  # no blob floats above the one below
+            for o in leaves:
+                off = np.hypot(o.location_m[0] - pot.location_m[0], o.location_m[1] - pot.location_m[1])
+                assert off + max(o.size_m[:2]) / 2 <= 1.6 * r + 1e-9, (spec.index, o.name)
+    assert kinds["bush"] >= 5 and kinds["tree"] >= 2, kinds

@@ -63,6 +63,14 @@ def test_wall_paint_is_mostly_white_and_muted():
     assert np.median(nir) > 0.8  # TiO2 emulsion paint is NIR-bright
 
 
+def test_ceiling_paint_is_white_as_lighting_standards_ask():
+    """IES RP-1 asks 80 % or more of a ceiling, CIBSE 70-90 %: no dark or coloured ceilings."""
+    rgb, lch, _ = _draws("ceiling_paint")
+    y = np.array([luminance(c) for c in rgb])
+    assert y.min() >= 0.65 and np.mean(y >= 0.7) > 0.95 and np.median(y) > 0.8
+    assert lch[:, 1].max() <= 15.0 + 1e-6 and np.mean(lch[:, 1] < 8.0) > 0.9
+
+
 def test_asphalt_is_dark_grey_fresh_to_aged():
     rgb, lch, nir = _draws("asphalt")
     y = np.array([luminance(c) for c in rgb])
