@@ -20,7 +20,9 @@ STREET: dict[str, Field] = {
     "buildings_per_side": I(0, 50, doc="buildings on each side"),
     "building_height_m": F(2.0, 200.0, doc="metres"),
     "building_depth_m": F(2.0, 100.0, 10.0, "metres"),
-    "windows_per_building": I(0, 100, 6, "framed windows on the street facade, on a floor grid"),
+    "windows_per_building": I(
+        0, 200, 6, "framed windows on the street facade, rounded up to whole floors of its grid"
+    ),
     "cars": I(0, 100, doc="parked cars (bevelled body, cabin, glass all round, tyres with rims)"),
     "poles": I(0, 100, doc="utility poles / street lights"),
     "pole_radius_m": F(0.01, 0.5, 0.06, "metres"),
@@ -127,16 +129,19 @@ def _street_buildings(b: Builder, side: int, L, R, S) -> None:
 def _facade(b: Builder, bg: str, side: int, face_x, cy, bw, bh) -> None:
     """Windows on a floor grid of the facade plane x = ``face_x`` (the street is at -side): each a
     glass pane 6 mm off the facade, set back behind a protruding frame (jambs and head), and a sill
-    that stands out further (5 boxes; a tinted glass class darkens the wall seen through it);
+    that stands out further (5 boxes; a tinted glass class darkens the wall seen through it), on
+    whole floors (``windows_per_building`` rounded up to a multiple of the columns);
     balconies (slab + parapet) under some upper-floor windows."""
     floor_h = b.u(2.8, 3.6)
     ww, wh = b.u(0.8, 1.8), b.u(1.1, min(2.0, floor_h - 0.7))
     cols, floors = max(int((bw - 1.0) // (ww + 0.8)), 1), max(int((bh - 0.5) // floor_h), 1)
-    slots = cols * floors
-    n = min(b.draw("street", "windows_per_building"), slots)
+    n = b.draw("street", "windows_per_building")
     if n == 0:
         return
-    chosen = sorted(int(k) for k in b.rng.choice(slots, size=n, replace=False))
+    # real facades have rows of windows, not windows scattered over the grid: whole floors
+    rows = min(-(-n // cols), floors)
+    lit = sorted(int(k) for k in b.rng.choice(floors, size=rows, replace=False))
+    chosen = [row * cols + col for row in lit for col in range(cols)]
     glass, frame = b.shared("street", "glass_material"), b.shared("street", "window_frame_material")
     ft, depth = b.u(0.05, 0.1), b.u(0.06, 0.14)  # frame bar width, how far the frame stands out
     balconies = b.rng.uniform() < b.draw("street", "balcony_probability")

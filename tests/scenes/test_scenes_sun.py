@@ -213,6 +213,26 @@ def test_street_spec_has_the_new_parts():
         assert roles.get(role, 0) > 0, role
 
 
+def test_street_windows_fill_whole_floors_of_the_facade_grid():
+    """Real facades have rows of windows: every floor with windows has one in each column of the
+    grid (the same lateral positions on every floor), never a window scattered alone."""
+    buildings = 0
+    for i in range(6):
+        spec = sample(STREET, seed=3, index=i)
+        by_building: dict[str, list] = {}
+        for o in spec.objects:
+            if o.role == "window":
+                by_building.setdefault(o.group, []).append(o.location_m)
+        for g, centres in by_building.items():
+            rows: dict[float, set] = {}
+            for _x, y, z in centres:
+                rows.setdefault(round(z, 6), set()).add(round(y, 6))  # the street runs along y
+            columns = set.union(*rows.values())
+            assert all(r == columns for r in rows.values()), g
+            buildings += len(rows) > 1
+    assert buildings >= 3  # the check saw facades of several floors
+
+
 def test_legacy_sun_keeps_its_direction(tmp_path):
     lines = "elevation_deg = 30.0\nazimuth_deg = 120.0\nprobability = 1.0\nstrength = 4.0\n"
     spec = sample(_recipe(tmp_path, lines, world_lines="sky_strength = 1.0"), seed=0, index=0)
