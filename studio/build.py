@@ -89,8 +89,9 @@ def build_scene(
     roughly doubled the cost of the patterns in the beauty render."""
     materials = {m.material_id: _material(m, bump) for m in spec.materials}
     objects = {}
+    shared: dict[tuple, bpy.types.Mesh] = {}
     for o in spec.objects:
-        obj = _object(o, materials[o.material_id], base_dir)
+        obj = _object(o, materials[o.material_id], base_dir, shared)
         scene.collection.objects.link(obj)
         objects[o.name] = obj
     for light in spec.lights:
@@ -472,17 +473,33 @@ def _import_mesh(bm, o: ObjectSpec, base_dir: Path | None):
         v.co = p
 
 
-def _object(o: ObjectSpec, material, base_dir: Path | None):
-    bm, smooth = _bm_for(o, base_dir)
-    mesh = bpy.data.meshes.new(o.name)
-    bm.to_mesh(mesh)
-    bm.free()
-    box_uv(mesh, o.uv_offset_m)
-    if smooth == "sides":
-        compat.shade_smooth(mesh, [len(p.vertices) == 4 for p in mesh.polygons])
-    elif smooth:
-        compat.shade_smooth(mesh)
-    mesh.materials.append(material)
+def _mesh_key(o: ObjectSpec) -> tuple | None:
+    """What an analytic part's mesh depends on (shape, size, texture placement, material), or None
+    for parts whose mesh is their own (displaced, or a model file)."""
+    if o.shape == "mesh" or o.displacement_m > 0:
+        return None
+    return (o.shape, o.size_m, o.uv_offset_m, o.material_id)
+
+
+def _object(o: ObjectSpec, material, base_dir: Path | None, shared: dict | None = None):
+    """The Blender object of ``o``. Parts with the same :func:`_mesh_key` (a facade's window
+    panes, frames and sills) share one mesh through ``shared`` (key -> mesh): built once, and
+    instanced by Cycles; their modifiers (bevel, subdivision) stay per object."""
+    key = _mesh_key(o) if shared is not None else None
+    mesh = shared.get(key) if key is not None else None
+    if mesh is None:
+        bm, smooth = _bm_for(o, base_dir)
+        mesh = bpy.data.meshes.new(o.name)
+        bm.to_mesh(mesh)
+        bm.free()
+        box_uv(mesh, o.uv_offset_m)
+        if smooth == "sides":
+            compat.shade_smooth(mesh, [len(p.vertices) == 4 for p in mesh.polygons])
+        elif smooth:
+            compat.shade_smooth(mesh)
+        mesh.materials.append(material)
+        if key is not None:
+            shared[key] = mesh
     obj = bpy.data.objects.new(o.name, mesh)
     obj.location = o.location_m
     obj.rotation_mode = "XYZ"
@@ -666,7 +683,9 @@ def _render_panorama(world, px: int) -> np.ndarray:
             obj.rotation_euler = (math.pi / 2, 0.0, -math.pi / 2)
             tmp.camera = obj
             tmp.render.filepath = str(path)
-            with silenced_stdout():  # a scratch render: its "Saved: .../sky.exr" is noise
+            # the operator updates the context's view layer before and after it runs: give it
+            # the scratch scene's, or it evaluates the whole frame's scene twice for nothing
+            with silenced_stdout(), bpy.context.temp_override(scene=tmp, view_layer=tmp.view_layers[0]):
                 bpy.ops.render.render(write_still=True, scene=tmp.name)
             sky = read_exr(path)
         finally:

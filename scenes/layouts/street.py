@@ -9,7 +9,7 @@ import math
 
 import numpy as np
 
-from scenes.builder import Builder, Footprints, Frame, asset_models, r9, sun_lights, world_spec
+from scenes.builder import Builder, Footprints, Frame, asset_models, r9, sun_lights, v9, world_spec
 from scenes.schema import F, Field, I, Layout, M, Table
 
 STREET: dict[str, Field] = {
@@ -148,6 +148,9 @@ def _facade(b: Builder, bg: str, side: int, face_x, cy, bw, bh) -> None:
     bal_mat = b.shared("street", "balcony_material") if balconies else 0
     pitch = bw / cols
     out = -side  # towards the street
+    # one texture placement for all windows of the facade: its panes, jambs, heads and sills are
+    # then alike, and the studio builds each kind's mesh once and instances it
+    uv = v9(b.texture_rng.uniform(0.0, 100.0, size=2))
 
     def x_at(d):  # a plane d metres in front of the facade
         return face_x + out * d
@@ -155,13 +158,21 @@ def _facade(b: Builder, bg: str, side: int, face_x, cy, bw, bh) -> None:
     for k in chosen:
         row, col = divmod(k, cols)
         yc, zc = cy - bw / 2 + pitch * (col + 0.5), floor_h * row + 0.9 + wh / 2
-        b.add("box", (x_at(0.012), yc, zc), (0.012, ww, wh), glass, bg, "window")
+        b.add("box", (x_at(0.012), yc, zc), (0.012, ww, wh), glass, bg, "window", uv_offset_m=uv)
         for dy, dz, sy, sz in (
             (-(ww + ft) / 2, ft / 2, ft, wh + ft),
             ((ww + ft) / 2, ft / 2, ft, wh + ft),
             (0.0, (wh + ft) / 2, ww, ft),
         ):
-            b.add("box", (x_at(depth / 2), yc + dy, zc + dz), (depth, sy, sz), frame, bg, "window_frame")
+            b.add(
+                "box",
+                (x_at(depth / 2), yc + dy, zc + dz),
+                (depth, sy, sz),
+                frame,
+                bg,
+                "window_frame",
+                uv_offset_m=uv,
+            )
         sill_d = depth + b.u(0.04, 0.1)  # the sill is the frame's bottom bar, standing out further
         b.add(
             "box",
@@ -170,9 +181,11 @@ def _facade(b: Builder, bg: str, side: int, face_x, cy, bw, bh) -> None:
             frame,
             bg,
             "window_sill",
+            uv_offset_m=uv,
         )
         if balconies and row >= 1 and b.rng.uniform() < 0.5:
-            _balcony(b, bg, x_at, yc, floor_h * row, ww + 1.0, bal_mat)
+            # narrower than the column pitch: side by side balconies do not overlap (coplanar slabs)
+            _balcony(b, bg, x_at, yc, floor_h * row, min(ww + 1.0, pitch - 0.1), bal_mat)
 
 
 def _balcony(b: Builder, bg: str, x_at, yc, z_floor, width, mat) -> None:
@@ -185,7 +198,9 @@ def _balcony(b: Builder, bg: str, x_at, yc, z_floor, width, mat) -> None:
     for s in (-1, 1):
         b.add(
             "box",
-            (x_at(d / 2), yc + s * (width / 2 - pt / 2), z_floor + ph / 2),
+            # from the facade to the front parapet's back face, not into it: overlapping boxes
+            # with coplanar tops flickered between the two ids from one render to the next
+            (x_at((d - pt) / 2), yc + s * (width / 2 - pt / 2), z_floor + ph / 2),
             (d - pt, pt, ph),
             mat,
             bg,

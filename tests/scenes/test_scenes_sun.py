@@ -233,6 +233,27 @@ def test_street_windows_fill_whole_floors_of_the_facade_grid():
     assert buildings >= 3  # the check saw facades of several floors
 
 
+def test_street_balconies_do_not_overlap_one_another_or_their_parapets():
+    """Overlapping boxes with coplanar faces flicker between two instance ids (z-fighting): a
+    balcony's side parapets stop at its front parapet, and side by side balconies keep apart."""
+    seen = 0
+    for i in range(8):
+        spec = sample(STREET, seed=1, index=i)
+        parts: dict[str, list] = {}
+        for o in spec.objects:
+            if o.role in ("balcony", "balcony_parapet"):
+                assert o.rotation_deg == (0.0, 0.0, 0.0)
+                lo = np.subtract(o.location_m, np.divide(o.size_m, 2))
+                parts.setdefault(o.group, []).append((lo, lo + o.size_m))
+        for boxes in parts.values():
+            seen += len(boxes)
+            for k, (lo_a, hi_a) in enumerate(boxes):
+                for lo_b, hi_b in boxes[k + 1 :]:
+                    overlap = np.clip(np.minimum(hi_a, hi_b) - np.maximum(lo_a, lo_b), 0.0, None)
+                    assert overlap.prod() < 1e-9, (lo_a, hi_a, lo_b, hi_b)
+    assert seen > 20
+
+
 def test_legacy_sun_keeps_its_direction(tmp_path):
     lines = "elevation_deg = 30.0\nazimuth_deg = 120.0\nprobability = 1.0\nstrength = 4.0\n"
     spec = sample(_recipe(tmp_path, lines, world_lines="sky_strength = 1.0"), seed=0, index=0)

@@ -1,0 +1,125 @@
+"""Repeated parts share one mesh (issue 30): a facade's alike window parts (same shape, size,
+texture placement and material) are built once and instanced, and the frame is the one the
+unshared parts give (tiny renders and bpy in subprocesses)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from studio_runs import run_python, run_render
+
+from frameio import list_frames, load_frame
+from scenes.sample import look_rotation
+from scenes.spec import (
+    SPEC_VERSION,
+    CameraSpec,
+    LightSpec,
+    MaterialSpec,
+    ObjectSpec,
+    SceneSpec,
+    WorldSpec,
+    spec_to_json,
+)
+
+pytestmark = pytest.mark.blender
+
+W, H = 64, 48
+ROWS, COLS = 3, 4
+
+
+def _facade(shared_uv: bool) -> SceneSpec:
+    """A wall at y = 4 m with a 3 x 4 grid of alike window panes and frames (plain materials, so
+    the texture placement changes nothing on screen); ``shared_uv`` gives every pane and every
+    frame the same ``uv_offset_m`` (as the street's facades do), else each its own."""
+    M = np.eye(4)
+    M[:3, :3], M[:3, 3] = look_rotation(90.0, 0.0, 0.0), (0.3, -1.0, 1.6)  # looking along +y
+    mats = (
+        MaterialSpec(1, "m001_wall", "test", (0.6, 0.5, 0.4), 0.5, 0.9, 0.0, 0.0, 1.5),
+        MaterialSpec(2, "m002_pane", "test", (0.05, 0.06, 0.08), 0.1, 0.1, 0.0, 0.0, 1.5),
+        MaterialSpec(3, "m003_frame", "test", (0.9, 0.9, 0.9), 0.7, 0.5, 0.0, 0.0, 1.5),
+    )
+    objs = [
+        ObjectSpec(
+            1, "o0001_wall", "box", (0.0, 4.1, 1.6), (0.0, 0.0, 0.0), (8.0, 0.2, 5.0), 1, "b", "facade"
+        )
+    ]
+    for k in range(ROWS * COLS):
+        row, col = divmod(k, COLS)
+        x, z = -1.5 + col * 1.0, 0.6 + row * 1.2
+        uv = (0.0, 0.0) if shared_uv else (float(k), 0.5 * k)
+        for role, y, size, mat in (
+            ("window", 3.99, (0.6, 0.02, 0.8), 2),
+            ("window_frame", 3.97, (0.06, 0.06, 0.86), 3),
+        ):
+            dx = 0.0 if role == "window" else 0.33
+            iid = len(objs) + 1
+            objs.append(
+                ObjectSpec(
+                    iid,
+                    f"o{iid:04d}_{role}",
+                    "box",
+                    (x + dx, y, z),
+                    (0.0, 0.0, 0.0),
+                    size,
+                    mat,
+                    "b",
+                    role,
+                    uv_offset_m=uv,
+                )
+            )
+    return SceneSpec(
+        spec_version=SPEC_VERSION,
+        recipe="test_facade",
+        recipe_sha256="",
+        dataset_seed=0,
+        index=0,
+        frame_entropy=(0, 0),
+        camera_attempts=1,
+        camera=CameraSpec(W, H, 70.0, tuple(tuple(r) for r in M.tolist()), 0.01, 50.0),
+        world=WorldSpec((0.5, 0.6, 0.8), 0.5, 0.0),
+        materials=mats,
+        objects=tuple(objs),
+        lights=(LightSpec("sun", "sun", (0, 0, 10), (40.0, 0.0, 30.0), 3.0, (1, 1, 1), 0.5, 0.5),),
+    )
+
+
+_COUNT_MESHES = """
+import sys, bpy
+from scenes.spec import spec_from_json
+from studio.build import build_scene, reset_scene
+spec = spec_from_json(open(sys.argv[1]).read())
+reset_scene(bpy.context.scene)
+objects = build_scene(bpy.context.scene, spec)
+print(len(objects), len({o.data.name for o in objects.values()}))
+"""
+
+
+@pytest.mark.parametrize("shared_uv, meshes", [(True, 3), (False, 1 + 2 * ROWS * COLS)])
+def test_alike_parts_share_one_mesh(tmp_path, shared_uv, meshes):
+    path = tmp_path / "facade.json"
+    path.write_text(spec_to_json(_facade(shared_uv)))
+    proc = run_python(_COUNT_MESHES, str(path))
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    n_objects, n_meshes = map(int, proc.stdout.split()[-2:])
+    assert (n_objects, n_meshes) == (1 + 2 * ROWS * COLS, meshes)
+
+
+def test_shared_meshes_render_the_frame_of_unshared_ones(tmp_path):
+    frames = {}
+    for shared_uv in (True, False):
+        path = tmp_path / f"facade_{shared_uv}.json"
+        path.write_text(spec_to_json(_facade(shared_uv)))
+        out = tmp_path / f"ds_{shared_uv}"
+        proc = run_render(
+            ["--spec", str(path), "--out", str(out), "--samples", "8", "--no-denoise", "--threads", "2"]
+        )
+        assert proc.returncode == 0, proc.stderr[-2000:]
+        (folder,) = list_frames(out)
+        frames[shared_uv] = load_frame(folder, fields=("rgb", "instance", "ray_distance"))
+    a, b = frames[True], frames[False]
+    assert len(np.unique(a.instance)) >= 1 + ROWS * COLS  # the camera sees the wall and the panes
+    assert np.array_equal(a.instance, b.instance)
+    # Cycles intersects an instanced mesh in its object space: the same surfaces to float precision
+    np.testing.assert_allclose(a.ray_distance, b.ray_distance, rtol=1e-5, atol=1e-6)
+    diff = np.abs(a.rgb.astype(int) - b.rgb.astype(int))
+    assert diff.max() <= 1, diff.max()  # at most one code value (the same samples, the same shading)
