@@ -131,7 +131,7 @@ def _facade(b: Builder, bg: str, side: int, face_x, cy, bw, bh) -> None:
     glass pane 6 mm off the facade, set back behind a protruding frame (jambs and head), and a sill
     that stands out further (5 boxes; a tinted glass class darkens the wall seen through it), on
     whole floors (``windows_per_building`` rounded up to a multiple of the columns);
-    balconies (slab + parapet) under some upper-floor windows."""
+    balconies (slab + parapets) in some columns of the upper floors."""
     floor_h = b.u(2.8, 3.6)
     ww, wh = b.u(0.8, 1.8), b.u(1.1, min(2.0, floor_h - 0.7))
     cols, floors = max(int((bw - 1.0) // (ww + 0.8)), 1), max(int((bh - 0.5) // floor_h), 1)
@@ -151,6 +151,10 @@ def _facade(b: Builder, bg: str, side: int, face_x, cy, bw, bh) -> None:
     # one texture placement for all windows of the facade: its panes, jambs, heads and sills are
     # then alike, and the studio builds each kind's mesh once and instances it
     uv = v9(b.texture_rng.uniform(0.0, 100.0, size=2))
+    # balconies stack in columns, as on real blocks: the same ones on every upper floor, all alike
+    # (narrower than the column pitch, so that side by side ones do not overlap)
+    balcony_cols = {c for c in range(cols) if b.rng.uniform() < 0.5} if balconies else set()
+    balcony = (b.u(0.8, 1.5), b.u(0.12, 0.2), b.u(0.9, 1.1), min(ww + 1.0, pitch - 0.1)) if balconies else ()
 
     def x_at(d):  # a plane d metres in front of the facade
         return face_x + out * d
@@ -183,18 +187,35 @@ def _facade(b: Builder, bg: str, side: int, face_x, cy, bw, bh) -> None:
             "window_sill",
             uv_offset_m=uv,
         )
-        if balconies and row >= 1 and b.rng.uniform() < 0.5:
-            # narrower than the column pitch: side by side balconies do not overlap (coplanar slabs)
-            _balcony(b, bg, x_at, yc, floor_h * row, min(ww + 1.0, pitch - 0.1), bal_mat)
+        if balconies and row >= 1 and col in balcony_cols:
+            _balcony(b, bg, x_at, yc, floor_h * row, balcony, bal_mat, uv)
 
 
-def _balcony(b: Builder, bg: str, x_at, yc, z_floor, width, mat) -> None:
+def _balcony(b: Builder, bg: str, x_at, yc, z_floor, dims, mat, uv) -> None:
     """A balcony slab at floor height ``z_floor`` sticking out ``d`` from the facade, with a solid
-    front parapet and two side parapets."""
-    d, t, ph = b.u(0.8, 1.5), b.u(0.12, 0.2), b.u(0.9, 1.1)
-    b.add("box", (x_at(d / 2), yc, z_floor - t / 2), (d, width, t), mat, bg, "balcony", bevel_m=0.01)
+    front parapet and two side parapets; ``dims`` = (depth d, slab thickness, parapet height,
+    width), metres, one set per facade (its balconies are alike, so their meshes are shared)."""
+    d, t, ph, width = dims
+    b.add(
+        "box",
+        (x_at(d / 2), yc, z_floor - t / 2),
+        (d, width, t),
+        mat,
+        bg,
+        "balcony",
+        bevel_m=0.01,
+        uv_offset_m=uv,
+    )
     pt = 0.05
-    b.add("box", (x_at(d - pt / 2), yc, z_floor + ph / 2), (pt, width, ph), mat, bg, "balcony_parapet")
+    b.add(
+        "box",
+        (x_at(d - pt / 2), yc, z_floor + ph / 2),
+        (pt, width, ph),
+        mat,
+        bg,
+        "balcony_parapet",
+        uv_offset_m=uv,
+    )
     for s in (-1, 1):
         b.add(
             "box",
@@ -205,6 +226,7 @@ def _balcony(b: Builder, bg: str, x_at, yc, z_floor, width, mat) -> None:
             mat,
             bg,
             "balcony_parapet",
+            uv_offset_m=uv,
         )
 
 

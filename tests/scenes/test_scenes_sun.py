@@ -233,9 +233,10 @@ def test_street_windows_fill_whole_floors_of_the_facade_grid():
     assert buildings >= 3  # the check saw facades of several floors
 
 
-def test_street_balconies_do_not_overlap_one_another_or_their_parapets():
+def test_street_balconies_stack_in_columns_and_do_not_overlap():
     """Overlapping boxes with coplanar faces flicker between two instance ids (z-fighting): a
-    balcony's side parapets stop at its front parapet, and side by side balconies keep apart."""
+    balcony's side parapets stop at its front parapet, and side by side balconies keep apart; the
+    balconies of a facade stack in columns, as on real blocks."""
     seen = 0
     for i in range(8):
         spec = sample(STREET, seed=1, index=i)
@@ -245,8 +246,15 @@ def test_street_balconies_do_not_overlap_one_another_or_their_parapets():
                 assert o.rotation_deg == (0.0, 0.0, 0.0)
                 lo = np.subtract(o.location_m, np.divide(o.size_m, 2))
                 parts.setdefault(o.group, []).append((lo, lo + o.size_m))
-        for boxes in parts.values():
+        for g, boxes in parts.items():
             seen += len(boxes)
+            # the slabs stack in columns: the same lateral positions on every floor that has any
+            slabs = [o for o in spec.objects if o.group == g and o.role == "balcony"]
+            floors: dict[float, set] = {}
+            for o in slabs:
+                floors.setdefault(round(o.location_m[2], 6), set()).add(round(o.location_m[1], 6))
+            assert len({frozenset(v) for v in floors.values()}) <= 1, g
+            assert len({o.size_m for o in slabs}) <= 1, g  # alike, so their meshes are shared
             for k, (lo_a, hi_a) in enumerate(boxes):
                 for lo_b, hi_b in boxes[k + 1 :]:
                     overlap = np.clip(np.minimum(hi_a, hi_b) - np.maximum(lo_a, lo_b), 0.0, None)
