@@ -14,6 +14,7 @@ import sys
 from pathlib import Path
 
 from frameio import frame_dir, is_finished_frame
+from scenes.spec import SPEC_VERSION, CameraSpec, LightSpec, SceneSpec, WorldSpec, spec_to_json
 
 ROOT = Path(__file__).resolve().parents[2]
 """The repository root."""
@@ -128,3 +129,43 @@ def ensure_dataset(
             f"rendering {recipe} into {out} failed ({proc.returncode}):\n{proc.stdout}\n{proc.stderr}"
         )
     return out
+
+
+def hand_made_spec(
+    recipe: str,
+    world_from_camera,
+    size_px: tuple[int, int],
+    hfov_deg: float,
+    materials: tuple,
+    objects: tuple,
+    world: WorldSpec,
+    sun_rotation_deg: tuple[float, float, float],
+) -> SceneSpec:
+    """A scene spec written by hand for a test: the camera at ``world_from_camera`` (4x4, OpenCV
+    axes), ``size_px`` = (width, height), clip 0.01-50 m, lit by one sun of strength 3 rotated by
+    ``sun_rotation_deg``."""
+    w, h = size_px
+    return SceneSpec(
+        spec_version=SPEC_VERSION,
+        recipe=recipe,
+        recipe_sha256="",
+        dataset_seed=0,
+        index=0,
+        frame_entropy=(0, 0),
+        camera_attempts=1,
+        camera=CameraSpec(w, h, hfov_deg, tuple(tuple(r) for r in world_from_camera.tolist()), 0.01, 50.0),
+        world=world,
+        materials=tuple(materials),
+        objects=tuple(objects),
+        lights=(LightSpec("sun", "sun", (0, 0, 10), sun_rotation_deg, 3.0, (1, 1, 1), 0.5, 0.5),),
+    )
+
+
+def render_spec(spec: SceneSpec, folder: Path, samples: int = 8) -> subprocess.CompletedProcess:
+    """Render ``spec`` (written to ``folder/spec.json``) into the dataset ``folder/ds`` at
+    ``samples`` spp, no denoiser, 2 threads."""
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / "spec.json"
+    path.write_text(spec_to_json(spec))
+    args = ["--spec", str(path), "--out", str(folder / "ds"), "--samples", str(samples), "--no-denoise"]
+    return run_render([*args, "--threads", "2"])

@@ -8,20 +8,16 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from studio_runs import dataset_args, run_render
+from studio_runs import dataset_args, hand_made_spec, render_spec, run_render
 
 from frameio import list_frames, load_frame, read_json
 from scenes.sample import look_rotation
 from scenes.spec import (
-    SPEC_VERSION,
-    CameraSpec,
-    LightSpec,
     MaterialSpec,
     ObjectSpec,
     SceneSpec,
     WorldSpec,
     rotation_matrix_deg,
-    spec_to_json,
 )
 
 pytestmark = pytest.mark.blender
@@ -89,31 +85,15 @@ def _bevel_spec() -> SceneSpec:
         )
         for i, x, bevel in ((1, -0.45, 0.0), (2, 0.45, BEVEL_M))
     )
-    return SceneSpec(
-        spec_version=SPEC_VERSION,
-        recipe="test_bevel",
-        recipe_sha256="",
-        dataset_seed=0,
-        index=0,
-        frame_entropy=(0, 0),
-        camera_attempts=1,
-        camera=CameraSpec(W, H, 60.0, tuple(tuple(r) for r in M.tolist()), 0.01, 50.0),
-        world=WorldSpec((0.5, 0.5, 0.5), 1.0, 0.0),
-        materials=mat,
-        objects=objs,
-        lights=(LightSpec("sun", "sun", (0, 0, 10), (20.0, 0.0, 30.0), 3.0, (1, 1, 1), 0.5, 0.5),),
+    return hand_made_spec(
+        "test_bevel", M, (W, H), 60.0, mat, objs, WorldSpec((0.5, 0.5, 0.5), 1.0, 0.0), (20.0, 0.0, 30.0)
     )
 
 
 def test_bevel_is_in_the_exported_mesh(tmp_path):
-    spec_path = tmp_path / "bevel.json"
-    spec_path.write_text(spec_to_json(_bevel_spec()))
-    out = tmp_path / "ds"
-    proc = run_render(
-        ["--spec", str(spec_path), "--out", str(out), "--samples", "2", "--no-denoise", "--threads", "2"]
-    )
+    proc = render_spec(_bevel_spec(), tmp_path, samples=2)
     assert proc.returncode == 0, proc.stderr
-    (folder,) = list_frames(out)
+    (folder,) = list_frames(tmp_path / "ds")
     sharp = _ply(folder / "scene" / "meshes" / "o0001_box.ply").astype(np.float64)
     round_ = _ply(folder / "scene" / "meshes" / "o0002_box.ply").astype(np.float64)
     assert len(np.unique(sharp.round(6), axis=0)) == 8
@@ -151,19 +131,8 @@ def _glass_spec() -> SceneSpec:
             2, "o0002_window", "box", (0.0, 1.0, 0.5), (0.0, 0.0, 0.0), (3.0, 1.6, 0.006), 2, "w", "window"
         ),
     )
-    return SceneSpec(
-        spec_version=SPEC_VERSION,
-        recipe="test_glass",
-        recipe_sha256="",
-        dataset_seed=0,
-        index=0,
-        frame_entropy=(0, 0),
-        camera_attempts=1,
-        camera=CameraSpec(W, H, 60.0, tuple(tuple(r) for r in M.tolist()), 0.01, 50.0),
-        world=WorldSpec((0.5, 0.6, 0.8), 0.02, 0.0),
-        materials=mats,
-        objects=objs,
-        lights=(LightSpec("sun", "sun", (0, 0, 10), (0.0, 0.0, 0.0), 3.0, (1, 1, 1), 0.5, 0.5),),
+    return hand_made_spec(
+        "test_glass", M, (W, H), 60.0, mats, objs, WorldSpec((0.5, 0.6, 0.8), 0.02, 0.0), (0.0, 0.0, 0.0)
     )
 
 
@@ -171,14 +140,9 @@ def test_sunlight_passes_through_window_glass(tmp_path):
     """Cycles renders with refractive caustics off, and then a glass BSDF blocks the light sampled
     through it: rooms got no sun or sky through their windows. Shadow rays now pass glass as a
     clear filter (92 %, two Fresnel faces' worth), so the floor under a pane is sunlit."""
-    spec_path = tmp_path / "glass.json"
-    spec_path.write_text(spec_to_json(_glass_spec()))
-    out = tmp_path / "ds"
-    proc = run_render(
-        ["--spec", str(spec_path), "--out", str(out), "--samples", "8", "--no-denoise", "--threads", "2"]
-    )
+    proc = render_spec(_glass_spec(), tmp_path)
     assert proc.returncode == 0, proc.stderr
-    (folder,) = list_frames(out)
+    (folder,) = list_frames(tmp_path / "ds")
     grey = load_frame(folder).rgb.astype(np.float64).mean(axis=2)
     # the outer thirds of the image: one is the floor under the pane (which side is the camera's
     # business), the other open floor; both sunlit (the pane cast a shadow: 5 against 169)

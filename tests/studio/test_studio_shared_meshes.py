@@ -6,14 +6,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from studio_runs import run_python, run_render
+from studio_runs import hand_made_spec, render_spec, run_python
 
 from frameio import list_frames, load_frame
 from scenes.sample import look_rotation
 from scenes.spec import (
-    SPEC_VERSION,
-    CameraSpec,
-    LightSpec,
     MaterialSpec,
     ObjectSpec,
     SceneSpec,
@@ -67,20 +64,8 @@ def _facade(shared_uv: bool) -> SceneSpec:
                     uv_offset_m=uv,
                 )
             )
-    return SceneSpec(
-        spec_version=SPEC_VERSION,
-        recipe="test_facade",
-        recipe_sha256="",
-        dataset_seed=0,
-        index=0,
-        frame_entropy=(0, 0),
-        camera_attempts=1,
-        camera=CameraSpec(W, H, 70.0, tuple(tuple(r) for r in M.tolist()), 0.01, 50.0),
-        world=WorldSpec((0.5, 0.6, 0.8), 0.5, 0.0),
-        materials=mats,
-        objects=tuple(objs),
-        lights=(LightSpec("sun", "sun", (0, 0, 10), (40.0, 0.0, 30.0), 3.0, (1, 1, 1), 0.5, 0.5),),
-    )
+    world = WorldSpec((0.5, 0.6, 0.8), 0.5, 0.0)
+    return hand_made_spec("test_facade", M, (W, H), 70.0, mats, objs, world, (40.0, 0.0, 30.0))
 
 
 _COUNT_MESHES = """
@@ -107,14 +92,9 @@ def test_alike_parts_share_one_mesh(tmp_path, shared_uv, meshes):
 def test_shared_meshes_render_the_frame_of_unshared_ones(tmp_path):
     frames = {}
     for shared_uv in (True, False):
-        path = tmp_path / f"facade_{shared_uv}.json"
-        path.write_text(spec_to_json(_facade(shared_uv)))
-        out = tmp_path / f"ds_{shared_uv}"
-        proc = run_render(
-            ["--spec", str(path), "--out", str(out), "--samples", "8", "--no-denoise", "--threads", "2"]
-        )
+        proc = render_spec(_facade(shared_uv), tmp_path / f"facade_{shared_uv}")
         assert proc.returncode == 0, proc.stderr[-2000:]
-        (folder,) = list_frames(out)
+        (folder,) = list_frames(tmp_path / f"facade_{shared_uv}" / "ds")
         frames[shared_uv] = load_frame(folder, fields=("rgb", "instance", "ray_distance"))
     a, b = frames[True], frames[False]
     assert len(np.unique(a.instance)) >= 1 + ROWS * COLS  # the camera sees the wall and the panes
