@@ -481,11 +481,12 @@ def _mesh_key(o: ObjectSpec) -> tuple | None:
     return (o.shape, o.size_m, o.uv_offset_m, o.material_id)
 
 
-def _object(o: ObjectSpec, material, base_dir: Path | None, shared: dict | None = None):
+def _object(o: ObjectSpec, material, base_dir: Path | None, shared: dict):
     """The Blender object of ``o``. Parts with the same :func:`_mesh_key` (a facade's window
-    panes, frames and sills) share one mesh through ``shared`` (key -> mesh): built once, and
-    instanced by Cycles; their modifiers (bevel, subdivision) stay per object."""
-    key = _mesh_key(o) if shared is not None else None
+    panes, jambs and heads, its balconies) share one mesh through ``shared`` (key -> mesh, one
+    dict per scene): built once, and instanced by Cycles; their modifiers (bevel, subdivision)
+    stay per object."""
+    key = _mesh_key(o)
     mesh = shared.get(key) if key is not None else None
     if mesh is None:
         bm, smooth = _bm_for(o, base_dir)

@@ -23,7 +23,7 @@ from scenes.builder import (
 )
 from scenes.furniture import Shell, bevel, wall_point
 from scenes.schema import SAME, F, Field, I, M, S, Table
-from scenes.spec import LightSpec, rotation_matrix_deg
+from scenes.spec import LightSpec
 
 ROOM_SHELL: dict[str, Field] = {
     "width_m": F(1.5, 30.0, doc="room extent along x, metres"),
@@ -348,7 +348,8 @@ def _pictures(b: Builder, shell: Shell, doors: list[tuple[int, float, float]]) -
 
 def _world_box(o) -> tuple[np.ndarray, np.ndarray]:
     """The axis-aligned world bounding box (lo, hi corners, metres) of object ``o``'s rotated box."""
-    half = np.abs(np.array(rotation_matrix_deg(o.rotation_deg))) @ (np.asarray(o.size_m) / 2.0)
+    half, R = o.bounds_axes()
+    half = np.abs(np.array(R)) @ np.asarray(half)
     centre = np.asarray(o.location_m)
     return centre - half, centre + half
 
@@ -589,9 +590,8 @@ def _plant(b: Builder, shell: Shell, foot: Footprints) -> None:
     else:
         k = int(b.rng.integers(2, 7))
         blobs, z = [], ph
-        for i in range(
-            k
-        ):  # from inside the rim upwards, each well into the one below, smaller, nearer the axis
+        # from inside the rim upwards, each well into the one below, smaller, nearer the axis
+        for i in range(k):
             f = i / max(k - 1, 1)
             s = r * b.u(1.1, 1.6) * (1.0 - 0.35 * f)
             blobs.append((s, 0.5 * (1.0 - 0.5 * f), z - 0.3 * s))

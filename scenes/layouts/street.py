@@ -5,6 +5,7 @@ pedestrians under the sun and sky (``[street]``); user models stand on the sidew
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -141,15 +142,15 @@ def _facade(b: Builder, bg: str, side: int, face_x, cy, bw, bh) -> None:
     # real facades have rows of windows, not windows scattered over the grid: whole floors
     rows = min(-(-n // cols), floors)
     lit = sorted(int(k) for k in b.rng.choice(floors, size=rows, replace=False))
-    chosen = [row * cols + col for row in lit for col in range(cols)]
     glass, frame = b.shared("street", "glass_material"), b.shared("street", "window_frame_material")
     ft, depth = b.u(0.05, 0.1), b.u(0.06, 0.14)  # frame bar width, how far the frame stands out
     balconies = b.rng.uniform() < b.draw("street", "balcony_probability")
     bal_mat = b.shared("street", "balcony_material") if balconies else 0
     pitch = bw / cols
     out = -side  # towards the street
-    # one texture placement for all windows of the facade: its panes, jambs, heads and sills are
-    # then alike, and the studio builds each kind's mesh once and instances it
+    # one texture placement for all windows of the facade: its panes, jambs and heads are then
+    # alike, and the studio builds each kind's mesh once and instances it (a sill's depth is drawn
+    # per window, so sills keep their own meshes)
     uv = v9(b.texture_rng.uniform(0.0, 100.0, size=2))
     # balconies stack in columns, as on real blocks: the same ones on every upper floor, all alike
     # (narrower than the column pitch, so that side by side ones do not overlap)
@@ -159,8 +160,7 @@ def _facade(b: Builder, bg: str, side: int, face_x, cy, bw, bh) -> None:
     def x_at(d):  # a plane d metres in front of the facade
         return face_x + out * d
 
-    for k in chosen:
-        row, col = divmod(k, cols)
+    for row, col in itertools.product(lit, range(cols)):
         yc, zc = cy - bw / 2 + pitch * (col + 0.5), floor_h * row + 0.9 + wh / 2
         b.add("box", (x_at(0.012), yc, zc), (0.012, ww, wh), glass, bg, "window", uv_offset_m=uv)
         for dy, dz, sy, sz in (
