@@ -12,6 +12,11 @@ the scene's layout (instance tables, the sensor's pose) into them. Frames are co
 ``OUT/<tree>/`` first, so the dataset is not written to. With ``--before-tree`` the two trees
 alternate frame by frame, so both see the same machine load. Writes ``OUT/simulate_speed.json``
 and prints a Markdown table (means over frames).
+
+With ``--one-process`` each tree simulates all the selected frames in one fresh process (an empty
+kernel cache at its start, as a user's ``dtof simulate`` of a new dataset), the trees one after
+the other; the table then gives the first frame and the frames after it apart, since frames that
+share their compiled kernels (``sensors.mitsuba.layout``) pay the compilation once.
 """
 
 from __future__ import annotations
@@ -41,33 +46,50 @@ dr.set_flag(dr.JitFlag.KernelHistory, True)
 if int(sys.argv[4]):
     dr.set_thread_count(int(sys.argv[4]))
 t_import = time.perf_counter() - t0
-t0 = time.perf_counter()
-simulate_frame(sys.argv[2], sys.argv[3], SimulationOptions(), overwrite=True)
-total = time.perf_counter() - t0
-history = dr.kernel_history()
-ms = lambda key: sum((k.get(key) or 0.0) for k in history) / 1000.0
-print("RESULT " + json.dumps({
-    "import_s": t_import, "total_s": total, "compile_s": ms("codegen_time") + ms("backend_time"),
-    "execute_s": ms("execution_time"), "kernels": len(history),
-}))
+for frame in json.loads(sys.argv[2]):
+    dr.kernel_history()  # drop the kernels of what came before
+    t0 = time.perf_counter()
+    simulate_frame(frame, sys.argv[3], SimulationOptions(), overwrite=True)
+    total = time.perf_counter() - t0
+    history = dr.kernel_history()
+    ms = lambda key: sum((k.get(key) or 0.0) for k in history) / 1000.0
+    print("RESULT " + json.dumps({
+        "import_s": t_import, "total_s": total, "compile_s": ms("codegen_time") + ms("backend_time"),
+        "execute_s": ms("execution_time"), "kernels": len(history),
+    }), flush=True)
 """
 
 
-def simulate_once(tree: Path, frame: Path, sensor: str, threads: int) -> dict:
-    """One frame in a fresh process of ``tree`` with a cold kernel cache; its timings."""
+def simulate_frames(tree: Path, frames: list[Path], sensor: str, threads: int) -> list[dict]:
+    """``frames`` one after the other in one fresh process of ``tree`` that starts with a cold
+    kernel cache; the timings of each."""
     with tempfile.TemporaryDirectory(prefix="dtof_drjit_home_") as home:
         env = {**os.environ, "HOME": home, "PYTHONPATH": str(tree)}
         done = subprocess.run(
-            [sys.executable, "-c", _CHILD, str(tree), str(frame), sensor, str(threads)],
+            [
+                sys.executable,
+                "-c",
+                _CHILD,
+                str(tree),
+                json.dumps([str(f) for f in frames]),
+                sensor,
+                str(threads),
+            ],
             env=env,
             cwd=tree,
             capture_output=True,
             text=True,
         )
     lines = [x for x in done.stdout.splitlines() if x.startswith("RESULT ")]
-    if done.returncode != 0 or not lines:
-        raise SystemExit(f"simulate of {frame} with {tree} failed:\n{done.stderr[-3000:]}")
-    return json.loads(lines[-1][len("RESULT ") :])
+    if done.returncode != 0 or len(lines) != len(frames):
+        names = ", ".join(f.name for f in frames)
+        raise SystemExit(f"simulate of {names} with {tree} failed:\n{done.stderr[-3000:]}")
+    return [json.loads(x[len("RESULT ") :]) for x in lines]
+
+
+def simulate_once(tree: Path, frame: Path, sensor: str, threads: int) -> dict:
+    """One frame in a fresh process of ``tree`` with a cold kernel cache; its timings."""
+    return simulate_frames(tree, [frame], sensor, threads)[0]
 
 
 def summarise(runs: list[dict]) -> dict:
@@ -102,6 +124,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--before-tree", type=Path, help="checkout of the tree to compare with")
     ap.add_argument("--frames", default=None, help="frame selection, e.g. 0:6 (default: all)")
     ap.add_argument(
+        "--one-process",
+        action="store_true",
+        help="all frames in one process per tree (cold kernel cache at its start), not one each",
+    )
+    ap.add_argument(
         "--threads",
         type=int,
         default=2,
@@ -114,23 +141,42 @@ def main(argv: list[str] | None = None) -> int:
         raise SystemExit(f"{args.dataset}: no rendered frames with a Mitsuba scene (scene/) selected")
     trees = compared_trees(args.before_tree, "sensors/simulate.py")
     runs: dict[str, list[dict]] = {name: [] for name in trees}
-    for i, frame in enumerate(frames):
+
+    def copy_of(name: str, frame: Path) -> Path:
+        copy = args.out / name / frame.name
+        if not copy.is_dir():
+            shutil.copytree(frame, copy, ignore=shutil.ignore_patterns("dtof"))
+        return copy
+
+    def report(i: int, name: str, frame: Path, r: dict) -> None:
+        print(
+            f"[{i + 1}/{len(frames)}] {name} {frame.name}: {r['total_s']:.2f} s "
+            f"(compile {r['compile_s']:.2f}, execute {r['execute_s']:.2f})",
+            flush=True,
+        )
+
+    if args.one_process:
         for name, tree in trees.items():
-            copy = args.out / name / frame.name
-            if not copy.is_dir():
-                shutil.copytree(frame, copy, ignore=shutil.ignore_patterns("dtof"))
-            r = simulate_once(tree, copy, args.sensor, args.threads)
-            runs[name].append(r)
-            print(
-                f"[{i + 1}/{len(frames)}] {name} {frame.name}: {r['total_s']:.2f} s "
-                f"(compile {r['compile_s']:.2f}, execute {r['execute_s']:.2f})",
-                flush=True,
-            )
+            runs[name] = simulate_frames(tree, [copy_of(name, f) for f in frames], args.sensor, args.threads)
+            for i, (frame, r) in enumerate(zip(frames, runs[name])):
+                report(i, name, frame, r)
+    else:
+        for i, frame in enumerate(frames):
+            for name, tree in trees.items():
+                r = simulate_once(tree, copy_of(name, frame), args.sensor, args.threads)
+                runs[name].append(r)
+                report(i, name, frame, r)
     results = {name: summarise(r) for name, r in runs.items()}
+    if args.one_process and len(frames) > 1:
+        results = {
+            **{f"{name}, frame 1": summarise(r[:1]) for name, r in runs.items()},
+            **{f"{name}, frames 2-{len(frames)}": summarise(r[1:]) for name, r in runs.items()},
+        }
     summary = {
         "dataset": str(args.dataset),
         "sensor": args.sensor,
         "threads": args.threads,
+        "one_process": args.one_process,
         "trees": {k: str(v) for k, v in trees.items()},
         "results": results,
         "runs": runs,

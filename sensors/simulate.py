@@ -388,8 +388,8 @@ def simulate_frame(
 
     ``scenes``: the frame's loaded Mitsuba scenes, shared by the sensors simulated on it (a dict
     this fills: ``(wavelength_m, filter_bandwidth_m, ambient)`` -> ``(shapes, ambient scene)``, the
-    ambient scene being scaled to the receiver's band); pass one dict per frame, never across
-    frames."""
+    ambient scene being scaled to the receiver's band; it holds the latest load only, since a load
+    refills the BSDF slots the previous one used); pass one dict per frame, never across frames."""
     from .mitsuba import backend
 
     preset = resolve_preset(preset)
@@ -415,6 +415,8 @@ def simulate_frame(
     if scenes is not None and key in scenes:
         shapes, amb_scene = scenes[key]
     else:
+        if scenes is not None:
+            scenes.clear()  # a new load refills the shared BSDF slots of the last (rig.load_frame_scene)
         shapes, amb_scene = rig_mod.load_frame_scene(scene_xml, *key[:2], ambient=key[2])
         if scenes is not None:
             scenes[key] = (shapes, amb_scene)

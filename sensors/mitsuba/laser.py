@@ -101,10 +101,11 @@ def _emitter_class():
         def __init__(self, props: mi.Properties):
             super().__init__(props)
             self.pattern = _registered_pattern(int(props.get("pattern_id")))
-            # laser_from_world rotation rows (the laser frame's x, y, z axes in world coordinates)
-            self.ax = mi.ScalarVector3f(props.get("axis_x"))
-            self.ay = mi.ScalarVector3f(props.get("axis_y"))
-            self.az = mi.ScalarVector3f(props.get("axis_z"))
+            # laser_from_world rotation rows (the laser frame's x, y, z axes in world coordinates),
+            # kept in one array that the kernels read: as literals they would make every pose of the
+            # laser compile its own kernels (Dr.Jit's cache is keyed by the code)
+            axes = [mi.ScalarVector3f(props.get(k)) for k in ("axis_x", "axis_y", "axis_z")]
+            self.axes = mi.Float([float(a[i]) for a in axes for i in range(3)])
             self.area_m2 = float(props.get("area_m2"))
             self.scale = float(props.get("power_w", 1.0))
             # disk: projected area A cos(theta_d); sphere: pi r^2 in every direction
@@ -113,7 +114,11 @@ def _emitter_class():
             self.m_flags = mi.EmitterFlags.Surface
 
         def _radiance(self, w_world: mi.Vector3f, n_world: mi.Vector3f, active: mi.Bool) -> mi.Float:
-            local = mi.Vector3f(dr.dot(w_world, self.ax), dr.dot(w_world, self.ay), dr.dot(w_world, self.az))
+            axis = [
+                mi.Vector3f(*(dr.gather(mi.Float, self.axes, 3 * row + i) for i in range(3)))
+                for row in range(3)
+            ]
+            local = mi.Vector3f(*(dr.dot(w_world, a) for a in axis))
             active &= dr.dot(w_world, n_world) > 0.0  # leaving the aperture's outer side
             if self.sphere:
                 projected = mi.Float(self.area_m2)

@@ -57,8 +57,9 @@ def render_returns(
     """Render a preset's returns in a scene made of ``shapes`` (Mitsuba shape objects or dicts).
 
     The Mitsuba variant must have been set with :func:`sensors.mitsuba.backend.use_variant`.
-    ``ambient_scene`` (the scene with its own emitters, :func:`rig.load_ambient_scene`) adds the
-    ambient radiance each footprint sees.
+    ``ambient_scene`` (the scene with its own emitters, :func:`rig.load_ambient_scene`: the same
+    geometry as ``shapes``) adds the ambient radiance each footprint sees; in transient mode it is
+    also the scene the surface probe intersects.
     """
     settings = RenderSettings() if settings is None else settings
     if settings.azimuth_step_deg is not None:
@@ -76,7 +77,10 @@ def render_returns(
     sub = int(settings.subpixels or preset.geometry.subpixels)
     fp = rig.footprints
     rows, cols = fp.grid_shape
-    scene_plain = build_scene(shapes)
+    # the probe only intersects and reads reflectances: the ambient scene, holding the same shapes,
+    # serves (one acceleration structure less to build per frame)
+    probe_scene = ambient_scene if ambient_scene is not None and settings.mode == "transient" else None
+    scene_plain = build_scene(shapes) if probe_scene is None else probe_scene
     probe_sub = sub if settings.mode == "ray" else max(1, min(sub, 4))
     if settings.mode == "ray":
         rr = raycast.ray_returns(

@@ -21,7 +21,7 @@ from frameio import FrameError, scene_dir
 from frameio.errors import ConfigError
 
 from ..preset import SensorPreset
-from . import geometry, laser
+from . import geometry, laser, layout
 from .geometry import Footprints, LaserPattern
 
 
@@ -159,13 +159,18 @@ def build_rig(
 _DROP = {"sensor", "integrator", "emitter"}
 
 
-def _strip_xml(xml_text: str | bytes, where: str, drop=frozenset(_DROP)) -> str:
+def _parse_xml(xml_text: str | bytes, where: str) -> ET.Element:
     try:
         root = ET.fromstring(xml_text)
     except ET.ParseError as exc:
         raise FrameError(f"{where}: not valid XML ({exc})") from exc
     if root.tag != "scene":
         raise FrameError(f"{where}: root element is <{root.tag}>, expected <scene>")
+    return root
+
+
+def _strip_xml(xml_text: str | bytes | ET.Element, where: str, drop=frozenset(_DROP)) -> str:
+    root = xml_text if isinstance(xml_text, ET.Element) else _parse_xml(xml_text, where)
 
     def strip(node):
         for child in list(node):
@@ -178,11 +183,15 @@ def _strip_xml(xml_text: str | bytes, where: str, drop=frozenset(_DROP)) -> str:
     return ET.tostring(root, encoding="unicode")
 
 
-def _load_stripped(scene_xml: str | Path, drop) -> mi.Scene:
+def _load_stripped(scene_xml: str | Path, drop, root: ET.Element | None = None) -> mi.Scene:
+    """The scene file without the elements ``drop``; ``root``: its parsed XML, when the caller
+    has it (stripped in place)."""
     path = Path(scene_xml)
     if not path.is_file():
         raise FrameError(f"{path}: Mitsuba scene file not found")
-    text = _strip_xml(path.read_bytes(), str(path), frozenset(drop))  # bytes: the XML parser decodes
+    if root is None:
+        root = _parse_xml(path.read_bytes(), str(path))  # bytes: the XML parser decodes
+    text = _strip_xml(root, str(path), frozenset(drop))
     resolver = mi.file_resolver()
     folder = str(path.parent.resolve())
     resolver.prepend(folder)
@@ -254,27 +263,36 @@ def _to_band(scene: mi.Scene, wavelength_m: float, bandwidth_m: float) -> None:
 def load_frame_scene(
     scene_xml: str | Path, wavelength_m: float, bandwidth_m: float, ambient: bool = True
 ) -> tuple[list, mi.Scene | None]:
-    """``(shapes, ambient scene)`` of a frame's ``scene.xml`` from one parse and one mesh load
-    where the export allows it: :func:`load_scene_shapes` and, when ``ambient``,
-    :func:`load_ambient_scene` (None without emitters). The studio's NIR lamps are point emitters,
-    so the ambient scene's shapes are the geometry the laser sees; a scene with an emitting shape
-    (an area light is also a surface the laser hits, without its emission) is loaded twice."""
-    if not ambient:
-        return load_scene_shapes(scene_xml), None
-    scene = _load_stripped(scene_xml, {"sensor", "integrator"})
-    shapes = list(scene.shapes())
+    """``(shapes, ambient scene)`` of a frame's ``scene.xml`` from one parse and one mesh load,
+    rebuilt in the layout that the other frames of a dataset share (:mod:`.layout`: the frames
+    then run the kernels the first ones compiled): the shapes without the scene's emitters and,
+    when ``ambient``, the same shapes with them (:func:`load_ambient_scene`'s scene; None without
+    emitters). A scene with an emitting shape (an area light is also a surface the laser hits,
+    without its emission) is loaded twice, as it stands."""
+    path = Path(scene_xml)
+    if not path.is_file():
+        raise FrameError(f"{path}: Mitsuba scene file not found")
+    root = _parse_xml(path.read_bytes(), str(path))
+    elements = {e.get("id"): e for e in root if e.tag == "bsdf" and e.get("id")}
+    layout.begin_frame()  # before the load: the frame's objects are to take the lowest free ids
+    drop = {"sensor", "integrator"} | (set() if ambient else {"emitter"})
+    shapes, emitters = layout.shared_layout(_load_stripped(path, drop, root), elements)
     if not shapes:
         raise FrameError(f"{scene_xml}: scene has no shapes")
     if any(s.is_emitter() for s in shapes):
+        del shapes, emitters
         return load_scene_shapes(scene_xml), load_ambient_scene(scene_xml, wavelength_m, bandwidth_m)
-    if not len(scene.emitters()):
+    if not ambient or not emitters:
         return shapes, None
+    scene = layout.ambient_scene(shapes, emitters)
     _to_band(scene, wavelength_m, bandwidth_m)
     return shapes, scene
 
 
 def build_scene(shapes: list, rig: SensorRig | None = None) -> mi.Scene:
-    """A scene of ``shapes`` plus, when ``rig`` is given, its laser aperture (transient mode)."""
+    """A scene of ``shapes`` plus, when ``rig`` is given, its laser aperture (transient mode).
+    Shapes of :func:`load_frame_scene` must come from its latest call (:func:`layout.check_current`)."""
+    layout.check_current(shapes)
     d: dict = {"type": "scene"}
     for i, s in enumerate(shapes):
         d[f"shape_{i:05d}"] = s

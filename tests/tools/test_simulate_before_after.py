@@ -58,6 +58,41 @@ def test_trees_alternate_frame_by_frame_on_copies_and_the_means_add_up(tmp_path,
 
 
 @pytest.mark.core
+def test_one_process_runs_each_tree_over_all_frames_and_splits_off_the_first(tmp_path, monkeypatch):
+    data = _dataset(tmp_path / "data")
+    calls = []
+
+    def fake(tree, frames, sensor, threads):
+        calls.append((tree, [f.parent.name + "/" + f.name for f in frames]))
+        # the first frame compiles, the others find their kernels
+        return [
+            {
+                "import_s": 0.1,
+                "total_s": 3.0 if i == 0 else 1.0,
+                "compile_s": 2.0 if i == 0 else 0.0,
+                "execute_s": 0.5,
+                "kernels": 9,
+            }
+            for i in range(len(frames))
+        ]
+
+    monkeypatch.setattr(bs, "simulate_frames", fake)
+    out = tmp_path / "out"
+    assert bs.main([str(data), "--out", str(out), "--before-tree", str(bs.ROOT), "--one-process"]) == 0
+    frames = ["000000", "000001", "000002"]
+    assert calls == [(bs.ROOT, [f"before/{f}" for f in frames]), (bs.ROOT, [f"after/{f}" for f in frames])]
+    results = json.loads((out / "simulate_speed.json").read_text())["results"]
+    assert results["after, frame 1"]["total_s"] == 3.0
+    assert results["after, frames 2-3"] == {
+        "frames": 2,
+        "total_s": 1.0,
+        "compile_s": 0.0,
+        "execute_s": 0.5,
+        "other_s": 0.5,
+    }
+
+
+@pytest.mark.core
 def test_bad_input_names_what_is_missing(tmp_path):
     with pytest.raises(SystemExit, match="no rendered frames with a Mitsuba scene"):
         bs.main([str(_dataset(tmp_path / "noscene", scene=False)), "--out", str(tmp_path / "o")])

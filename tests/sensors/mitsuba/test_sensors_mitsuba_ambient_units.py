@@ -16,16 +16,6 @@ PLANE_Z_M = 1.0
 LAMP_DISTANCE_M = 60.0  # far: the plane's irradiance varies < 0.1 % across the field of view
 
 
-@pytest.fixture(scope="module")
-def mi():
-    from sensors.mitsuba import backend
-
-    backend.use_variant("llvm_ad_mono")
-    import mitsuba
-
-    return mitsuba
-
-
 def _scene_xml(path, emitter_xml: str) -> str:
     path.write_text(
         f"""<scene version="3.0.0">

@@ -16,16 +16,6 @@ PLANE_Z_M = 1.5
 RHO = 0.5
 
 
-@pytest.fixture(scope="module")
-def mi():
-    from sensors.mitsuba import backend
-
-    backend.use_variant("llvm_ad_mono")
-    import mitsuba
-
-    return mitsuba
-
-
 def _flash_presets() -> list[str]:
     from sensors.preset import get_preset, list_presets
 

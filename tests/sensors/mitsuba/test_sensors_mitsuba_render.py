@@ -10,16 +10,6 @@ pytestmark = pytest.mark.mitsuba
 C = 299_792_458.0
 
 
-@pytest.fixture(scope="module")
-def mi():
-    from sensors.mitsuba import backend
-
-    backend.use_variant("llvm_ad_mono")
-    import mitsuba
-
-    return mitsuba
-
-
 def _plane(mi, z_m, rho, tilt_deg=0.0, size=4.0, offset_x=0.0):
     """A diffuse square facing the sensor (-z normal) at depth z_m, tilted about the y axis."""
     T = (
