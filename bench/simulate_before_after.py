@@ -71,7 +71,7 @@ def simulate_frames(tree: Path, frames: list[Path], sensor: str, threads: int) -
                 "-c",
                 _CHILD,
                 str(tree),
-                json.dumps([str(f) for f in frames]),
+                json.dumps([str(Path(f).resolve()) for f in frames]),
                 sensor,
                 str(threads),
             ],

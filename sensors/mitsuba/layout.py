@@ -20,10 +20,12 @@ each frame had its own number of BSDFs. What makes the frames alike:
   :func:`check_current` refuses to render those.
 * **Meshes renumbered.** The merged meshes are copied once the loaded scene is released, so they
   take the lowest free ids.
-* **Pads.** Point meshes fill the shape ids up to the next multiple of :data:`SHAPE_BUCKET` and
-  dark lamps the emitter ids up to one of :data:`EMITTER_BUCKET`, so that frames with 43 and 47
-  meshes, or one lamp and three, trace the same tables (the laser aperture, made after them,
-  always takes the id after the bucket).
+* **Pads.** Point meshes fill the shape ids and dark lamps the emitter ids up to the most any
+  frame of the process has needed (rounded up to :data:`SHAPE_BUCKET` and :data:`EMITTER_BUCKET`),
+  so that frames with 43 and 47 meshes, or one lamp and three, trace the same tables (the laser
+  aperture, made after them, always takes the id after the pads). The pool grows in steps of
+  :data:`SLOT_STEP` (spare slots are loaded from the frame's own BSDF element), so that a frame
+  with a few more BSDFs of a kind than the first ones seldom changes the table.
 * **Helper meshes** in every scene (:func:`helper_meshes`): one of each kind of mesh, whose
   callables are only traced when a scene holds one, and a fixed bounding box, which the sun and
   sky bake into their code.
@@ -50,12 +52,15 @@ import xml.etree.ElementTree as ET
 import drjit as dr
 import mitsuba as mi
 
-SHAPE_BUCKET = 64
-"""Shape ids are padded up to a multiple of this many meshes (a frame's merged meshes: one per
-material, 40-120 in the studio's recipes)."""
+SHAPE_BUCKET = 128
+"""Shape ids are padded up to the most a frame has needed, rounded up to a multiple of this many
+meshes (a frame's merged meshes: one per material, 40-120 in the studio's recipes)."""
 
 EMITTER_BUCKET = 16
-"""Emitter ids are padded up to a multiple of this many (a frame's sun, sky and lamps)."""
+"""The same for emitter ids (a frame's sun, sky and lamps)."""
+
+SLOT_STEP = 8
+"""A signature's pool of BSDF slots grows to a multiple of this many."""
 
 MAX_SLOTS = 4096
 """At most this many BSDF slots are kept per process; beyond it frames keep their own BSDFs."""
@@ -82,6 +87,7 @@ _slots: dict[tuple, list] = {}
 _generation = [0]  # counts the layouts made: the shapes of an older one may hold refilled slots
 _pads: list = []  # this frame's pad meshes and emitters
 _objects: dict = {}  # variant -> the objects every frame shares (_persistent)
+_high_water: dict = {}  # (variant, "shapes" | "emitters") -> the ids padded up to so far
 
 BOUNDS_M = 1000.0
 """Half side of the box an ambient scene is given, metres. The sun and sky emitters bake the
@@ -134,8 +140,11 @@ def _fill(slot, bsdf) -> bool:
 
 def _slot_for(bsdf, bsdf_elements: dict, used: dict):
     """The slot that renders as ``bsdf`` (``used``: slots of each signature this frame took), or
-    ``bsdf`` itself when none can: it then becomes a new slot when its signature is known."""
-    key = _signature(bsdf, bsdf_elements.get(bsdf.id()))
+    ``bsdf`` itself when none can: it then becomes a new slot when its signature is known, and
+    spares loaded from its element fill the pool up to a multiple of :data:`SLOT_STEP` (the
+    scene's folder must be on Mitsuba's file resolver, for its textures)."""
+    element = bsdf_elements.get(bsdf.id())
+    key = _signature(bsdf, element)
     if key is None:
         return bsdf
     pool = _slots.setdefault(key, [])
@@ -145,9 +154,19 @@ def _slot_for(bsdf, bsdf_elements: dict, used: dict):
             used[key] = k + 1
             return pool[k]
         return bsdf  # its description differs after all: it keeps its own object
-    if sum(len(p) for p in _slots.values()) < MAX_SLOTS:
-        pool.append(bsdf)  # the frame's own object becomes the new slot
-        used[key] = k + 1
+    if sum(len(p) for p in _slots.values()) + SLOT_STEP > MAX_SLOTS:
+        return bsdf
+    pool.append(bsdf)  # the frame's own object becomes the new slot
+    used[key] = k + 1
+    copy = ET.fromstring(ET.tostring(element))
+    copy.set("version", "3.0.0")  # a lone object needs the version its scene file gave
+    copy.attrib.pop("id", None)
+    text = ET.tostring(copy, encoding="unicode")
+    while len(pool) % SLOT_STEP:
+        spare = mi.load_string(text)
+        if _signature(spare, element) != key:
+            break  # not alike after all: no spares for this one
+        pool.append(spare)
     return bsdf
 
 
@@ -277,8 +296,12 @@ def check_current(shapes) -> None:
         )
 
 
-def _bucket(count: int, size: int) -> int:
-    return size * (count // size + 1)
+def _padded(kind: str, count: int, size: int) -> int:
+    """How many ids of ``kind`` to fill: the most so far, and at least ``count`` rounded up to a
+    multiple of ``size``."""
+    key = (mi.variant(), kind)
+    _high_water[key] = max(_high_water.get(key, 0), size * (count // size + 1))
+    return _high_water[key]
 
 
 def shared_layout(scene: mi.Scene, bsdf_elements: dict[str, ET.Element]) -> tuple[list, list]:
@@ -307,11 +330,13 @@ def shared_layout(scene: mi.Scene, bsdf_elements: dict[str, ET.Element]) -> tupl
     shared = _persistent()
     props = _pad_props()
     alive = len(meshes) + 1 + len(shared["kinds"])
-    _pads.extend(mi.Mesh("dtof_pad", 3, 1, props) for _ in range(_bucket(alive, SHAPE_BUCKET) - alive))
+    _pads.extend(
+        mi.Mesh("dtof_pad", 3, 1, props) for _ in range(_padded("shapes", alive, SHAPE_BUCKET) - alive)
+    )
     alive = len(emitters) + len(shared["emitters"])
     _pads.extend(
         mi.load_dict({"type": "point", "position": [0, 0, 0], "intensity": 0.0})
-        for _ in range(_bucket(alive, EMITTER_BUCKET) - alive)
+        for _ in range(_padded("emitters", alive, EMITTER_BUCKET) - alive)
     )
     _generation[0] += 1
     out = FrameShapes(meshes + helper_meshes(meshes))

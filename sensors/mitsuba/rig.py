@@ -11,6 +11,7 @@ as ``sensors.preset`` defines it.
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
+from contextlib import contextmanager
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -192,24 +193,31 @@ def _load_stripped(scene_xml: str | Path, drop, root: ET.Element | None = None) 
     if root is None:
         root = _parse_xml(path.read_bytes(), str(path))  # bytes: the XML parser decodes
     text = _strip_xml(root, str(path), frozenset(drop))
-    resolver = mi.file_resolver()
-    folder = str(path.parent.resolve())
-    resolver.prepend(folder)
-    try:
-        scene = mi.load_string(text)
-    except Exception as exc:  # Mitsuba raises RuntimeError with its own message
-        # ... or UnicodeDecodeError when that message quotes bytes of a corrupt file it read (a PLY
-        # header of garbage): the message, naming the file, is the exception's undecodable object
-        message = str(exc)
-        if isinstance(exc, UnicodeDecodeError) and isinstance(exc.object, bytes):
-            message = exc.object.decode("utf-8", "backslashreplace")
-        raise FrameError(f"{path}: Mitsuba could not load the scene: {message}") from exc
-    finally:
+    with on_resolver(path.parent):
         try:
-            resolver.remove(folder)
-        except Exception:  # noqa: BLE001 - older resolvers: leave the path, it is harmless
-            pass
-    return scene
+            return mi.load_string(text)
+        except Exception as exc:  # Mitsuba raises RuntimeError with its own message
+            # ... or UnicodeDecodeError when that message quotes bytes of a corrupt file it read (a
+            # PLY header of garbage): the message, naming the file, is the exception's undecodable object
+            message = str(exc)
+            if isinstance(exc, UnicodeDecodeError) and isinstance(exc.object, bytes):
+                message = exc.object.decode("utf-8", "backslashreplace")
+            raise FrameError(f"{path}: Mitsuba could not load the scene: {message}") from exc
+
+
+@contextmanager
+def on_resolver(folder: str | Path):
+    """Mitsuba's file resolver with ``folder`` first while the block runs (a scene's relative
+    file names, its meshes and textures, resolve there), as it was afterwards."""
+    resolver = mi.file_resolver()
+    saved = [str(p) for p in resolver]
+    resolver.prepend(str(Path(folder).resolve()))
+    try:
+        yield
+    finally:
+        resolver.clear()  # it has no remove: put back what it held
+        for p in saved:
+            resolver.append(p)
 
 
 def load_scene_shapes(scene_xml: str | Path) -> list:
@@ -276,7 +284,8 @@ def load_frame_scene(
     elements = {e.get("id"): e for e in root if e.tag == "bsdf" and e.get("id")}
     layout.begin_frame()  # before the load: the frame's objects are to take the lowest free ids
     drop = {"sensor", "integrator"} | (set() if ambient else {"emitter"})
-    shapes, emitters = layout.shared_layout(_load_stripped(path, drop, root), elements)
+    with on_resolver(path.parent):  # spare BSDF slots load their textures from the frame
+        shapes, emitters = layout.shared_layout(_load_stripped(path, drop, root), elements)
     if not shapes:
         raise FrameError(f"{scene_xml}: scene has no shapes")
     if any(s.is_emitter() for s in shapes):
