@@ -45,11 +45,14 @@ backend.use_variant("auto")  # the process's one-time import, not a per-frame co
 dr.set_flag(dr.JitFlag.KernelHistory, True)
 if int(sys.argv[4]):
     dr.set_thread_count(int(sys.argv[4]))
+from sensors.mitsuba.settings import RenderSettings
+mode = sys.argv[5] if len(sys.argv) > 5 else None
+options = SimulationOptions(render=RenderSettings(mode=mode)) if mode else SimulationOptions()
 t_import = time.perf_counter() - t0
 for frame in json.loads(sys.argv[2]):
     dr.kernel_history()  # drop the kernels of what came before
     t0 = time.perf_counter()
-    simulate_frame(frame, sys.argv[3], SimulationOptions(), overwrite=True)
+    simulate_frame(frame, sys.argv[3], options, overwrite=True)
     total = time.perf_counter() - t0
     history = dr.kernel_history()
     ms = lambda key: sum((k.get(key) or 0.0) for k in history) / 1000.0
@@ -60,9 +63,12 @@ for frame in json.loads(sys.argv[2]):
 """
 
 
-def simulate_frames(tree: Path, frames: list[Path], sensor: str, threads: int) -> list[dict]:
+def simulate_frames(
+    tree: Path, frames: list[Path], sensor: str, threads: int, mode: str | None = None
+) -> list[dict]:
     """``frames`` one after the other in one fresh process of ``tree`` that starts with a cold
-    kernel cache; the timings of each."""
+    kernel cache; the timings of each. ``mode``: ``transient`` or ``ray`` (default: the
+    simulator's)."""
     with tempfile.TemporaryDirectory(prefix="dtof_drjit_home_") as home:
         env = {**os.environ, "HOME": home, "PYTHONPATH": str(tree)}
         done = subprocess.run(
@@ -74,6 +80,7 @@ def simulate_frames(tree: Path, frames: list[Path], sensor: str, threads: int) -
                 json.dumps([str(Path(f).resolve()) for f in frames]),
                 sensor,
                 str(threads),
+                *([mode] if mode else []),
             ],
             env=env,
             cwd=tree,
@@ -87,9 +94,9 @@ def simulate_frames(tree: Path, frames: list[Path], sensor: str, threads: int) -
     return [json.loads(x[len("RESULT ") :]) for x in lines]
 
 
-def simulate_once(tree: Path, frame: Path, sensor: str, threads: int) -> dict:
+def simulate_once(tree: Path, frame: Path, sensor: str, threads: int, mode: str | None = None) -> dict:
     """One frame in a fresh process of ``tree`` with a cold kernel cache; its timings."""
-    return simulate_frames(tree, [frame], sensor, threads)[0]
+    return simulate_frames(tree, [frame], sensor, threads, mode)[0]
 
 
 def summarise(runs: list[dict]) -> dict:
@@ -123,6 +130,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, required=True, help="folder for the frame copies and the summary")
     ap.add_argument("--before-tree", type=Path, help="checkout of the tree to compare with")
     ap.add_argument("--frames", default=None, help="frame selection, e.g. 0:6 (default: all)")
+    ap.add_argument("--mode", choices=("transient", "ray"), help="render mode (default: the simulator's)")
     ap.add_argument(
         "--one-process",
         action="store_true",
@@ -157,13 +165,15 @@ def main(argv: list[str] | None = None) -> int:
 
     if args.one_process:
         for name, tree in trees.items():
-            runs[name] = simulate_frames(tree, [copy_of(name, f) for f in frames], args.sensor, args.threads)
+            runs[name] = simulate_frames(
+                tree, [copy_of(name, f) for f in frames], args.sensor, args.threads, args.mode
+            )
             for i, (frame, r) in enumerate(zip(frames, runs[name])):
                 report(i, name, frame, r)
     else:
         for i, frame in enumerate(frames):
             for name, tree in trees.items():
-                r = simulate_once(tree, copy_of(name, frame), args.sensor, args.threads)
+                r = simulate_once(tree, copy_of(name, frame), args.sensor, args.threads, args.mode)
                 runs[name].append(r)
                 report(i, name, frame, r)
     results = {name: summarise(r) for name, r in runs.items()}
@@ -177,6 +187,7 @@ def main(argv: list[str] | None = None) -> int:
         "sensor": args.sensor,
         "threads": args.threads,
         "one_process": args.one_process,
+        "mode": args.mode,
         "trees": {k: str(v) for k, v in trees.items()},
         "results": results,
         "runs": runs,

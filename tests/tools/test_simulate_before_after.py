@@ -28,7 +28,7 @@ def test_trees_alternate_frame_by_frame_on_copies_and_the_means_add_up(tmp_path,
     data = _dataset(tmp_path / "data")
     calls = []
 
-    def fake(tree, frame, sensor, threads):
+    def fake(tree, frame, sensor, threads, mode=None):
         calls.append((tree, frame.parent.name, frame.name))
         assert frame.is_relative_to(tmp_path / "out") and (frame / "scene" / "scene.xml").is_file()
         assert not (frame / "dtof").exists()
@@ -62,7 +62,7 @@ def test_one_process_runs_each_tree_over_all_frames_and_splits_off_the_first(tmp
     data = _dataset(tmp_path / "data")
     calls = []
 
-    def fake(tree, frames, sensor, threads):
+    def fake(tree, frames, sensor, threads, mode=None):
         calls.append((tree, [f.parent.name + "/" + f.name for f in frames]))
         # the first frame compiles, the others find their kernels
         return [
