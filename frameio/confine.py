@@ -16,6 +16,9 @@ def confined(base: str | os.PathLike, relative: str | os.PathLike, what: str = "
     """
     base_path = Path(base)
     target = base_path / relative
+    name = os.fspath(relative)
+    if _plain_name(name) and not os.path.islink(target):
+        return target  # one component, no "..", not a link: it cannot leave base (no resolve needed)
     root = base_path.resolve()
     resolved = target.resolve()
     if Path(relative).is_absolute() or not resolved.is_relative_to(root):
@@ -23,3 +26,11 @@ def confined(base: str | os.PathLike, relative: str | os.PathLike, what: str = "
             f"{what} {str(relative)!r}: resolves to {resolved}, outside the output folder {root}"
         )
     return target
+
+
+def _plain_name(name: str) -> bool:
+    """A single path component that names an entry of its folder (not ``.`` or ``..``): resolving
+    it against its folder cannot lead anywhere else, unless the entry is a symbolic link. The
+    scene export confines a name per object (1,300 on a street frame), where two ``resolve`` calls
+    each cost 0.2 ms."""
+    return bool(name) and name not in (".", "..") and os.sep not in name and (os.altsep or os.sep) not in name

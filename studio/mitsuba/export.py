@@ -78,14 +78,45 @@ def write_ply(
     path.write_bytes(header.encode("ascii") + vertices.tobytes() + faces.tobytes())
 
 
-def mesh_arrays(obj, depsgraph, uv_scale: float | None = None, normals: bool = False):
+def mesh_arrays(
+    obj, depsgraph, uv_scale: float | None = None, normals: bool = False, cache: dict | None = None
+):
     """World-space vertices (N,3) float64 and triangles (M,3) int32 of the evaluated object.
 
     With ``uv_scale``, also per-vertex ``dtof_uv`` texture coordinates times ``uv_scale`` (N,2)
     and, with ``normals``, Blender's corner (shading) normals in world space (N,3); vertices are
     then split where a corner's UV or normal differs. Returns (vertices, triangles, normals, uv)
     with None for what was not asked.
+
+    ``cache``: a dict kept across the objects of one export, where the object-space arrays of a
+    mesh that several unmodified objects share (the studio's alike parts) are computed once;
+    each object's own transform is applied as before, so the arrays are the same.
     """
+    key = None
+    if cache is not None and not obj.modifiers and obj.data is not None:
+        key = (obj.data.name, uv_scale, normals)
+    local = cache.get(key) if key is not None else None
+    if local is None:
+        local = _local_arrays(obj, depsgraph, uv_scale, normals)
+        if key is not None:
+            cache[key] = local
+    co, tris, table, inverse = local
+    M = np.array(obj.matrix_world, dtype=np.float64)
+    co = co.reshape(-1, 3).astype(np.float64) @ M[:3, :3].T + M[:3, 3]
+    if table is None:
+        return co, tris, None, None
+    verts = co[table[:, 0].astype(np.int64)]
+    n_world = None
+    if table.shape[1] > 3:
+        n_world = table[:, 3:6] @ M[:3, :3].T
+        n_world /= np.maximum(np.linalg.norm(n_world, axis=1, keepdims=True), 1e-12)
+    return verts, inverse, n_world, table[:, 1:3]
+
+
+def _local_arrays(obj, depsgraph, uv_scale: float | None, normals: bool):
+    """``(vertex coordinates (float32, object space), triangles, split table, split triangles)``
+    of the evaluated object: the table (one row per split vertex: original index, u, v and, with
+    normals, the object-space corner normal) and its triangles are None without UVs."""
     ev = obj.evaluated_get(depsgraph)
     me = ev.to_mesh()
     try:
@@ -105,8 +136,6 @@ def mesh_arrays(obj, depsgraph, uv_scale: float | None = None, normals: bool = F
                 me.corner_normals.foreach_get("vector", nrm)
     finally:
         ev.to_mesh_clear()
-    M = np.array(obj.matrix_world, dtype=np.float64)
-    co = co.reshape(-1, 3).astype(np.float64) @ M[:3, :3].T + M[:3, 3]
     tris = tris.reshape(-1, 3)
     if corners is None:
         return co, tris, None, None
@@ -115,12 +144,7 @@ def mesh_arrays(obj, depsgraph, uv_scale: float | None = None, normals: bool = F
     if nrm is not None:
         keys.append(np.round(nrm.reshape(-1, 3)[corners].astype(np.float64), 6))
     table, inverse = np.unique(np.concatenate(keys, axis=1), axis=0, return_inverse=True)
-    verts = co[table[:, 0].astype(np.int64)]
-    n_world = None
-    if nrm is not None:
-        n_world = table[:, 3:6] @ M[:3, :3].T
-        n_world /= np.maximum(np.linalg.norm(n_world, axis=1, keepdims=True), 1e-12)
-    return verts, inverse.reshape(-1, 3).astype(np.int32), n_world, table[:, 1:3]
+    return co, tris, table, inverse.reshape(-1, 3).astype(np.int32)
 
 
 def _f(x: float) -> str:
@@ -194,12 +218,13 @@ def sensor_xml(spec: SceneSpec) -> str:
 def _shapes_xml(spec: SceneSpec, objects: dict, mesh_dir: Path, depsgraph, textures: dict):
     """Write every object's PLY; returns (shape XML parts, RGB shape entries, triangle count)."""
     parts, rgb_shapes, n_tris = [], [], 0
+    cache: dict = {}  # object-space arrays of the meshes alike parts share
     for o in spec.objects:
         m = spec.material(o.material_id)
         flat = o.shape in _FLAT_SHAPES and o.bevel_m == 0 and o.subdivision == 0
         tex = textures.get(o.material_id)
         uv_scale = 1.0 / m.pattern_period_m if tex else None
-        verts, tris, normals, uv = mesh_arrays(objects[o.name], depsgraph, uv_scale, normals=not flat)
+        verts, tris, normals, uv = mesh_arrays(objects[o.name], depsgraph, uv_scale, not flat, cache)
         if len(tris) == 0:
             continue
         n_tris += len(tris)

@@ -335,6 +335,10 @@ def test_confined_follows_symlinks(tmp_path):
     with pytest.raises(FrameError, match="object name 'link/x.ply'"):
         confined(tmp_path / "scene", "link/x.ply", "object name")
     assert confined(tmp_path / "scene", "o0001_floor.ply") == tmp_path / "scene" / "o0001_floor.ply"
+    # a plain file name is taken without resolving it, unless it is a link: then it is followed
+    (tmp_path / "scene" / "o0002_wall.ply").symlink_to(tmp_path.parent / "elsewhere.ply")
+    with pytest.raises(FrameError, match="object name 'o0002_wall.ply'"):
+        confined(tmp_path / "scene", "o0002_wall.ply", "object name")
 
 
 def test_preset_names_cannot_be_paths():

@@ -103,3 +103,35 @@ def test_shared_meshes_render_the_frame_of_unshared_ones(tmp_path):
     np.testing.assert_allclose(a.ray_distance, b.ray_distance, rtol=1e-5, atol=1e-6)
     diff = np.abs(a.rgb.astype(int) - b.rgb.astype(int))
     assert diff.max() <= 1, diff.max()  # at most one code value (the same samples, the same shading)
+
+
+_EXPORT_ARRAYS = """
+import sys, bpy
+import numpy as np
+from scenes.spec import spec_from_json
+from studio.build import build_scene, reset_scene
+from studio.mitsuba.export import mesh_arrays
+spec = spec_from_json(open(sys.argv[1]).read())
+reset_scene(bpy.context.scene)
+objects = build_scene(bpy.context.scene, spec)
+depsgraph = bpy.context.evaluated_depsgraph_get()
+cache = {}
+for o in spec.objects:
+    for normals in (False, True):
+        shared = mesh_arrays(objects[o.name], depsgraph, 0.5, normals, cache)
+        alone = mesh_arrays(objects[o.name], depsgraph, 0.5, normals)
+        for a, b in zip(shared, alone):
+            assert (a is None and b is None) or np.array_equal(a, b), o.name
+print(len(spec.objects), len(cache))
+"""
+
+
+def test_the_export_evaluates_a_shared_mesh_once_and_writes_each_part_as_before(tmp_path):
+    """The Mitsuba export computes the object-space arrays of a mesh that alike parts share once
+    (``mesh_arrays(..., cache)``) and gives every part the arrays it had without the cache."""
+    path = tmp_path / "facade.json"
+    path.write_text(spec_to_json(_facade(True)))
+    proc = run_python(_EXPORT_ARRAYS, str(path))
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    n_objects, n_cached = map(int, proc.stdout.split()[-2:])
+    assert (n_objects, n_cached) == (1 + 2 * ROWS * COLS, 3 * 2)  # 3 meshes, with and without normals
