@@ -39,6 +39,14 @@ class RayReturns:
     """Number of footprints."""
 
 
+def _per_footprint(kind, vector: np.ndarray, count: int, index: mi.UInt32):
+    """``vector`` (3,) as a Dr.Jit array of ``kind`` read per ray: one copy per footprint (at
+    least two: a one-element array is loaded as a scalar whose alignment follows its memory),
+    gathered at the rays' footprint ``index``."""
+    rows = np.repeat(np.asarray(vector, dtype=np.float32)[None], max(count, 2), axis=0)
+    return dr.gather(kind, kind(rows[:, 0], rows[:, 1], rows[:, 2]), index)
+
+
 def ray_returns(
     scene: mi.Scene,
     footprints: Footprints,
@@ -60,9 +68,11 @@ def ray_returns(
     """
     sampler = mi.load_dict({"type": "independent"})
     ray, weight, _pos, n = footprint_rays(footprints, world_from_sensor, sub, spp, sampler, seed)
+    # the laser's pose reaches the kernel as per-footprint arrays, like the receiver's
+    # (footprint_rays): as literals it would make every frame compile the kernel anew
     lm = np.asarray(world_from_laser, dtype=np.float64)
-    l_pos = mi.Point3f(*[float(x) for x in lm[:3, 3]])
-    lax = [mi.Vector3f(*[float(x) for x in lm[:3, k]]) for k in range(3)]
+    l_pos = _per_footprint(mi.Point3f, lm[:3, 3], footprints.count, n)
+    lax = [_per_footprint(mi.Vector3f, lm[:3, k], footprints.count, n) for k in range(3)]
     ctx = mi.BSDFContext()
 
     def direct(si: mi.SurfaceInteraction3f, active: mi.Bool):

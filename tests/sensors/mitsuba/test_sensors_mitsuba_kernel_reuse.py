@@ -125,28 +125,33 @@ def frames(tmp_path_factory):
     return [studio_like_frame(root, i, parts, lamps=2, seed=10 + i) for i, parts in enumerate((9, 7, 5))]
 
 
-def _settings():
+def _settings(mode="transient"):
     from sensors.mitsuba.settings import RenderSettings
 
-    return RenderSettings(spp=4, subpixels=4)
+    return RenderSettings(mode=mode, spp=4, subpixels=4)
 
 
-def _returns(mi, frame, shapes, ambient):
+def _returns(mi, frame, shapes, ambient, mode="transient"):
     from frameio import load_frame
     from sensors.mitsuba.returns import render_returns
     from sensors.preset import resolve_preset
 
     camera = load_frame(frame, fields=())
     return render_returns(
-        shapes, resolve_preset("vl53l5cx_8x8"), camera.world_from_camera, _settings(), ambient_scene=ambient
+        shapes,
+        resolve_preset("vl53l5cx_8x8"),
+        camera.world_from_camera,
+        _settings(mode),
+        ambient_scene=ambient,
     )
 
 
-def test_later_frames_run_the_kernels_the_first_frames_compiled(mi, frames):
+@pytest.mark.parametrize("mode", ["transient", "ray"])
+def test_later_frames_run_the_kernels_the_first_frames_compiled(mi, frames, mode):
     """The third frame (5 parts on 5 materials, against 9 and 7 before, other values, the camera and
-    laser turned) launches only
-    kernels that are in Dr.Jit's cache. Loaded as exported, every frame compiles its own: the loader
-    numbers the merged meshes after the parts it read, and each frame has its own BSDF count."""
+    laser turned) launches only kernels that are in Dr.Jit's cache, in both render modes. Loaded
+    as exported, every frame compiles its own: the loader numbers the merged meshes after the parts
+    it read, each frame has its own BSDF count, and the laser's pose was a literal of the code."""
     import drjit as dr
 
     from sensors.mitsuba import rig
@@ -160,13 +165,13 @@ def test_later_frames_run_the_kernels_the_first_frames_compiled(mi, frames):
             shapes, ambient = rig.load_frame_scene(
                 rig.frame_scene_path(frame), band.wavelength_m, band.filter_bandwidth_m
             )
-            returns = _returns(mi, frame, shapes, ambient)
+            returns = _returns(mi, frame, shapes, ambient, mode)
             launched = [k for k in dr.kernel_history() if k.get("type") == dr.KernelType.JIT]
             del shapes, ambient
     finally:
         dr.set_flag(dr.JitFlag.KernelHistory, False)
-    big = [k for k in launched if (k.get("operation_count") or 0) > 1000]  # the path tracers, the probe
-    assert len(big) >= 3, "the transient, ambient and probe kernels did not run: the check would say nothing"
+    big = [k for k in launched if (k.get("operation_count") or 0) > 1000]  # path tracers, ray caster, probe
+    assert len(big) >= 2, "the returns and ambient kernels did not run: the check would say nothing"
     assert all(k["cache_hit"] for k in big), [k["hash"] for k in big if not k["cache_hit"]]
     assert returns.transient.sum() > 0 and returns.ambient_radiance.sum() > 0
 
