@@ -210,7 +210,7 @@ def _pad_props() -> mi.Properties:
 def _persistent() -> dict:
     """The objects every frame's layout shares, one set per process and variant, made before the
     first frame is loaded so that they keep the lowest ids: the BSDF of the pads; the bounds mesh
-    (:func:`ambient_scene`); one empty-ish mesh of each kind the meshes come in (with or without
+    (:func:`helper_meshes`); one empty-ish mesh of each kind the meshes come in (with or without
     normals and texture coordinates: each kind is its own callable); one dark emitter of each
     type the studio exports (sun, sky, lamp), the sun and sky fitted to the bounds box, which
     gives them the code of a frame's own sun and sky."""
@@ -260,16 +260,6 @@ def helper_meshes(meshes: list) -> list:
         return []
     shared = _persistent()
     return [shared["bounds"], *shared["kinds"]]
-
-
-def ambient_scene(meshes: list, emitters: list) -> mi.Scene:
-    """The scene of ``meshes`` (with their helper meshes) lit by ``emitters``."""
-    d: dict = {"type": "scene"}
-    for i, s in enumerate(meshes):
-        d[f"shape_{i:05d}"] = s
-    for i, e in enumerate(emitters):
-        d[f"emitter_{i:03d}"] = e
-    return mi.load_dict(d)
 
 
 def begin_frame() -> None:

@@ -18,7 +18,7 @@ import numpy as np
 
 from .geometry import Footprints, LaserPattern
 from .laser import intensity
-from .transient import TimeBins, footprint_rays
+from .transient import TimeBins, footprint_rays, per_footprint
 
 
 @dataclass(frozen=True)
@@ -37,14 +37,6 @@ class RayReturns:
     """(M,) float64 diffuse reflectance of the first hit (BSDF's eval_diffuse_reflectance), 0..1."""
     count: int
     """Number of footprints."""
-
-
-def _per_footprint(kind, vector: np.ndarray, count: int, index: mi.UInt32):
-    """``vector`` (3,) as a Dr.Jit array of ``kind`` read per ray: one copy per footprint (at
-    least two: a one-element array is loaded as a scalar whose alignment follows its memory),
-    gathered at the rays' footprint ``index``."""
-    rows = np.repeat(np.asarray(vector, dtype=np.float32)[None], max(count, 2), axis=0)
-    return dr.gather(kind, kind(rows[:, 0], rows[:, 1], rows[:, 2]), index)
 
 
 def ray_returns(
@@ -71,8 +63,12 @@ def ray_returns(
     # the laser's pose reaches the kernel as per-footprint arrays, like the receiver's
     # (footprint_rays): as literals it would make every frame compile the kernel anew
     lm = np.asarray(world_from_laser, dtype=np.float64)
-    l_pos = _per_footprint(mi.Point3f, lm[:3, 3], footprints.count, n)
-    lax = [_per_footprint(mi.Vector3f, lm[:3, k], footprints.count, n) for k in range(3)]
+
+    def every_footprint(kind, vector):
+        return per_footprint(kind, np.repeat(vector[None], footprints.count, axis=0), n)
+
+    l_pos = every_footprint(mi.Point3f, lm[:3, 3])
+    lax = [every_footprint(mi.Vector3f, lm[:3, k]) for k in range(3)]
     ctx = mi.BSDFContext()
 
     def direct(si: mi.SurfaceInteraction3f, active: mi.Bool):

@@ -293,18 +293,21 @@ def load_frame_scene(
         return load_scene_shapes(scene_xml), load_ambient_scene(scene_xml, wavelength_m, bandwidth_m)
     if not ambient or not emitters:
         return shapes, None
-    scene = layout.ambient_scene(shapes, emitters)
+    scene = build_scene(shapes, emitters=emitters)
     _to_band(scene, wavelength_m, bandwidth_m)
     return shapes, scene
 
 
-def build_scene(shapes: list, rig: SensorRig | None = None) -> mi.Scene:
-    """A scene of ``shapes`` plus, when ``rig`` is given, its laser aperture (transient mode).
-    Shapes of :func:`load_frame_scene` must come from its latest call (:func:`layout.check_current`)."""
+def build_scene(shapes: list, rig: SensorRig | None = None, emitters: list = ()) -> mi.Scene:
+    """A scene of ``shapes`` plus, when ``rig`` is given, its laser aperture (transient mode), and
+    the given ``emitters`` (the ambient scene). Shapes of :func:`load_frame_scene` must come from
+    its latest call (:func:`layout.check_current`)."""
     layout.check_current(shapes)
     d: dict = {"type": "scene"}
     for i, s in enumerate(shapes):
         d[f"shape_{i:05d}"] = s
+    for i, e in enumerate(emitters):
+        d[f"emitter_{i:03d}"] = e
     if rig is not None:
         d["dtof_laser"] = laser.laser_aperture(rig.world_from_laser, rig.pattern, rig.laser_radius_m)
     return mi.load_dict(d)

@@ -81,6 +81,20 @@ class TransientResult:
     """Path depth used (-1 = unbounded)."""
 
 
+def per_footprint(kind, rows: np.ndarray, index: mi.UInt32):
+    """``rows`` (one per footprint: (N,) for ``mi.Float``, (N, 3) for a 3-vector ``kind``) as a
+    Dr.Jit array read per ray at the rays' footprint ``index``: an input of the kernel, not a
+    literal of its code, so that another pose runs the kernels compiled before. A one-element
+    array is padded to two, since a kernel loads it as a scalar with an alignment that follows its
+    memory (which changes the code now and then)."""
+    rows = np.asarray(rows, dtype=np.float64)
+    if len(rows) == 1:
+        rows = np.concatenate([rows, rows])
+    rows = np.ascontiguousarray(rows, dtype=np.float32)
+    data = kind(rows) if rows.ndim == 1 else kind(rows[:, 0], rows[:, 1], rows[:, 2])
+    return dr.gather(kind, data, index)
+
+
 def footprint_rays(
     footprints: Footprints,
     world_from_sensor: np.ndarray,
@@ -120,16 +134,12 @@ def footprint_rays(
     m = np.asarray(world_from_sensor, dtype=np.float64)
     rot, t = m[:3, :3], m[:3, 3]
 
-    def padded(a: np.ndarray) -> np.ndarray:
-        return np.ascontiguousarray(np.concatenate([a, a]) if len(a) == 1 else a, dtype=np.float32)
-
     def gather3(a, to_world: bool = True):
         a = np.asarray(a, dtype=np.float64)
-        a = padded(a @ rot.T if to_world else a)
-        return dr.gather(mi.Vector3f, mi.Vector3f(a[:, 0], a[:, 1], a[:, 2]), n)
+        return per_footprint(mi.Vector3f, a @ rot.T if to_world else a, n)
 
     def gather1(a):
-        return dr.gather(mi.Float, mi.Float(padded(np.asarray(a, dtype=np.float64))), n)
+        return per_footprint(mi.Float, a, n)
 
     anchor, au, av = gather3(footprints.anchor), gather3(footprints.axis_u), gather3(footprints.axis_v)
     normal, apn = gather3(footprints.normal), gather3(footprints.aperture_normal)
