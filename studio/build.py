@@ -257,6 +257,25 @@ def _segments(o: ObjectSpec) -> int:
     return 12 if r < 0.02 else 24 if r < 0.15 else 40
 
 
+def _canonical_order(bm) -> None:
+    """Renumber the vertices of ``bm`` by position and its faces by their vertex indices.
+
+    ``bmesh.ops.create_uvsphere`` (Blender 5.0) returns the same vertices and faces in an order that
+    changes from one process to the next, so the triangles of every sphere (heads, casters, pots)
+    were written in another order each time the same frame was exported. Sorting makes the order a
+    function of the geometry alone; each face keeps its own loop order (its winding and its first
+    corner), which the sort does not touch."""
+
+    def renumber(seq, key) -> None:
+        seq.index_update()
+        rank = {e.index: r for r, e in enumerate(sorted(seq, key=key))}
+        seq.sort(key=lambda e: rank[e.index])
+        seq.index_update()
+
+    renumber(bm.verts, lambda v: tuple(v.co))
+    renumber(bm.faces, lambda f: sorted(v.index for v in f.verts))
+
+
 def _bm_for(o: ObjectSpec, base_dir: Path | None):
     bm = bmesh.new()
     smooth = False
@@ -276,6 +295,7 @@ def _bm_for(o: ObjectSpec, base_dir: Path | None):
         smooth = "sides"
     elif o.shape == "sphere":
         bmesh.ops.create_uvsphere(bm, u_segments=32, v_segments=16, radius=0.5)
+        _canonical_order(bm)
         smooth = True
     elif o.shape == "blob":
         bmesh.ops.create_icosphere(bm, subdivisions=3, radius=0.5)

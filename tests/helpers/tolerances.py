@@ -55,3 +55,41 @@ def assert_maps_close(
     a, b = np.asarray(actual), np.asarray(expected)
     assert a.shape == b.shape, f"{what}: shape {a.shape}, expected {b.shape}"
     np.testing.assert_allclose(a, b, rtol=rtol, atol=atol, err_msg=what)
+
+
+def read_ply(path) -> tuple[str, np.ndarray, np.ndarray]:
+    """(header, vertex rows (N, P) float32, triangles (M, 3) int32) of a binary PLY as
+    ``studio.mitsuba.export.write_ply`` writes it (float vertex properties, uchar-int face lists of
+    triangles); independent of the writer's code, so a test reading it checks the file itself."""
+    data = open(path, "rb").read()
+    end = data.index(b"end_header\n") + len(b"end_header\n")
+    header = data[:end].decode("ascii")
+    lines = header.splitlines()
+    counts = {ln.split()[1]: int(ln.split()[2]) for ln in lines if ln.startswith("element ")}
+    props = sum(1 for ln in lines if ln.startswith("property float "))
+    n_bytes = counts["vertex"] * props * 4
+    vertices = np.frombuffer(data[end : end + n_bytes], dtype="<f4").reshape(-1, props)
+    faces = np.frombuffer(data[end + n_bytes :], dtype=[("n", "u1"), ("v", "<i4", (3,))])
+    assert len(faces) == counts["face"] and (faces["n"] == 3).all(), f"{path}: not a triangle list"
+    return header, vertices, faces["v"]
+
+
+def assert_meshes_match(actual_dir, expected_dir, what: str) -> int:
+    """The PLY files of two exported scene folders (``scene/meshes``) describe the same meshes:
+    the same files, headers and triangles (integers, exact: the order of the triangles is the
+    geometry's, not the run's), vertex rows within :data:`GEOMETRY_ATOL_M` (positions in metres;
+    normals and UVs, being 0..1-sized, far inside it). Returns the number of files compared."""
+    from pathlib import Path
+
+    a_files = sorted(p.name for p in Path(actual_dir).glob("*.ply"))
+    b_files = sorted(p.name for p in Path(expected_dir).glob("*.ply"))
+    assert a_files == b_files, f"{what}: other mesh files ({len(a_files)} vs {len(b_files)})"
+    for name in a_files:
+        ha, va, fa = read_ply(Path(actual_dir) / name)
+        hb, vb, fb = read_ply(Path(expected_dir) / name)
+        assert ha == hb, f"{what}/{name}: other header"
+        assert np.array_equal(fa, fb), (
+            f"{what}/{name}: {int((fa != fb).any(axis=1).sum())} of {len(fa)} triangles differ"
+        )
+        np.testing.assert_allclose(va, vb, rtol=0.0, atol=GEOMETRY_ATOL_M, err_msg=f"{what}/{name}")
+    return len(a_files)

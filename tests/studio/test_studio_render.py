@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from studio_runs import ROOT, dataset_args, ensure_dataset, render_command, run_render
-from tolerances import GEOMETRY_ATOL_M, UNIT_ATOL, assert_maps_close
+from tolerances import GEOMETRY_ATOL_M, UNIT_ATOL, assert_maps_close, assert_meshes_match
 
 from frameio import list_frames, load_frame, read_exr, read_json
 from scenes.sample import look_rotation, sample
@@ -399,12 +399,18 @@ def test_denoiser_and_sampling_settings_reach_cycles_and_the_manifest(geometry, 
 # --------------------------------------------------------------------------- batches
 
 
-def _assert_same(a: Path, b: Path, frames):
+def _assert_same(a: Path, b: Path, frames, meshes: bool = True):
+    """Frames of ``b`` are those of ``a``; ``meshes``: ``b`` has the Mitsuba export too."""
     for name in frames:
         assert (a / name / "spec.json").read_bytes() == (b / name / "spec.json").read_bytes(), name
         # rendered by two processes: to the geometry tolerance, not bit for bit
         z = [read_exr(d / name / "z_depth.exr") for d in (a, b)]
         assert_maps_close(z[1], z[0], f"{name} z_depth")
+        # the Mitsuba export of the same frame: same meshes, triangles in the same order (spheres
+        # came out of bmesh in another order in every process until studio.build sorted them)
+        if meshes:
+            dirs = [d / name / "scene" / "meshes" for d in (a, b)]
+            assert assert_meshes_match(dirs[1], dirs[0], f"{name} meshes") > 0, name
 
 
 def test_same_seed_twice_and_both_argument_styles(dataset_a, dataset_b):
@@ -455,7 +461,7 @@ def test_shards_split_the_batch_deterministically(dataset_a, tmp_path):
         assert proc.returncode == 0, proc.stderr
         if shard == "1/2":
             assert _frames(out) == ["000001"]
-    _assert_same(dataset_a, out, [f"{i:06d}" for i in range(COUNT)])
+    _assert_same(dataset_a, out, [f"{i:06d}" for i in range(COUNT)], meshes=False)
 
 
 def test_bad_recipe_exits_with_the_key_path(tmp_path):
