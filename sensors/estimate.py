@@ -36,6 +36,7 @@ from scipy.ndimage import correlate1d, maximum_filter1d
 from scipy.special import erf, ndtr
 
 from frameio.units import C_M_S
+from sensors.chunks import map_blocks
 from sensors.preset import SensorPreset
 from sensors.spad import Histogram, coates_from_armed
 
@@ -253,6 +254,7 @@ def estimate_targets(
     max_targets: int | None = None,
     fit_iterations: int = 6,
     chunk_zones: int = 1024,
+    threads: int | None = None,
 ) -> Targets:
     """Find up to K targets per zone in ``histogram`` (counts (..., n_bins)).
 
@@ -262,7 +264,9 @@ def estimate_targets(
     of each zone in the receiver frame, needed only when the emitter is offset (exact range
     inversion); flash and dot sensors default to the preset's zone directions, rotating ones fall
     back to OPL / 2. coates overrides estimation.coates (False shows the raw, pile-up-biased
-    estimate). Linear-mode (APD) histograms are weighted with their own noise model."""
+    estimate). Linear-mode (APD) histograms are weighted with their own noise model.
+    Blocks of ``chunk_zones`` zones run on ``threads`` threads (None: ``chunks.cpu_threads()``);
+    the result is the same for any count."""
     t, e = preset.timing, preset.estimation
     counts = np.asarray(histogram.counts)
     # The histogram is spad.simulate's for this preset: a mismatch is a bug (plain ValueError).
@@ -285,25 +289,25 @@ def estimate_targets(
     noise = _Noise(histogram.excess_noise_factor, histogram.read_noise_var)
 
     flat = counts.reshape(Z, n)
-    parts = []
-    for z0 in range(0, Z, chunk_zones):
+
+    def block(z0: int) -> dict:
         sl = slice(z0, min(Z, z0 + chunk_zones))
         y, var_scale = _chunk_input(flat[sl], corrected[sl], histogram)
-        parts.append(
-            _estimate_chunk(
-                y,
-                var_scale,
-                histogram.start_s,
-                t.bin_width_s,
-                t.irf_sigma_s,
-                t.irf_fwhm_s,
-                e,
-                K,
-                fit_iterations,
-                quiet_var_cap=max(2.0, min(50.0, histogram.trials / 200.0)),
-                noise=noise,
-            )
+        return _estimate_chunk(
+            y,
+            var_scale,
+            histogram.start_s,
+            t.bin_width_s,
+            t.irf_sigma_s,
+            t.irf_fwhm_s,
+            e,
+            K,
+            fit_iterations,
+            quiet_var_cap=max(2.0, min(50.0, histogram.trials / 200.0)),
+            noise=noise,
         )
+
+    parts = map_blocks(block, range(0, Z, chunk_zones), threads)
     r = {key: np.concatenate([p[key] for p in parts], axis=0) for key in parts[0]}
     return _assemble_targets(r, histogram, preset, lead, corrected, directions)
 

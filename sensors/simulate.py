@@ -28,6 +28,7 @@ from frameio.lens import as_coeffs
 from frameio.measurement import FORMAT_VERSION
 
 from . import estimate, spad
+from .chunks import map_blocks
 from .mitsuba.settings import RenderSettings
 from .preset import SensorPreset, resolve_preset
 from .project import SparseDepth, points_from_ranges, project_to_camera
@@ -134,11 +135,14 @@ def measure_signal(returns, preset: SensorPreset) -> np.ndarray:
     n, s = energy.shape
     out = np.zeros((n, preset.timing.n_bins))
     chunk = max(1, int(4_000_000 // max(s * preset.timing.n_bins, 1)))
-    for i in range(0, n, chunk):
+
+    def block(i: int) -> None:  # each block fills its own rows of out
         sl = slice(i, min(n, i + chunk))
         # signal_from_returns averages over sub-rays; our energies are already integrals
         k = kappa if kappa.ndim == 0 else kappa.reshape(-1)[sl]
         out[sl] = spad.signal_from_returns(opl[sl], energy[sl] * s, preset, kappa=k)
+
+    map_blocks(block, range(0, n, chunk))
     return out.reshape(rows, cols, -1)
 
 
