@@ -94,6 +94,7 @@ def test_pileup_axis_label_names_the_unit_of_its_values(quick_run, monkeypatch):
     """The figure's y label is the result's unit, and that unit is per SPAD (the old label said
     'detections per bin per cycle' over values summed over the zone's SPADs)."""
     import sensors.experiment as experiment
+    from viz.figures import pyplot
 
     figures = []
     monkeypatch.setattr(experiment, "_save_figure", lambda fig, path: figures.append(fig) or path)
@@ -102,4 +103,5 @@ def test_pileup_axis_label_names_the_unit_of_its_values(quick_run, monkeypatch):
     assert res["raw_hist"].max() <= 1.0
     experiment.plot_pileup(res, quick_run[0] / "pileup_label.png")
     ylabel = figures[0].axes[0].get_ylabel()
+    pyplot().close(figures[0])  # the real _save_figure closes it; later tests count open figures
     assert res["unit"] in ylabel.replace("\n", " "), ylabel
