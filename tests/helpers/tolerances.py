@@ -8,6 +8,8 @@ tolerances; an assert that stays exact says at the assert why the equality is by
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 
 CODE_VALUES = 1
@@ -61,7 +63,7 @@ def read_ply(path) -> tuple[str, np.ndarray, np.ndarray]:
     """(header, vertex rows (N, P) float32, triangles (M, 3) int32) of a binary PLY as
     ``studio.mitsuba.export.write_ply`` writes it (float vertex properties, uchar-int face lists of
     triangles); independent of the writer's code, so a test reading it checks the file itself."""
-    data = open(path, "rb").read()
+    data = Path(path).read_bytes()
     end = data.index(b"end_header\n") + len(b"end_header\n")
     header = data[:end].decode("ascii")
     lines = header.splitlines()
@@ -79,8 +81,6 @@ def assert_meshes_match(actual_dir, expected_dir, what: str) -> int:
     the same files, headers and triangles (integers, exact: the order of the triangles is the
     geometry's, not the run's), vertex rows within :data:`GEOMETRY_ATOL_M` (positions in metres;
     normals and UVs, being 0..1-sized, far inside it). Returns the number of files compared."""
-    from pathlib import Path
-
     a_files = sorted(p.name for p in Path(actual_dir).glob("*.ply"))
     b_files = sorted(p.name for p in Path(expected_dir).glob("*.ply"))
     assert a_files == b_files, f"{what}: other mesh files ({len(a_files)} vs {len(b_files)})"
