@@ -87,7 +87,7 @@ from datasets.resume import (  # noqa: F401
     plan_import,
     source_fingerprint,
 )
-from datasets.writing import FramesWritten, _append_manifest, _import_one, import_frames, write_frame  # noqa: F401
+from datasets.writing import FramesWritten, _import_one, import_frames, write_frame  # noqa: F401
 from frameio import atomic_write_text
 
 

@@ -7,7 +7,7 @@ from __future__ import annotations
 import os
 import time
 import zlib
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import NamedTuple
 
@@ -32,11 +32,19 @@ from frameio import (
 
 
 def write_frame(
-    out_dir: Path, index: int, fmt: str, src: SourceFrame, data: FrameData, src_root: str | None = None
+    out_dir: Path,
+    index: int,
+    fmt: str,
+    src: SourceFrame,
+    data: FrameData,
+    src_root: str | None = None,
+    on_commit: Callable[[], None] | None = None,
 ) -> Path:
     """Write one frame folder ``out_dir/NNNNNN`` atomically (:func:`frameio.commit_frame_dir`; a
-    folder another process finished first is kept and ours dropped). The caller holds the claim."""
-    with commit_frame_dir(out_dir, index, if_finished="keep") as tmp:
+    folder another process finished first is kept and ours dropped). The caller holds the claim.
+    ``on_commit`` runs right after our folder is renamed into place, with no signal landing between
+    the two (the frame's manifest line)."""
+    with commit_frame_dir(out_dir, index, if_finished="keep", on_commit=on_commit) as tmp:
         h, w = data.z_depth.shape
         write_rgb(tmp / "rgb.png", data.rgb)
         write_exr(tmp / "z_depth.exr", data.z_depth)
@@ -80,11 +88,14 @@ def write_frame(
     return frame_dir(out_dir, index)
 
 
-def _import_one(fmt_name: str, src: SourceFrame, out_dir: str, index: int, src_root: str) -> dict:
-    """Decode, check and write one frame; returns its manifest record."""
+def _import_one(fmt_name: str, src: SourceFrame, out_dir: str, index: int, src_root: str) -> dict | None:
+    """Decode, check and write one frame, appending its manifest line the moment its folder is
+    renamed into place (so a finished frame is always recorded, whenever a signal comes); returns
+    the record, or None when another process finished the frame first (its line is its own)."""
     from datasets.registry import get_format
 
     fmt = get_format(fmt_name)
+    out = Path(out_dir)
     t0 = time.perf_counter()
     try:
         loaded = fmt.load(src)
@@ -93,9 +104,7 @@ def _import_one(fmt_name: str, src: SourceFrame, out_dir: str, index: int, src_r
         raise LayoutError(f"{fmt_name}: frame {src.source_id}: cannot decode {files} ({exc})") from None
     data = _check_frame(fmt_name, src, loaded)
     t1 = time.perf_counter()
-    write_frame(Path(out_dir), index, fmt_name, src, data, src_root)
-    t2 = time.perf_counter()
-    return {
+    record = {
         "frame": frame_name(index),
         "index": index,
         "status": "ok",
@@ -104,8 +113,18 @@ def _import_one(fmt_name: str, src: SourceFrame, out_dir: str, index: int, src_r
         "width": int(data.rgb.shape[1]),
         "height": int(data.rgb.shape[0]),
         "has_native": data.native is not None,
-        "timings_s": {"load": round(t1 - t0, 4), "write": round(t2 - t1, 4), "total": round(t2 - t0, 4)},
     }
+    committed: list[dict] = []
+
+    def record_frame() -> None:
+        t2 = time.perf_counter()
+        seconds = {"load": t1 - t0, "write": t2 - t1, "total": t2 - t0}
+        record["timings_s"] = {k: round(v, 4) for k, v in seconds.items()}
+        append_record(out, record)
+        committed.append(record)
+
+    write_frame(out, index, fmt_name, src, data, src_root, on_commit=record_frame)
+    return committed[0] if committed else None
 
 
 class FramesWritten(NamedTuple):
@@ -127,8 +146,9 @@ def import_frames(
     keep_going: bool = False,
 ) -> FramesWritten:
     """Decode, check and write ``frames`` (``(index, source frame or its record)``) in this
-    process, in order. Each written frame gets its ``manifest.jsonl`` line (also when an error or
-    an interruption stops the run). The first error is raised unless ``keep_going``; then
+    process, in order. Each written frame gets its ``manifest.jsonl`` line as its folder is renamed
+    into place, so the manifest lists exactly the finished frames whenever an error or a signal
+    stops the run. The first error is raised unless ``keep_going``; then
     ``failed`` maps each failed index to its message and the other frames are still written (a
     farm task: the engine retries and records the failed ones).
 
@@ -143,7 +163,7 @@ def import_frames(
         from tqdm import tqdm
 
         bar = tqdm(total=len(frames), desc=f"import {fmt_name}", unit="frame", dynamic_ncols=True)
-    records: list[dict] = []
+    written = 0
     failed: dict[int, str] = {}
     left: list[int] = []
     try:
@@ -162,8 +182,9 @@ def import_frames(
                             f"frame {frame_name(i)}: took over the lock of "
                             f"{claim.reclaimed_from.describe()}, which is gone"
                         )
-                    if not _finished_as(out, i, fmt_name, f):  # else another process finished it
-                        records.append(_import_one(fmt_name, f, str(out), i, src_root))
+                    # A frame another process finished (since the plan, or first) has its own line.
+                    if not _finished_as(out, i, fmt_name, f):
+                        written += _import_one(fmt_name, f, str(out), i, src_root) is not None
                 except Exception as exc:
                     if not keep_going:
                         raise
@@ -172,15 +193,7 @@ def import_frames(
                     claim.release()
             if bar:
                 bar.update()
-        return FramesWritten(len(records), failed, left)
+        return FramesWritten(written, failed, left)
     finally:
-        _append_manifest(out, records)
         if bar:
             bar.close()
-
-
-def _append_manifest(out: Path, records: list[dict]) -> None:
-    """Record the frames a run did finish (so the manifest matches the folders)."""
-    for r in records:
-        append_record(out, r)
-    records.clear()

@@ -25,6 +25,7 @@ import numpy as np
 
 from frameio.errors import ConfigError, FrameError, OutputError, output_error, output_errors
 from frameio.layout import frame_dir, stale_temp_dirs, temp_frame_dir
+from frameio.stop import deferred_signals
 
 
 def atomic_write(path: str | os.PathLike, write: Callable[[str], None], suffix: str = "") -> Path:
@@ -278,7 +279,10 @@ def remove_stale_frame_dirs(dataset_dir: str | os.PathLike, index: int) -> list[
 
 @contextlib.contextmanager
 def commit_frame_dir(
-    dataset_dir: str | os.PathLike, index: int, if_finished: str = "error"
+    dataset_dir: str | os.PathLike,
+    index: int,
+    if_finished: str = "error",
+    on_commit: Callable[[], None] | None = None,
 ) -> Iterator[Path]:
     """Assemble frame ``index`` of ``dataset_dir`` in a hidden temporary folder and rename it whole.
 
@@ -293,6 +297,11 @@ def commit_frame_dir(
     :class:`FrameError`, keeping both), ``"keep"`` (another writer finished first: drop ours) or
     ``"replace"`` (remove the old folder, then rename). A folder that cannot be created raises
     :class:`OutputError` naming it.
+
+    ``on_commit``: called right after our rename (not when ``"keep"`` dropped ours), typically to
+    append the frame's manifest line. The rename and the call run under
+    :func:`frameio.stop.deferred_signals`, so a Ctrl-C or SIGTERM lands before the rename (the frame
+    is discarded) or after the call (the frame is finished and recorded), never between them.
     """
     if if_finished not in IF_FINISHED:
         raise ValueError(f"if_finished={if_finished!r}: expected one of {IF_FINISHED}")  # our call, not input
@@ -306,17 +315,20 @@ def commit_frame_dir(
         except OSError as exc:
             raise output_error(exc, tmp, "cannot create the frame folder") from None
         yield tmp
-        if final.exists():
-            if if_finished == "keep":
-                shutil.rmtree(tmp)
-                return
-            if if_finished == "error":
-                raise FrameError(f"{final}: a finished frame folder is already there (not replaced)")
-            shutil.rmtree(final)
-        try:
-            os.rename(tmp, final)
-        except OSError as exc:
-            raise output_error(exc, final, "cannot commit the frame folder") from None
+        with deferred_signals():
+            if final.exists():
+                if if_finished == "keep":
+                    shutil.rmtree(tmp)
+                    return
+                if if_finished == "error":
+                    raise FrameError(f"{final}: a finished frame folder is already there (not replaced)")
+                shutil.rmtree(final)
+            try:
+                os.rename(tmp, final)
+            except OSError as exc:
+                raise output_error(exc, final, "cannot commit the frame folder") from None
+            if on_commit is not None:
+                on_commit()
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise

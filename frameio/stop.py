@@ -12,6 +12,9 @@ puts the previous handlers back on exit. What a signal does is chosen by ``raise
   (a training step, a Mitsuba frame: they must not be unwound from inside a JIT call).
 - ``None``: signals are recorded and otherwise ignored (work that is already safe on disk).
 
+:func:`deferred_signals` holds signals back for a few statements that must not be split (a frame
+folder renamed into place and its manifest line written), then lets them act.
+
 :class:`Stopped` is a ``KeyboardInterrupt`` (every ``except KeyboardInterrupt`` clean-up runs) that
 carries the signal number; the command line exits with 128 + signal.
 
@@ -22,9 +25,10 @@ if it is still ours: one that the code inside installed and left in place stays.
 
 from __future__ import annotations
 
+import contextlib
 import signal
 import threading
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
 
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
 """The signals a graceful stop handles by default."""
@@ -101,3 +105,43 @@ class GracefulStop:
         been swallowed, e.g. by a C call that catches Python exceptions)."""
         if self.signum is not None:
             raise self._stopped(self.signum)
+
+
+@contextlib.contextmanager
+def deferred_signals(signals: Iterable[int] = SIGNALS) -> Iterator[list[int]]:
+    """Hold ``signals`` back for the few statements that must happen together or not at all (a frame
+    folder's rename and its manifest line): inside the block a signal is only recorded; on exit the
+    previous handlers are put back and each recorded signal is handed to the handler that was in
+    place, so it acts (raises :class:`Stopped` or ``KeyboardInterrupt``, kills, is ignored) right
+    after the block instead of in its middle. Yields the list of signals recorded so far.
+
+    The recorder is a Python handler, and Python runs every handler in the main thread whichever
+    thread the kernel picked (a tqdm monitor, OpenCV or numpy workers), so this holds where blocking
+    the main thread's signal mask would not. A signal that arrived before the block but whose
+    handler had not run yet acts on entry (``signal.signal`` runs pending handlers first), before
+    anything of the block was done. Outside the main thread this does nothing. Keep the block
+    short: a Ctrl-C waits for it.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield []
+        return
+    held: list[int] = []
+    old: dict[int, object] = {}
+
+    def record(signum, _frame) -> None:
+        held.append(signum)
+
+    try:
+        for s in signals:
+            old[s] = signal.signal(s, record)
+        yield held
+    finally:
+        for s, handler in old.items():
+            if signal.getsignal(s) is record:
+                signal.signal(s, handler)
+        for signum in dict.fromkeys(held):  # each signal once, in the order they came
+            handler = old.get(signum)
+            if callable(handler):
+                handler(signum, None)
+            elif handler == signal.SIG_DFL:
+                signal.raise_signal(signum)

@@ -564,24 +564,33 @@ def _render_claimed(index: int, b: _Batch) -> dict:
         "pid": os.getpid(),
     }
     t0 = time.perf_counter()
+    timings: dict = {}
+
+    def record_frame() -> None:
+        """The ``ok`` line, written as the folder is renamed into place (no signal between them)."""
+        timings["total"] = time.perf_counter() - t0
+        record.update(status="ok", timings_s={k: round(v, 4) for k, v in timings.items()})
+        append_record(out, record)
+        b.counts["ok"] += 1
+
     try:
         # The frame is assembled in a temporary folder (earlier, killed runs' ones removed: ours is
         # the claim) and renamed when complete; on any exception the folder is removed.
-        with commit_frame_dir(out, index) as tmp:
+        with commit_frame_dir(out, index, on_commit=record_frame) as tmp:
             spec = replay[index] if spec_paths else sample(b.recipe, cfg.seed, index)
             t_sample = time.perf_counter() - t0
             record["frame_entropy"] = list(spec.frame_entropy)
             record["width"], record["height"] = spec.camera.width, spec.camera.height
             base_dir = b.base_dirs[index] if spec_paths else Path(b.recipe.path).parent
-            timings = render_frame(b.scene, spec, base_dir, tmp, cfg, b.versions)
+            timings.update(render_frame(b.scene, spec, base_dir, tmp, cfg, b.versions))
             timings["sample"] = t_sample
             if "_mitsuba" in timings:
                 record["mitsuba"] = timings.pop("_mitsuba")
             _check_stop()
-        timings["total"] = time.perf_counter() - t0
-        record.update(status="ok", timings_s={k: round(v, 4) for k, v in timings.items()})
-        b.counts["ok"] += 1
     except KeyboardInterrupt:
+        if record.get("status") == "ok":  # finished and recorded; the signal acted just after
+            b.log(f"interrupted after frame {name}, which was written")
+            raise
         record.update(status="interrupted", timings_s={"total": round(time.perf_counter() - t0, 4)})
         with contextlib.suppress(OutputError):
             append_record(out, record)
@@ -596,7 +605,7 @@ def _render_claimed(index: int, b: _Batch) -> dict:
             timings_s={"total": round(time.perf_counter() - t0, 4)},
         )
         b.counts["failed"] += 1
-    append_record(out, record)
+        append_record(out, record)
     return record
 
 

@@ -138,3 +138,43 @@ def test_run_guarded_exit_statuses(capsys):
 
     assert run_guarded("dtof x", ctrl_c) == 128 + signal.SIGINT
     assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
+
+
+def test_deferred_signals_act_after_the_block_through_the_handler_in_place():
+    from frameio.stop import deferred_signals
+
+    done = []
+    with pytest.raises(Stopped) as info:
+        with GracefulStop():
+            with deferred_signals() as held:
+                _send(signal.SIGTERM)  # GracefulStop would raise here, between the two steps
+                done.append("rename")
+                _send(signal.SIGINT)
+                done.append("manifest line")
+                assert held == [signal.SIGTERM, signal.SIGINT]
+    assert done == ["rename", "manifest line"] and info.value.signum == signal.SIGTERM
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # all put back
+    with pytest.raises(KeyboardInterrupt):  # Python's own SIGINT handler, after the block
+        with deferred_signals():
+            _send(signal.SIGINT)
+            done.append("after SIGINT")
+    assert done[-1] == "after SIGINT"
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    with deferred_signals(signals=(signal.SIGTERM,)) as held:  # an ignored signal stays ignored
+        _send(signal.SIGTERM)
+    assert held == [signal.SIGTERM]
+    assert signal.getsignal(signal.SIGTERM) is signal.SIG_IGN
+
+
+def test_deferred_signals_hold_a_signal_the_kernel_gives_another_thread():
+    """Python runs handlers in the main thread whichever thread took the signal, so the block
+    holds even while workers run (a mask on the main thread alone would let this one through)."""
+    from frameio.stop import deferred_signals
+
+    with pytest.raises(KeyboardInterrupt):
+        with deferred_signals() as held:
+            t = threading.Thread(target=os.kill, args=(os.getpid(), signal.SIGINT))
+            t.start()
+            t.join()
+            time.sleep(0.05)
+            assert held == [signal.SIGINT]
