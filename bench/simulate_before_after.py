@@ -140,7 +140,7 @@ def main(argv: list[str] | None = None) -> int:
         "--threads",
         type=int,
         default=2,
-        help="Dr.Jit threads (dr.set_thread_count; 0 = its default, all cores)",
+        help="Dr.Jit threads (dr.set_thread_count; 0 = the default: the process's cores, or OMP_NUM_THREADS)",
     )
     args = ap.parse_args(argv)
     selection = parse_frame_selection(args.frames) if args.frames else None

@@ -22,8 +22,9 @@ and shut down at the end.
 
 Threads: workers do not oversubscribe the cores. Each local worker (and each task of a private Ray
 cluster) gets ``cores // workers`` threads (:func:`worker_threads`): the OpenMP/BLAS pools through
-:data:`THREAD_ENV`, and the job's own thread flag (``Job.threads_arg``, e.g. the render's
-``--threads``) when it was left at 0 = all; an explicit ``--threads N`` is kept. A Ray task asks
+:data:`THREAD_ENV` (Dr.Jit's pool follows ``OMP_NUM_THREADS``: ``sensors.mitsuba.backend``), and
+the job's own thread flag (``Job.threads_arg``, e.g. the render's ``--threads``) when it was left
+at 0 = all; an explicit ``--threads N`` is kept. A Ray task asks
 for as many CPUs (``num_cpus``) as threads it runs; on a cluster of nodes that is 1 unless
 ``--threads`` says more. Paths in the arguments must be valid on every node (a shared filesystem).
 """

@@ -81,6 +81,8 @@ def use_variant(requested: str | None = None) -> str:
     if _active == name and mi.variant() == name:
         return name
     mi.set_variant(name)
+    if name.startswith("llvm"):
+        _size_thread_pool()
     _reimport_mitransient()
     # The adapter's own Python plugin subclasses the variant's mi.Emitter: register() builds the
     # class on the active variant.
@@ -89,6 +91,19 @@ def use_variant(requested: str | None = None) -> str:
     laser.register()
     _active = name
     return name
+
+
+def _size_thread_pool() -> None:
+    """Give Dr.Jit's LLVM thread pool this process's share of the cores
+    (:func:`sensors.chunks.cpu_threads`: ``OMP_NUM_THREADS`` in a ``--workers`` worker, else the
+    cores it may run on). Dr.Jit sizes it to all of the machine's cores by itself, so two
+    ``dtof simulate --workers 2`` workers on 2 cores ran 4 kernel threads. The measurements do not
+    depend on it (checked: 1 and 2 threads give the same arrays, 8x8 transient and VLP-16 ray)."""
+    import drjit as dr
+
+    from sensors.chunks import cpu_threads
+
+    dr.set_thread_count(cpu_threads())
 
 
 def _reimport_mitransient() -> ModuleType:
