@@ -4,6 +4,7 @@ make into Mitsuba. Output is plain numpy (:class:`SensorReturns`); the SPAD phys
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -75,6 +76,7 @@ def render_returns(
     ov = settings.oversample_for(t.bin_width_s)
     bins = TimeBins(t.n_bins * ov, t.bin_width_s / ov, t.start_s)
     sub = int(settings.subpixels or preset.geometry.subpixels)
+    settings = dataclasses.replace(settings, spp=settings.spp_for(sub))  # recorded as rendered
     fp = rig.footprints
     rows, cols = fp.grid_shape
     # the probe only intersects and reads reflectances: the ambient scene, holding the same shapes,

@@ -10,6 +10,12 @@ from frameio.errors import ConfigError
 
 MODES = ("transient", "ray")
 
+PATHS_PER_FOOTPRINT = 8192
+"""Transient paths per footprint when ``RenderSettings.spp`` is None. Measured on six exported
+rooms (``docs/sensors.md``, "Samples per footprint"): at 8192 paths the Monte Carlo spread of a
+zone's return is 0.2-0.3 mm in range and 0.15 % in signal (medians), 2-6 % of the SPAD's own
+shot-noise spread, and what the sensor reports is the same within the spread of renderer seeds."""
+
 
 @dataclass(frozen=True)
 class RenderSettings:
@@ -19,8 +25,10 @@ class RenderSettings:
     """'transient' (mitransient path tracing, multipath) or 'ray' (first return + specular bounce)."""
     subpixels: int | None = None
     """Sub-pixels per footprint side (>= 1); None = the preset's geometry.subpixels."""
-    spp: int = 64
-    """Transient mode: samples per sub-pixel (>= 1)."""
+    spp: int | None = None
+    """Transient mode: samples per sub-pixel (>= 1); None = 8192 paths per footprint, kept within
+    8-64 a sub-pixel: 32 for the 8x8 presets' 16x16 sub-pixels, 8 for the 4x4 presets' 32x32, 64
+    where a footprint has 128 sub-pixels or fewer."""
     ray_spp: int = 1
     """Ray mode (and the reflectance probe of transient mode): rays per sub-pixel (>= 1)."""
     max_depth: int = 4
@@ -38,6 +46,13 @@ class RenderSettings:
     """Rotating sensors: azimuth resolution override, degrees (> 0); None = the preset's."""
     seed: int = 0
     """Seed of the renderer's sampler (>= 0)."""
+
+    def spp_for(self, sub: int) -> int:
+        """Samples per sub-pixel for footprints of ``sub`` x ``sub`` sub-pixels: :attr:`spp`, or
+        ``PATHS_PER_FOOTPRINT // sub**2`` kept within 8-64 when it is None."""
+        if self.spp is not None:
+            return int(self.spp)
+        return int(min(64, max(8, PATHS_PER_FOOTPRINT // (int(sub) * int(sub)))))
 
     def __post_init__(self):
         if self.mode not in MODES:
