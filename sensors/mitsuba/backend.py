@@ -98,7 +98,8 @@ def _size_thread_pool() -> None:
     (:func:`sensors.chunks.cpu_threads`: ``OMP_NUM_THREADS`` in a ``--workers`` worker, else the
     cores it may run on). Dr.Jit sizes it to all of the machine's cores by itself, so two
     ``dtof simulate --workers 2`` workers on 2 cores ran 4 kernel threads. The measurements do not
-    depend on it (checked: 1 and 2 threads give the same arrays, 8x8 transient and VLP-16 ray)."""
+    depend on it (1, 2 and 3 threads give the same arrays, 8x8 transient and VLP-16 ray:
+    ``tests/sensors/mitsuba/test_sensors_mitsuba_threads.py`` and exported frames by hand)."""
     import drjit as dr
 
     from sensors.chunks import cpu_threads

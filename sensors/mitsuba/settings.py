@@ -13,8 +13,8 @@ MODES = ("transient", "ray")
 PATHS_PER_FOOTPRINT = 8192
 """Transient paths per footprint when ``RenderSettings.spp`` is None. Measured on six exported
 rooms (``docs/sensors.md``, "Samples per footprint"): at 8192 paths the Monte Carlo spread of a
-zone's return is 0.2-0.3 mm in range and 0.15 % in signal (medians), 2-6 % of the SPAD's own
-shot-noise spread, and what the sensor reports is the same within the spread of renderer seeds."""
+zone's return is 0.2-0.3 mm in range and 0.15 % in signal (medians), 5-8 % of the SPAD's own
+spread, and what the sensor reports is the same within the spread of renderer seeds."""
 
 
 @dataclass(frozen=True)
