@@ -114,17 +114,15 @@ def _import_one(fmt_name: str, src: SourceFrame, out_dir: str, index: int, src_r
         "height": int(data.rgb.shape[0]),
         "has_native": data.native is not None,
     }
-    committed: list[dict] = []
 
     def record_frame() -> None:
         t2 = time.perf_counter()
         seconds = {"load": t1 - t0, "write": t2 - t1, "total": t2 - t0}
         record["timings_s"] = {k: round(v, 4) for k, v in seconds.items()}
         append_record(out, record)
-        committed.append(record)
 
     write_frame(out, index, fmt_name, src, data, src_root, on_commit=record_frame)
-    return committed[0] if committed else None
+    return record if "timings_s" in record else None  # timed and appended only when ours committed
 
 
 class FramesWritten(NamedTuple):

@@ -68,28 +68,15 @@ def test_sigterm_during_import_then_rerun_is_identical(tmp_path, seed):
 def test_an_interrupt_just_after_a_frame_is_renamed_leaves_it_recorded(tmp_path, monkeypatch):
     """The window the SIGTERM test above once hit by chance (CI, seed 1): the frame folder renamed
     into place, its manifest line not yet written. Hit here on purpose, at the third frame."""
+    from interrupts import sigint_after_rename
     from test_importers import _kitti
 
     from datasets import import_dataset
 
     _kitti(tmp_path / "src", n=6)
     out = tmp_path / "out"
-    rename, renamed = os.rename, []
-
-    def rename_then_interrupt(src, dst):
-        rename(src, dst)
-        renamed.append(dst)
-        if len(renamed) == 3:
-            os.kill(os.getpid(), signal.SIGINT)
-            time.sleep(0.05)  # Python's SIGINT handler would raise here, between rename and line
-
-    monkeypatch.setattr("frameio.atomic.os.rename", rename_then_interrupt)
-    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
-    try:
-        with pytest.raises(KeyboardInterrupt):
-            import_dataset("kitti_dc", tmp_path / "src", out, progress=False)
-    finally:
-        signal.signal(signal.SIGINT, previous)
+    with sigint_after_rename(monkeypatch, nth=3), pytest.raises(KeyboardInterrupt):
+        import_dataset("kitti_dc", tmp_path / "src", out, progress=False)
     finished = [f.name for f in list_frames(out)]
     recorded = [json.loads(x)["frame"] for x in (out / "manifest.jsonl").read_text().splitlines()]
     assert finished == recorded == ["000000", "000001", "000002"]

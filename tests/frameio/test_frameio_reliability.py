@@ -565,29 +565,16 @@ def test_a_frame_folder_that_cannot_be_created_is_an_output_error(tmp_path, monk
 def test_a_signal_at_the_rename_lands_after_the_frame_is_recorded(tmp_path, monkeypatch, mode):
     """Ctrl-C right after the rename (the window where a killed import once left a finished frame
     without its manifest line): the commit callback still runs, then the interrupt goes on."""
-    import signal
-    import time
+    from interrupts import sigint_after_rename
 
     from frameio import commit_frame_dir, is_finished_frame
 
     if mode == "replace":
         with commit_frame_dir(tmp_path, 0) as tmp:
             _camera(tmp)
-    rename = os.rename
-
-    def rename_then_interrupt(src, dst):
-        rename(src, dst)
-        os.kill(os.getpid(), signal.SIGINT)
-        time.sleep(0.05)  # without the deferral Python's handler raises here
-
-    monkeypatch.setattr("frameio.atomic.os.rename", rename_then_interrupt)
     recorded = []
-    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
-    try:
-        with pytest.raises(KeyboardInterrupt):
-            with commit_frame_dir(tmp_path, 0, if_finished=mode, on_commit=lambda: recorded.append(0)) as tmp:
-                _camera(tmp)
-    finally:
-        signal.signal(signal.SIGINT, previous)
+    with sigint_after_rename(monkeypatch), pytest.raises(KeyboardInterrupt):
+        with commit_frame_dir(tmp_path, 0, if_finished=mode, on_commit=lambda: recorded.append(0)) as tmp:
+            _camera(tmp)
     assert recorded == [0] and is_finished_frame(tmp_path / "000000")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["000000"]
