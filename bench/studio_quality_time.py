@@ -49,6 +49,9 @@ CONFIGS = {
     "16 spp, blue noise": ["--sampling-pattern", "BLUE_NOISE"],
     "14 spp, blue noise": ["--samples", "14", "--sampling-pattern", "BLUE_NOISE"],
     "12 spp, blue noise": ["--samples", "12", "--sampling-pattern", "BLUE_NOISE"],
+    "16 spp, light tree off": ["--light-tree", "off"],
+    "18 spp, light tree off": ["--samples", "18", "--light-tree", "off"],
+    "20 spp, light tree off": ["--samples", "20", "--light-tree", "off"],
 }
 """Configuration label -> extra ``studio/render.py`` arguments."""
 
@@ -124,8 +127,9 @@ def table(results: dict) -> str:
     return "\n".join(lines)
 
 
-def plot(results: dict, path: Path) -> None:
-    """Render time against PSNR, one panel per recipe, each configuration labelled."""
+def plot(results: dict, path: Path, size: str = "640x480") -> None:
+    """Render time against PSNR, one panel per recipe, each configuration labelled; ``size``: the
+    frames' width x height, for the titles."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -146,7 +150,7 @@ def plot(results: dict, path: Path) -> None:
             )
         if default is not None:
             ax.axvline(default["render_s"], color="0.7", lw=0.8, ls="--")
-        ax.set_title(f"{recipe}: beauty render, 640x480 frame")
+        ax.set_title(f"{recipe}: beauty render, {size} frame")
         ax.set_xlabel("render time, s (median)")
         ax.set_ylabel("PSNR vs reference, dB")
         ax.grid(alpha=0.3)
@@ -238,7 +242,7 @@ def main(argv: list[str] | None = None) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     results = measure(args)
     (args.out / "quality_time.json").write_text(json.dumps(results, indent=1) + "\n")
-    plot(results, args.out / "quality_time.png")
+    plot(results, args.out / "quality_time.png", f"{args.width}x{args.height}")
     error_maps(args, results, args.out / "error_maps.png")
     print(table(results))
     return 0

@@ -442,6 +442,7 @@ CYCLES_ONLY = {
     "denoise_quality": "--denoise-quality",
     "denoise_prefilter": "--denoise-prefilter",
     "sampling_pattern": "--sampling-pattern",
+    "light_tree": "--light-tree",
     "diffuse_bounces": "--diffuse-bounces",
     "glossy_bounces": "--glossy-bounces",
     "transmission_bounces": "--transmission-bounces",

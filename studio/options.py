@@ -107,6 +107,14 @@ def _add_quality_arguments(parser: argparse.ArgumentParser) -> None:
             help=f"{text}: {', '.join(choices)} (default %(default)s; case-insensitive)",
         )
     parser.add_argument(
+        "--light-tree",
+        choices=("on", "off"),
+        type=str.lower,
+        default="on" if DEFAULTS["light_tree"] else "off",
+        help="Cycles' light tree (each shading point samples the lamp likely to matter there); off: "
+        "lamps sampled by power, cheaper per sample, noisier with several lamps (default %(default)s)",
+    )
+    parser.add_argument(
         "--max-bounces",
         type=non_negative_int,
         default=DEFAULTS["max_bounces"],
@@ -226,6 +234,7 @@ def config_from_args(args: argparse.Namespace):
         denoise_quality=args.denoise_quality,
         denoise_prefilter=args.denoise_prefilter,
         sampling_pattern=args.sampling_pattern,
+        light_tree=args.light_tree == "on",
         max_bounces=args.max_bounces,
         diffuse_bounces=args.diffuse_bounces,
         glossy_bounces=args.glossy_bounces,

@@ -60,6 +60,10 @@ class RenderSettings:
     """Cleaning of the albedo/normal guides: ``ACCURATE`` (denoised first), ``FAST`` or ``NONE``."""
     sampling_pattern: str = DEFAULTS["sampling_pattern"]
     """Cycles' sampling pattern, one of ``studio.passes_defaults.SAMPLING_PATTERNS``."""
+    light_tree: bool = DEFAULTS["light_tree"]
+    """Cycles' light tree: each shading point picks the lamp (sun, area lamps, sky) to sample by
+    its estimated contribution there; off, by the lamps' power alone, which costs less per sample
+    and is noisier where one of several lamps dominates (docs/studio.md)."""
     max_bounces: int = DEFAULTS["max_bounces"]
     """Total light path bounces, 0..1024."""
     diffuse_bounces: int = DEFAULTS["diffuse_bounces"]
@@ -135,6 +139,7 @@ def render_beauty(scene, settings: RenderSettings, png_path: Path, seed: int, li
     c = scene.cycles
     c.samples = settings.samples
     c.sampling_pattern = settings.sampling_pattern
+    c.use_light_tree = settings.light_tree
     c.use_adaptive_sampling = settings.adaptive_threshold > 0
     if settings.adaptive_threshold > 0:
         c.adaptive_threshold = settings.adaptive_threshold

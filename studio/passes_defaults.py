@@ -17,6 +17,9 @@ DEFAULTS = {
     "denoise_prefilter": "ACCURATE",
     # Cycles' sampling pattern (where each pixel's samples fall in the path space).
     "sampling_pattern": "TABULATED_SOBOL",
+    # Cycles' light tree (which lamp a shading point samples, by its estimated contribution there)
+    # against sampling lamps by their power alone.
+    "light_tree": True,
     # Baked textures of the Mitsuba export, pixels per pattern period (studio/bake.py): the bake
     # costs ~linear in texels (40 materials at 128 px ~ 4 s on 2 busy cores, at 64 px ~ 1.5 s).
     "bake_px": 64,

@@ -7,6 +7,7 @@ both argument styles, kill + resume, shards, failed frames) uses one shared tiny
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -390,6 +391,39 @@ def test_denoiser_and_sampling_settings_reach_cycles_and_the_manifest(geometry, 
     for field in GT_FIELDS:
         a, b = getattr(gt["blue"], field), getattr(gt["high"], field)
         if field == "instance":  # labels, rounded from the first-sample index pass: exact
+            assert np.array_equal(a, b), field
+        else:
+            atol = GEOMETRY_ATOL_M if field in ("z_depth", "ray_distance") else UNIT_ATOL
+            assert_maps_close(a, b, field, atol=atol)
+
+
+def test_light_tree_setting_reaches_cycles_and_the_manifest(tmp_path):
+    """--light-tree off: recorded in the manifest, and with three lamps of unequal power (a sun and
+    two point lamps) the same 4-sample render (same seed) comes out otherwise, so Cycles sampled
+    its lamps another way; the ground truth, rendered unlit, is the same."""
+    lamps = (
+        LightSpec("sun", "sun", (0, 0, 10), (20.0, 0.0, 30.0), 3.0, (1, 1, 1), 0.5, 0.5),
+        LightSpec("point", "lamp_near", (0.6, 1.4, 1.6), (0.0, 0.0, 0.0), 40.0, (1, 0.8, 0.6), 0.05, 0.0),
+        LightSpec("point", "lamp_far", (-1.5, 3.0, 2.2), (0.0, 0.0, 0.0), 400.0, (0.7, 0.8, 1), 0.1, 0.0),
+    )
+    spec = tmp_path / "lamps.json"
+    spec.write_text(spec_to_json(dataclasses.replace(_geometry_spec(0), lights=lamps)))
+    common = ["--spec", str(spec), "--samples", "4", "--threads", "2", "--no-mitsuba"]
+    outs = {}
+    for name, extra in (("tree", []), ("power", ["--light-tree", "OFF"])):
+        proc = run_render([*common, "--out", str(tmp_path / name), *extra])
+        assert proc.returncode == 0, proc.stderr[-2000:]
+        outs[name] = tmp_path / name
+    settings = {
+        n: json.loads((outs[n] / "manifest.jsonl").read_text().splitlines()[-1])["render"] for n in outs
+    }
+    assert settings["tree"]["light_tree"] is True and settings["power"]["light_tree"] is False
+    frame = list_frames(outs["tree"])[0].name
+    tree, power = (load_frame(outs[n] / frame, ("rgb", *GT_FIELDS)) for n in ("tree", "power"))
+    assert np.abs(tree.rgb.astype(int) - power.rgb.astype(int)).mean() > 0.05
+    for field in GT_FIELDS:
+        a, b = getattr(power, field), getattr(tree, field)
+        if field == "instance":
             assert np.array_equal(a, b), field
         else:
             atol = GEOMETRY_ATOL_M if field in ("z_depth", "ray_distance") else UNIT_ATOL

@@ -303,6 +303,16 @@ RENDER_CASES = [
         ["--sampling-pattern", "Cycles-only"],
     ),
     (
+        "mitsuba-light-tree-flag",
+        ["--recipe", "{recipe}", "--count", "1", "--renderer", "mitsuba", "--light-tree", "off"],
+        ["--light-tree", "Cycles-only"],
+    ),
+    (
+        "bad-light-tree",
+        ["--recipe", "{recipe}", "--count", "1", "--light-tree", "maybe"],
+        ["--light-tree", "maybe"],
+    ),
+    (
         "bad-denoise-quality",
         ["--recipe", "{recipe}", "--count", "1", "--denoise-quality", "slow"],
         ["--denoise-quality", "SLOW"],
