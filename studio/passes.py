@@ -224,26 +224,31 @@ def render_ground_truth(scene, exr_path: Path) -> None:
 
 @contextlib.contextmanager
 def _lights_off(scene):
-    """Lamps hidden from the render and the world's Background strength at 0 while the block runs.
+    """Every lamp's power and the world's Background strength at 0 while the block runs.
 
     Depth, normals, ids and the albedo/NIR AOVs do not depend on light, but Cycles still traces
     the direct-light (shadow) rays of the Combined pass at 0 bounces: without lights the same
     passes come out bit-identical and a furnished 640x480 room's ground-truth render takes about
-    0.95 instead of 1.45 s."""
-    lamps = [obj for obj in scene.objects if obj.type == "LIGHT" and not obj.hide_render]
+    0.95 instead of 1.45 s. Cycles leaves lamps of zero power out of its light sampling; zeroing
+    the power is a light-data update, where hiding the lamp objects (as this did before) changes
+    the scene's visibility and makes Cycles sync every object again: about 0.2 s of a
+    1,300-object street frame's ground-truth render measured on its own (``bench/gt_render_cost.py``;
+    in ``dtof render`` the AOVs' shader recompile syncs the scene anyway, docs/benchmarks.md)."""
+    lamps = [obj.data for obj in scene.objects if obj.type == "LIGHT" and not obj.hide_render]
     background = None
     if scene.world is not None and scene.world.node_tree is not None:
         background = next((n for n in scene.world.node_tree.nodes if n.type == "BACKGROUND"), None)
     strength = background.inputs["Strength"].default_value if background is not None else None
+    powers = [(light, light.energy) for light in dict.fromkeys(lamps)]  # a light shared by two lamps once
     try:
-        for obj in lamps:
-            obj.hide_render = True
+        for light, _ in powers:
+            light.energy = 0.0
         if background is not None:
             background.inputs["Strength"].default_value = 0.0
         yield
     finally:
-        for obj in lamps:
-            obj.hide_render = False
+        for light, energy in powers:
+            light.energy = energy
         if background is not None:
             background.inputs["Strength"].default_value = strength
 

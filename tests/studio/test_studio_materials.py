@@ -305,8 +305,10 @@ passes.configure(scene, passes.RenderSettings(samples=1, denoise=False, threads=
 out = Path(sys.argv[1])
 reset_scene(scene)
 build_scene(scene, swatch_spec(32, 24, families=("print", "wood"), seed=3))
+powers_before = [obj.data.energy for obj in scene.objects if obj.type == "LIGHT"]
 passes.render_ground_truth(scene, out / "dark.exr")  # lamps and sky off while it renders
 lamps_after = [obj.hide_render for obj in scene.objects if obj.type == "LIGHT"]
+powers_after = [obj.data.energy for obj in scene.objects if obj.type == "LIGHT"]
 bg = next(n for n in scene.world.node_tree.nodes if n.type == "BACKGROUND")
 strength_after = bg.inputs["Strength"].default_value
 saved = passes._bump_strengths({})
@@ -320,15 +322,16 @@ print(json.dumps({
     "same": {k: bool(np.array_equal(dark[k], lit[k])) for k in names},
     "combined_dark": combined_max(dark), "combined_lit": combined_max(lit),
     "lamps_hidden_after": lamps_after, "strength_after": strength_after,
+    "powers_before": powers_before, "powers_after": powers_after,
 }))
 """
 
 
 @pytest.mark.blender
 def test_ground_truth_renders_without_lights_and_gives_the_same_passes(tmp_path):
-    """The ground-truth render switches the lamps and the sky off (they only cost shadow rays of
-    the discarded Combined pass): every ground-truth pass is bit-identical to a render with the
-    lights on, and the lights are back on afterwards."""
+    """The ground-truth render switches the lamps (their power) and the sky off (they only cost
+    shadow rays of the discarded Combined pass): every ground-truth pass is bit-identical to a
+    render with the lights on, and the lights are back on, at their power, afterwards."""
     proc = run_python(_LIGHTS_OFF_SCRIPT, str(tmp_path), str(ROOT / "tests" / "helpers"))
     assert proc.returncode == 0, proc.stderr[-3000:]
     report = json.loads(proc.stdout.strip().splitlines()[-1])
@@ -337,6 +340,7 @@ def test_ground_truth_renders_without_lights_and_gives_the_same_passes(tmp_path)
     assert all(report["same"].values()), report["same"]
     assert report["combined_dark"] == 0.0 < report["combined_lit"]  # the lights really were off
     assert report["lamps_hidden_after"] == [False] and report["strength_after"] == 1.0
+    assert report["powers_after"] == report["powers_before"] and min(report["powers_before"]) > 0
 
 
 _REPLAY_SCRIPT = """
