@@ -140,9 +140,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--reference-spp", type=int, default=1024)
     ap.add_argument("--out", type=Path, required=True)
     args = ap.parse_args(argv)
-    frames = sorted(p for p in args.dataset.iterdir() if p.is_dir() and p.name.isdigit())[: args.frames]
-    if not frames:
-        raise SystemExit(f"{args.dataset}: no frame folders")
+    from frameio import FrameError, list_frames
+
+    try:
+        frames = list_frames(args.dataset)[: args.frames]
+    except FrameError as exc:
+        raise SystemExit(str(exc)) from None
     spps = [int(x) for x in args.spp.split(",")]
     result = {
         "dataset": str(args.dataset),

@@ -234,20 +234,22 @@ def _lights_off(scene):
     the scene's visibility and makes Cycles sync every object again: about 0.2 s of a
     1,300-object street frame's ground-truth render measured on its own (``bench/gt_render_cost.py``;
     in ``dtof render`` the AOVs' shader recompile syncs the scene anyway, docs/benchmarks.md)."""
-    lamps = [obj.data for obj in scene.objects if obj.type == "LIGHT" and not obj.hide_render]
+    # light datablock -> its power (a light shared by two lamp objects appears once)
+    powers = {
+        obj.data: obj.data.energy for obj in scene.objects if obj.type == "LIGHT" and not obj.hide_render
+    }
     background = None
     if scene.world is not None and scene.world.node_tree is not None:
         background = next((n for n in scene.world.node_tree.nodes if n.type == "BACKGROUND"), None)
     strength = background.inputs["Strength"].default_value if background is not None else None
-    powers = [(light, light.energy) for light in dict.fromkeys(lamps)]  # a light shared by two lamps once
     try:
-        for light, _ in powers:
+        for light in powers:
             light.energy = 0.0
         if background is not None:
             background.inputs["Strength"].default_value = 0.0
         yield
     finally:
-        for light, energy in powers:
+        for light, energy in powers.items():
             light.energy = energy
         if background is not None:
             background.inputs["Strength"].default_value = strength
